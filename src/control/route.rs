@@ -1,0 +1,306 @@
+//! A route in the odometer frame, and where the vehicle is on it.
+//!
+//! A serpentine orchard route passes every point twice within a row spacing (3.5 m): the way out in
+//! one lane and the way back in the next. A nearest-point search over the whole route would snap to
+//! the neighbouring lane or to an earlier segment, so progress here is **monotonic**: each
+//! projection starts from the previous [`RouteCursor`] and may only look [`search window`] metres
+//! ahead along the route. The window must exceed the distance driven in a control period and stay
+//! below the length of a row-end turn (≥ 3.5 m even for a pivot turn), which `config` checks.
+//!
+//! [`search window`]: crate::config::PathConfig::search_window_m
+
+use nalgebra::{Point2, Vector2};
+
+use crate::geo::wrap_pi;
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RouteError {
+    #[error("a route needs at least two distinct points, found {distinct}")]
+    TooShort { distinct: usize },
+    #[error("point {index} is not finite")]
+    NotFinite { index: usize },
+    #[error("point {index} has speed {speed_mps} m/s, expected a finite speed > 0")]
+    BadSpeed { index: usize, speed_mps: f64 },
+}
+
+/// A polyline route with optional per-segment speeds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Route {
+    vertices: Vec<Point2<f64>>,
+    /// Distance along the route at each vertex.
+    s_m: Vec<f64>,
+    /// Unit direction and yaw of each segment.
+    dir: Vec<Vector2<f64>>,
+    yaw_rad: Vec<f64>,
+    /// Speed of each segment, from the waypoint that starts it.
+    speed_mps: Vec<Option<f64>>,
+}
+
+/// Progress along a route: the segment and the distance from the route's start.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RouteCursor {
+    pub segment: usize,
+    pub s_m: f64,
+}
+
+/// The vehicle's position relative to the route.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Projection {
+    pub cursor: RouteCursor,
+    /// The nearest admissible route point.
+    pub foot: Point2<f64>,
+    /// Signed cross-track error d: positive when the vehicle is left of the route.
+    pub cross_track_m: f64,
+    /// Euclidean distance to `foot` (differs from |d| beyond a segment's end).
+    pub distance_m: f64,
+    /// Route direction at the foot.
+    pub route_yaw_rad: f64,
+}
+
+impl Route {
+    /// A route through `points` (each with an optional speed for the segment it starts). Repeated
+    /// points are dropped.
+    pub fn new(points: &[(Point2<f64>, Option<f64>)]) -> Result<Route, RouteError> {
+        let mut vertices: Vec<Point2<f64>> = Vec::with_capacity(points.len());
+        let mut speed_mps = Vec::with_capacity(points.len());
+        for (index, (p, speed)) in points.iter().enumerate() {
+            if !p.x.is_finite() || !p.y.is_finite() {
+                return Err(RouteError::NotFinite { index });
+            }
+            if let Some(v) = *speed {
+                if !(v.is_finite() && v > 0.0) {
+                    return Err(RouteError::BadSpeed { index, speed_mps: v });
+                }
+            }
+            if vertices.last().is_some_and(|last| (p - last).norm() < 1e-6) {
+                continue;
+            }
+            vertices.push(*p);
+            speed_mps.push(*speed);
+        }
+        if vertices.len() < 2 {
+            return Err(RouteError::TooShort { distinct: vertices.len() });
+        }
+        speed_mps.pop();
+        let mut s_m = vec![0.0];
+        let mut dir = Vec::with_capacity(vertices.len() - 1);
+        let mut yaw_rad = Vec::with_capacity(vertices.len() - 1);
+        let mut total = 0.0;
+        for pair in vertices.windows(2) {
+            let d = pair[1] - pair[0];
+            let len = d.norm();
+            total += len;
+            s_m.push(total);
+            dir.push(d / len);
+            yaw_rad.push(d.y.atan2(d.x));
+        }
+        Ok(Route { vertices, s_m, dir, yaw_rad, speed_mps })
+    }
+
+    pub fn length_m(&self) -> f64 {
+        self.s_m.last().copied().unwrap_or(0.0)
+    }
+
+    pub fn segments(&self) -> usize {
+        self.dir.len()
+    }
+
+    pub fn vertices(&self) -> &[Point2<f64>] {
+        &self.vertices
+    }
+
+    /// Speed given for the segment, if any.
+    pub fn speed_mps(&self, segment: usize) -> Option<f64> {
+        self.speed_mps.get(segment).copied().flatten()
+    }
+
+    /// Direction of the route at the start, the pose a vehicle should start in.
+    pub fn start_yaw_rad(&self) -> f64 {
+        self.yaw_rad.first().copied().unwrap_or(0.0)
+    }
+
+    fn segment_at(&self, s_m: f64) -> usize {
+        // last vertex with s <= s_m, clamped to a valid segment
+        let i = self.s_m.partition_point(|&v| v <= s_m);
+        i.saturating_sub(1).min(self.segments() - 1)
+    }
+
+    /// Route direction at distance `s_m` along it (clamped to the ends).
+    pub fn yaw_at(&self, s_m: f64) -> f64 {
+        self.yaw_rad[self.segment_at(s_m)]
+    }
+
+    /// The point at distance `s_m` along the route (clamped to the ends).
+    pub fn point_at(&self, s_m: f64) -> Point2<f64> {
+        let i = self.segment_at(s_m);
+        let t = (s_m - self.s_m[i]).clamp(0.0, self.s_m[i + 1] - self.s_m[i]);
+        self.vertices[i] + self.dir[i] * t
+    }
+
+    /// Curvature (1/m, counter-clockwise positive) averaged over ±`half_window_m` around `s_m`: the
+    /// turn of the route's direction across the window divided by the window's length. Long
+    /// straight rows read 0 and a sampled arc reads 1/radius.
+    pub fn curvature_at(&self, s_m: f64, half_window_m: f64) -> f64 {
+        let lo = (s_m - half_window_m).max(0.0);
+        let hi = (s_m + half_window_m).min(self.length_m());
+        if hi - lo < 1e-9 {
+            return 0.0;
+        }
+        let (a, b) = (self.segment_at(lo), self.segment_at(hi));
+        // sum the turns vertex by vertex so that a U-turn's π does not wrap to 0
+        let turn: f64 = (a..b).map(|i| wrap_pi(self.yaw_rad[i + 1] - self.yaw_rad[i])).sum();
+        turn / (hi - lo)
+    }
+
+    /// Where `p` is on the route, searching forward from `from` and at most `window_m` beyond it.
+    pub fn project(&self, p: Point2<f64>, from: RouteCursor, window_m: f64) -> Projection {
+        let first = from.segment.min(self.segments() - 1);
+        let s_from = from.s_m.clamp(0.0, self.length_m());
+        let s_max = s_from + window_m.max(0.0);
+        let mut best: Option<(f64, usize, f64)> = None;
+        for i in first..self.segments() {
+            let (s0, s1) = (self.s_m[i], self.s_m[i + 1]);
+            if s0 > s_max {
+                break;
+            }
+            let len = s1 - s0;
+            let t_min = if i == first { (s_from - s0).clamp(0.0, len) } else { 0.0 };
+            let t_max = (s_max - s0).clamp(t_min, len);
+            let t = (p - self.vertices[i]).dot(&self.dir[i]).clamp(t_min, t_max);
+            let dist = (p - (self.vertices[i] + self.dir[i] * t)).norm();
+            // strictly better only: on a tie the earlier segment wins
+            if best.is_none_or(|(b, _, _)| dist < b - 1e-9) {
+                best = Some((dist, i, t));
+            }
+        }
+        let (distance_m, segment, t) = best.unwrap_or((f64::INFINITY, first, 0.0));
+        let foot = self.vertices[segment] + self.dir[segment] * t;
+        let d = self.dir[segment];
+        let rel = p - foot;
+        Projection {
+            cursor: RouteCursor { segment, s_m: self.s_m[segment] + t },
+            foot,
+            cross_track_m: d.x * rel.y - d.y * rel.x,
+            distance_m,
+            route_yaw_rad: self.yaw_rad[segment],
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::PI;
+
+    fn route(points: &[(f64, f64)]) -> Route {
+        let pts: Vec<_> = points.iter().map(|&(x, y)| (Point2::new(x, y), None)).collect();
+        Route::new(&pts).unwrap()
+    }
+
+    /// Two 20 m lanes 3.5 m apart joined by a pivot turn: out along y = 0, back along y = 3.5.
+    fn two_lanes() -> Route {
+        route(&[(0.0, 0.0), (20.0, 0.0), (20.0, 3.5), (0.0, 3.5)])
+    }
+
+    #[test]
+    fn cross_track_error_is_positive_left_of_the_route() {
+        let r = route(&[(0.0, 0.0), (10.0, 0.0)]);
+        let p = r.project(Point2::new(3.0, 0.4), RouteCursor::default(), 5.0);
+        assert!((p.cross_track_m - 0.4).abs() < 1e-12);
+        assert!((p.cursor.s_m - 3.0).abs() < 1e-12);
+        let p = r.project(Point2::new(3.0, -0.4), RouteCursor::default(), 5.0);
+        assert!((p.cross_track_m + 0.4).abs() < 1e-12);
+    }
+
+    #[test]
+    fn progress_never_snaps_to_the_neighbouring_lane() {
+        let r = two_lanes();
+        // driving out along lane 1 but drifted 2 m towards lane 2: the way back is nearer (1.5 m) yet
+        // 23.5 m further along the route, so the tracker stays on lane 1
+        let mut cursor = RouteCursor::default();
+        for step in 1..=19 {
+            let x = f64::from(step);
+            let p = r.project(Point2::new(x, 2.0), cursor, 2.0);
+            assert_eq!(p.cursor.segment, 0, "at x = {x}");
+            assert!((p.cross_track_m - 2.0).abs() < 1e-12);
+            cursor = p.cursor;
+        }
+    }
+
+    #[test]
+    fn progress_never_goes_back_to_an_earlier_segment() {
+        let r = two_lanes();
+        // on the way back in lane 2 (s ≈ 33.5 m), a point right on lane 1 must not pull progress back
+        let cursor = RouteCursor { segment: 2, s_m: 33.5 };
+        let p = r.project(Point2::new(10.0, 0.2), cursor, 2.0);
+        assert_eq!(p.cursor.segment, 2);
+        assert!(p.cursor.s_m >= 33.5);
+        assert!((p.cross_track_m - 3.3).abs() < 1e-9, "{}", p.cross_track_m);
+        // and a point behind the cursor projects onto the cursor itself
+        let p = r.project(Point2::new(12.0, 3.5), cursor, 2.0);
+        assert!((p.cursor.s_m - 33.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn progress_moves_through_a_corner() {
+        let r = two_lanes();
+        let mut cursor = RouteCursor { segment: 0, s_m: 19.5 };
+        let p = r.project(Point2::new(20.1, 0.5), cursor, 2.0);
+        assert_eq!(p.cursor.segment, 1);
+        assert!((p.cursor.s_m - 20.5).abs() < 1e-12);
+        assert!((p.route_yaw_rad - PI / 2.0).abs() < 1e-12);
+        let p = r.project(Point2::new(20.1, 3.0), p.cursor, 2.0);
+        assert_eq!(p.cursor.segment, 1);
+        cursor = p.cursor;
+        let p = r.project(Point2::new(19.0, 3.4), cursor, 2.0);
+        assert_eq!(p.cursor.segment, 2);
+        assert!((p.cross_track_m - 0.1).abs() < 1e-9, "south of a westbound lane is its left: {}", p.cross_track_m);
+    }
+
+    #[test]
+    fn the_window_bounds_how_far_ahead_progress_may_jump() {
+        let r = route(&[(0.0, 0.0), (100.0, 0.0)]);
+        let p = r.project(Point2::new(50.0, 0.0), RouteCursor::default(), 2.0);
+        assert!((p.cursor.s_m - 2.0).abs() < 1e-12);
+        assert!((p.distance_m - 48.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn curvature_reads_one_over_radius_on_a_sampled_arc_and_zero_on_a_row() {
+        let radius = 1.75;
+        let mut pts = vec![(-10.0, 0.0)];
+        for k in 0..=60 {
+            let a = PI * f64::from(k) / 60.0 - PI / 2.0;
+            pts.push((radius * a.cos(), radius + radius * a.sin()));
+        }
+        pts.push((-10.0, 2.0 * radius));
+        let r = route(&pts);
+        assert!(r.curvature_at(3.0, 0.5).abs() < 1e-12);
+        let mid = 10.0 + PI * radius / 2.0;
+        assert!((r.curvature_at(mid, 0.5) - 1.0 / radius).abs() < 0.03, "{}", r.curvature_at(mid, 0.5));
+    }
+
+    #[test]
+    fn repeated_points_are_dropped_and_degenerate_routes_refused() {
+        let r = route(&[(0.0, 0.0), (0.0, 0.0), (1.0, 0.0), (1.0, 0.0)]);
+        assert_eq!(r.segments(), 1);
+        assert_eq!(
+            Route::new(&[(Point2::new(1.0, 1.0), None), (Point2::new(1.0, 1.0), None)]),
+            Err(RouteError::TooShort { distinct: 1 })
+        );
+        assert_eq!(Route::new(&[(Point2::new(f64::NAN, 1.0), None)]), Err(RouteError::NotFinite { index: 0 }));
+        assert!(matches!(
+            Route::new(&[(Point2::new(0.0, 0.0), Some(-1.0)), (Point2::new(1.0, 0.0), None)]),
+            Err(RouteError::BadSpeed { index: 0, .. })
+        ));
+    }
+
+    #[test]
+    fn point_and_yaw_at_distance_follow_the_polyline() {
+        let r = two_lanes();
+        assert_eq!(r.length_m(), 43.5);
+        assert!((r.point_at(21.0) - Point2::new(20.0, 1.0)).norm() < 1e-12);
+        assert!((r.yaw_at(30.0) - PI).abs() < 1e-12);
+        assert!((r.point_at(99.0) - Point2::new(0.0, 3.5)).norm() < 1e-12);
+    }
+}

@@ -1,0 +1,15 @@
+//! orchard-nav: navigation for a tracked orchard robot (Li et al., Appl. Sci. 2024, 14, 3231).
+//!
+//! The crate is a pure core inside a thin shell. Everything that decides is synchronous and takes
+//! time as an input; I/O lives in small adapters at the edge.
+//!
+//! - [`geo`]: Gauss–Krüger 6° projection, meridian convergence, the unified odometer frame (eq. 1–12).
+//! - [`config`]: the vehicle's TOML configuration, validated, with errors that point into the file.
+//! - [`control`]: track kinematics (eq. 20–24), routes and cross-track geometry, the PID tracker
+//!   (eq. 25–28), serpentine orchard routes, and a kinematic closed loop for tuning and demos.
+//! - [`eval`]: the paper's metrics and the plots of the reports.
+
+pub mod config;
+pub mod control;
+pub mod eval;
+pub mod geo;

@@ -1,0 +1,126 @@
+//! The shipped configuration, and a table of bad ones with the message each must give.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use orchard_nav::config::Config;
+use std::path::Path;
+
+fn shipped() -> String {
+    std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("config.toml")).unwrap()
+}
+
+#[test]
+fn the_shipped_config_parses_and_spells_out_the_defaults() {
+    let c = Config::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("config.toml")).unwrap();
+    assert_eq!(c, Config::default());
+}
+
+#[test]
+fn the_shipped_config_documents_every_key_it_sets() {
+    // each `key = value` line follows a comment line
+    let text = shipped();
+    let lines: Vec<&str> = text.lines().collect();
+    for (i, line) in lines.iter().enumerate() {
+        let is_key = !line.starts_with('#') && !line.starts_with('[') && line.contains(" = ");
+        if is_key {
+            assert!(lines[i - 1].starts_with('#'), "config.toml:{}: `{line}` has no comment above it", i + 1);
+        }
+    }
+}
+
+/// Replaces the line that starts with `key =` in the shipped file by `line`.
+fn with(key: &str, line: &str) -> String {
+    let text = shipped();
+    let prefix = format!("{key} =");
+    assert!(text.lines().any(|l| l.starts_with(&prefix)), "no key {key}");
+    text.lines().map(|l| if l.starts_with(&prefix) { line } else { l }).collect::<Vec<_>>().join("\n")
+}
+
+fn error(text: &str) -> String {
+    Config::from_toml(text, Path::new("vehicle.toml")).unwrap_err().to_string()
+}
+
+fn line_of(text: &str, needle: &str) -> usize {
+    text.lines().position(|l| l.starts_with(needle)).unwrap() + 1
+}
+
+#[test]
+fn bad_configs_name_file_line_column_key_found_and_expected() {
+    let cases: &[(&str, &str, &str)] = &[
+        ("period_ms", "period_ms = 0", "`control.period_ms`: found 0, expected an integer in 20..=1000"),
+        ("period_ms", "period_ms = \"fast\"", "`control.period_ms`: invalid type: string \"fast\", expected u64"),
+        ("period_ms", "perod_ms = 250", "`control.perod_ms`: unknown field `perod_ms`, expected one of"),
+        (
+            "track_centre_distance_m",
+            "track_centre_distance_m = -0.6",
+            "`vehicle.track_centre_distance_m`: found -0.6, expected a number in (0.1, 5]",
+        ),
+        ("zone", "zone = 0", "`geo.zone`: invalid value: integer `0`, expected \"auto\" or a zone number 1..=60"),
+        ("zone", "zone = \"north\"", "`geo.zone`: invalid value: string \"north\", expected \"auto\" or a zone number"),
+        (
+            "cruise_speed_mps",
+            "cruise_speed_mps = 1.5",
+            "`path.cruise_speed_mps`: found 1.5, expected at most vehicle.max_track_speed_mps = 1",
+        ),
+        (
+            "search_window_m",
+            "search_window_m = 0.3",
+            "`path.search_window_m`: found 0.3, expected at least twice the distance driven in one control period",
+        ),
+        (
+            "max_steer_mps",
+            "max_steer_mps = 2.5",
+            "`control.max_steer_mps`: found 2.5, expected at most 2 × vehicle.max_track_speed_mps = 2",
+        ),
+        (
+            "pivot_exit_heading_deg",
+            "pivot_exit_heading_deg = 60.0",
+            "`control.pivot_exit_heading_deg`: found 60, expected a number in (0, control.pivot_enter_heading_deg = 50)",
+        ),
+        ("preset", "preset = \"fast\"", "`control.preset`: unknown variant `fast`, expected `tuned` or `paper`"),
+        (
+            "max_approach_angle_deg",
+            "max_approach_angle_deg = 120.0",
+            "`control.max_approach_angle_deg`: found 120, expected a number in (0, 90]",
+        ),
+        (
+            "curvature_feedforward",
+            "curvature_feedforward = 1",
+            "`control.curvature_feedforward`: invalid type: integer `1`, expected a boolean",
+        ),
+    ];
+    for (key, line, expected) in cases {
+        let text = with(key, line);
+        let msg = error(&text);
+        let at = line_of(&text, line);
+        let prefix = format!("vehicle.toml:{at}:");
+        assert!(msg.starts_with(&prefix), "{line}: `{msg}` should start with `{prefix}`");
+        assert!(msg.contains(expected), "{line}: `{msg}` should contain `{expected}`");
+    }
+}
+
+#[test]
+fn an_unknown_section_and_a_syntax_error_are_located() {
+    let msg = error("[vehicle]\ntrack_centre_distance_m = 0.6\n[motors]\nx = 1\n");
+    assert!(msg.starts_with("vehicle.toml:3:"), "{msg}");
+    assert!(msg.contains("unknown field `motors`"), "{msg}");
+    let msg = error("[control]\nperiod_ms = = 250\n");
+    assert!(msg.starts_with("vehicle.toml:2:"), "{msg}");
+}
+
+#[test]
+fn a_value_left_to_its_default_still_names_the_key_it_conflicts_with() {
+    // the steering bound is left at its default 1.2 m/s, the file lowers the speed limit under it:
+    // the error points at the line the file did set
+    let msg = error("[vehicle]\nmax_track_speed_mps = 0.4\n");
+    assert_eq!(
+        msg,
+        "vehicle.toml:2:23: `control.max_steer_mps`: found 1.2, expected at most 2 × vehicle.max_track_speed_mps = 0.8 \
+         (u = v_left − v_right)"
+    );
+}
+
+#[test]
+fn a_missing_file_is_an_error_naming_it() {
+    let msg = Config::load(Path::new("no/such/config.toml")).unwrap_err().to_string();
+    assert!(msg.starts_with("no/such/config.toml: cannot read:"), "{msg}");
+}

@@ -1,0 +1,199 @@
+//! The tracker in closed loop on the kinematic model at T = 0.25 s, v = 0.25 m/s (the paper's
+//! Figure 11 set-up), and along a whole serpentine orchard route. Figures print with `--nocapture`.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use orchard_nav::config::Config;
+use orchard_nav::control::closed_loop::{PlantParams, SlipParams, StepResponse, drive_route, step_response};
+use orchard_nav::control::orchard::OrchardLayout;
+use orchard_nav::control::pid::PidPreset;
+use orchard_nav::control::tracker::TrackerMode;
+use orchard_nav::eval::metrics::ErrorStats;
+use orchard_nav::geo::{OdomFrame, ZoneChoice};
+
+fn ideal(c: &Config) -> PlantParams {
+    PlantParams::ideal(c.vehicle.track_centre_distance_m, c.vehicle.max_track_speed_mps)
+}
+
+fn report(name: &str, r: &StepResponse) {
+    eprintln!(
+        "{name}: rise {:.2?} s, overshoot {:.4} m, heading peak {:.3} rad, heading overshoot {:.3} rad, \
+         settling {:.2?} s, steady state {:.5} m",
+        r.lateral.rise_time_s,
+        r.lateral.overshoot,
+        r.heading_peak_rad,
+        r.heading_overshoot_rad,
+        r.lateral.settling_time_s,
+        r.lateral.steady_state
+    );
+}
+
+/// The paper's spec: 10–90 % rise ≤ 1 s, lateral overshoot ≤ 0.10 m, heading overshoot ≤ 0.2 rad,
+/// settling to ±2 cm ≤ 2 s, zero steady-state error.
+fn assert_paper_spec(r: &StepResponse) {
+    assert!(r.lateral.rise_time_s.unwrap() <= 1.0, "rise {:?}", r.lateral.rise_time_s);
+    assert!(r.lateral.overshoot <= 0.10, "overshoot {}", r.lateral.overshoot);
+    assert!(r.heading_overshoot_rad <= 0.2, "heading overshoot {}", r.heading_overshoot_rad);
+    assert!(r.lateral.settling_time_s.unwrap() <= 2.0, "settling {:?}", r.lateral.settling_time_s);
+    assert!(r.lateral.steady_state < 1e-3, "steady state {}", r.lateral.steady_state);
+}
+
+#[test]
+fn default_gains_meet_the_paper_step_response_spec_on_the_kinematic_model() {
+    let c = Config::default();
+    assert_eq!(c.control.period_ms, 250);
+    assert_eq!(c.path.cruise_speed_mps, 0.25);
+    let r = StepResponse::of(&step_response(&c, 0.10, ideal(&c), 20.0, 1));
+    report("ideal, 0.10 m", &r);
+    assert_paper_spec(&r);
+    // from the other side too
+    let r = StepResponse::of(&step_response(&c, -0.10, ideal(&c), 20.0, 1));
+    assert_paper_spec(&r);
+}
+
+#[test]
+fn default_gains_meet_the_spec_with_the_configured_motor_lag() {
+    let c = Config::default();
+    let r = StepResponse::of(&step_response(&c, 0.10, PlantParams::from_config(&c), 20.0, 1));
+    report("motor lag, 0.10 m", &r);
+    assert_paper_spec(&r);
+}
+
+#[test]
+fn five_percent_track_slip_is_bounded_and_settles_with_no_offset() {
+    let c = Config::default();
+    let mut plant = ideal(&c);
+    plant.slip = SlipParams { left: 0.05, ..SlipParams::default() };
+    let r = StepResponse::of(&step_response(&c, 0.10, plant, 30.0, 1));
+    report("5 % slip on the left track, 0.10 m", &r);
+    assert!(r.lateral.overshoot <= 0.05);
+    assert!(r.lateral.settling_time_s.unwrap() <= 3.0);
+    assert!(r.lateral.steady_state < 1e-3, "the integral removes the slip's offset");
+    // 5 % on both tracks only slows the vehicle down
+    plant.slip = SlipParams { left: 0.05, right: 0.05, ..SlipParams::default() };
+    let r = StepResponse::of(&step_response(&c, 0.10, plant, 30.0, 1));
+    assert_paper_spec(&r);
+}
+
+#[test]
+fn without_the_integral_slip_leaves_a_steady_offset() {
+    // the reason KI is there: a check that the slip test above could fail
+    let mut c = Config::default();
+    c.control.ki_mps_per_m_s = Some(0.0);
+    let mut plant = ideal(&c);
+    plant.slip = SlipParams { left: 0.05, ..SlipParams::default() };
+    let r = StepResponse::of(&step_response(&c, 0.10, plant, 30.0, 1));
+    assert!(r.lateral.steady_state > 1e-3, "{}", r.lateral.steady_state);
+}
+
+#[test]
+fn a_thirty_centimetre_offset_is_bounded_and_settles() {
+    let c = Config::default();
+    let r = StepResponse::of(&step_response(&c, 0.30, ideal(&c), 20.0, 1));
+    report("ideal, 0.30 m", &r);
+    assert!(r.lateral.overshoot <= 0.05);
+    assert!(r.lateral.settling_time_s.unwrap() <= 4.0);
+    assert!(r.lateral.steady_state < 1e-3);
+    let r = StepResponse::of(&step_response(&c, 0.30, PlantParams::from_config(&c), 20.0, 1));
+    report("motor lag, 0.30 m", &r);
+    assert!(r.lateral.overshoot <= 0.05);
+    assert!(r.lateral.settling_time_s.unwrap() <= 4.0);
+    // the approach-angle bound keeps it a smooth approach: no stop to pivot on the way
+    let samples = step_response(&c, 0.30, PlantParams::from_config(&c), 20.0, 1);
+    assert!(samples.iter().all(|s| s.out.mode == TrackerMode::Tracking));
+    assert!(r.heading_peak_rad < c.control.max_approach_angle_deg.to_radians() * 1.3);
+}
+
+#[test]
+fn the_paper_preset_is_a_slow_well_damped_tracker() {
+    let mut c = Config::default();
+    c.control.preset = PidPreset::Paper;
+    // the paper's law alone: no integral band, no approach-angle bound
+    c.control.integral_band_m = f64::INFINITY;
+    c.control.max_approach_angle_deg = f64::INFINITY;
+    let r = StepResponse::of(&step_response(&c, 0.10, ideal(&c), 30.0, 1));
+    report("paper preset, the paper's law alone, 0.10 m", &r);
+    let rise = r.lateral.rise_time_s.unwrap();
+    assert!((2.8..3.4).contains(&rise), "rise {rise}");
+    assert!(r.lateral.overshoot < 0.05);
+    let settle = r.lateral.settling_time_s.unwrap();
+    assert!((9.0..13.0).contains(&settle), "settling {settle}");
+    // with the integral band of the default configuration it no longer winds up
+    let mut c = Config::default();
+    c.control.preset = PidPreset::Paper;
+    let r = StepResponse::of(&step_response(&c, 0.10, ideal(&c), 30.0, 1));
+    report("paper preset, 0.10 m", &r);
+    assert!((3.2..4.0).contains(&r.lateral.rise_time_s.unwrap()));
+    assert!(r.lateral.settling_time_s.unwrap() < 5.0);
+}
+
+#[test]
+fn the_paper_gains_read_with_theta_in_radians_never_settle() {
+    // the evidence for the paper preset's reading (control::pid::PAPER_UNITS)
+    for c_mps in [0.001, 0.003, 0.01, 0.03, 0.1, 0.3, 1.0] {
+        let mut c = Config::default();
+        // the paper's law as printed: without our integral band and approach-angle bound
+        c.control.integral_band_m = f64::INFINITY;
+        c.control.max_approach_angle_deg = f64::INFINITY;
+        c.control.kp_lateral_mps_per_m = Some(59.6 * c_mps);
+        c.control.kp_heading_mps_per_rad = Some(0.65 * c_mps);
+        c.control.ki_mps_per_m_s = Some(1.2 * c_mps / 0.25);
+        c.control.kd_mps_per_mps = Some(6.5 * c_mps * 0.25);
+        let r = StepResponse::of(&step_response(&c, 0.10, ideal(&c), 20.0, 1));
+        let settled = r.lateral.settling_time_s.is_some_and(|t| t < 15.0);
+        assert!(!settled, "u unit {c_mps} m/s settles: {r:?}");
+    }
+}
+
+fn paper_orchard(turn_radius_m: f64) -> OrchardLayout {
+    OrchardLayout { turn_radius_m, ..OrchardLayout::paper_experiment() }
+}
+
+fn drive(
+    layout: &OrchardLayout,
+    slip: SlipParams,
+    seed: u64,
+) -> (Vec<orchard_nav::control::closed_loop::LoopSample>, f64) {
+    let c = Config::default();
+    let (geo, _) = layout.serpentine(ZoneChoice::Auto).unwrap();
+    let frame = OdomFrame::at_start(layout.start, layout.bearing_deg, ZoneChoice::Auto).unwrap();
+    let route = geo.to_route(&frame, "orchard").unwrap();
+    let length = route.length_m();
+    let mut plant = PlantParams::from_config(&c);
+    plant.slip = slip;
+    (drive_route(&c, route, plant, seed, 3000.0), length)
+}
+
+const ORCHARD_SLIP: SlipParams =
+    SlipParams { left: 0.02, right: 0.0, noise_std: 0.05, side_std_mps: 0.02, correlation_time_s: 1.0 };
+
+#[test]
+fn a_serpentine_route_is_driven_to_its_end_without_snapping_to_a_neighbouring_row() {
+    for radius in [1.75, 1.0, 0.0] {
+        let (samples, length) = drive(&paper_orchard(radius), ORCHARD_SLIP, 3);
+        let last = samples.last().unwrap();
+        assert_eq!(last.out.mode, TrackerMode::Arrived, "radius {radius}");
+        assert!((last.out.progress_m - length).abs() < 0.1);
+        // progress and segment only ever grow, by at most a control period's drive and the window
+        for w in samples.windows(2) {
+            assert!(w[1].out.progress_m >= w[0].out.progress_m);
+            assert!(w[1].out.segment >= w[0].out.segment);
+            assert!(w[1].out.progress_m - w[0].out.progress_m < 0.5);
+        }
+        let d: Vec<f64> = samples.iter().map(|s| s.out.cross_track_m).collect();
+        let stats = ErrorStats::of(&d).unwrap();
+        eprintln!(
+            "orchard, turn radius {radius} m: {length:.1} m in {:.0} s, lateral max {:.3} mean {:.3} std {:.3} RMSE {:.3} m",
+            last.t_s, stats.max_abs, stats.mean_abs, stats.std_abs, stats.rmse
+        );
+        // the paper's open-sky result is max 0.35 m, mean 0.10 m, on real ground
+        assert!(stats.max_abs < 0.35, "{stats:?}");
+        assert!(stats.mean_abs < 0.10, "{stats:?}");
+    }
+}
+
+#[test]
+fn the_closed_loop_is_deterministic_for_a_seed() {
+    let (a, _) = drive(&paper_orchard(1.75), ORCHARD_SLIP, 11);
+    let (b, _) = drive(&paper_orchard(1.75), ORCHARD_SLIP, 11);
+    assert_eq!(a, b);
+}
