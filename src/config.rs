@@ -13,6 +13,9 @@ use std::path::{Path, PathBuf};
 
 use crate::control::pid::{PidGains, PidPreset};
 use crate::geo::{Zone, ZoneChoice};
+use crate::gnss::GnssConfig;
+use crate::lidar::LidarConfig;
+use crate::motor::MotorConfig;
 
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -21,6 +24,9 @@ pub struct Config {
     pub geo: GeoConfig,
     pub path: PathConfig,
     pub control: ControlConfig,
+    pub gnss: GnssConfig,
+    pub lidar: LidarConfig,
+    pub motor: MotorConfig,
 }
 
 /// The tracked chassis.
@@ -239,14 +245,21 @@ pub struct Invalid {
     pub related: Option<&'static str>,
 }
 
-fn check(errors: &mut Vec<Invalid>, ok: bool, key: &'static str, found: impl fmt::Display, expected: String) {
+/// Records an error for `key` unless `ok`.
+pub(crate) fn check(
+    errors: &mut Vec<Invalid>,
+    ok: bool,
+    key: &'static str,
+    found: impl fmt::Display,
+    expected: String,
+) {
     if !ok {
         errors.push(Invalid { key, found: found.to_string(), expected, related: None });
     }
 }
 
 /// A check between two keys.
-fn check_with(
+pub(crate) fn check_with(
     errors: &mut Vec<Invalid>,
     ok: bool,
     (key, related): (&'static str, &'static str),
@@ -258,7 +271,8 @@ fn check_with(
     }
 }
 
-fn in_range(errors: &mut Vec<Invalid>, key: &'static str, v: f64, lo: f64, hi: f64) {
+/// `v` must be finite and in (lo, hi].
+pub(crate) fn in_range(errors: &mut Vec<Invalid>, key: &'static str, v: f64, lo: f64, hi: f64) {
     check(errors, v.is_finite() && v > lo && v <= hi, key, v, format!("a number in ({lo}, {hi}]"));
 }
 
@@ -352,6 +366,9 @@ impl Config {
             "a number in [0, 50]".into(),
         );
         in_range(&mut e, "path.curvature_window_m", p.curvature_window_m, 0.0, 10.0);
+        self.gnss.validate(&mut e);
+        self.lidar.validate(&mut e);
+        self.motor.validate(&mut e);
         e
     }
 

@@ -8,8 +8,14 @@
 //! - [`control`]: track kinematics (eq. 20–24), routes and cross-track geometry, the PID tracker
 //!   (eq. 25–28), serpentine orchard routes, and a kinematic closed loop for tuning and demos.
 //! - [`eval`]: the paper's metrics and the plots of the reports.
+//! - [`time`]: monotonic stamps and the clocks (system, manual).
+//! - [`gnss`], [`lidar`], [`motor`]: the devices — a pure codec per protocol and a thin adapter.
 
 pub mod config;
 pub mod control;
 pub mod eval;
 pub mod geo;
+pub mod gnss;
+pub mod lidar;
+pub mod motor;
+pub mod time;
