@@ -1,0 +1,201 @@
+//! What `orchard-nav inspect FILE` needs: a stream of capture records in, a report out — packet
+//! kinds, UDP ports, errors by kind with the first record of each, the scans with their counts —
+//! and each finished scan handed to the caller (to dump as PLY). The model is the configured one
+//! or, with `model = None`, the one the first point packet shows.
+
+use std::collections::BTreeMap;
+use std::time::Duration;
+
+use super::pcap::{CaptureError, Captured, Packets};
+use super::scan::{Scan, ScanAssembler, ScanCounts, ScanLimits};
+use super::{Decoded, ErrorCounts, ErrorKind, LidarConfig, LidarModel, PacketDecoder, PacketKind, PacketPoint, detect};
+use crate::time::Stamp;
+
+/// One scan, summed up.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ScanSummary {
+    pub points: usize,
+    pub complete: bool,
+    pub start: Stamp,
+    pub end: Stamp,
+    pub packets: u32,
+    pub lost_packets: u32,
+    pub reordered_packets: u32,
+}
+
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct InspectReport {
+    pub records: u64,
+    pub by_kind: BTreeMap<PacketKind, u64>,
+    /// Datagrams per UDP destination port.
+    pub by_port: BTreeMap<u16, u64>,
+    pub errors: ErrorCounts,
+    pub model: Option<LidarModel>,
+    pub device_info_packets: u64,
+    pub points: u64,
+    pub out_of_range: u64,
+    pub duplicate_returns: u64,
+    pub scans: Vec<ScanSummary>,
+    pub scan_counts: ScanCounts,
+    pub first_capture: Option<Duration>,
+    pub last_capture: Option<Duration>,
+}
+
+pub struct Inspector {
+    config: LidarConfig,
+    fixed_model: Option<LidarModel>,
+    decoder: Option<PacketDecoder>,
+    /// A device-info packet seen before the model was known, applied once it is.
+    pending_difop: Option<Vec<u8>>,
+    assembler: ScanAssembler,
+    points: Vec<PacketPoint>,
+    report: InspectReport,
+}
+
+fn model_of(kind: PacketKind) -> Option<LidarModel> {
+    match kind {
+        PacketKind::Rs16Msop => Some(LidarModel::Rs16),
+        PacketKind::Helios16pMsop => Some(LidarModel::Helios16p),
+        PacketKind::Vlp16Data => Some(LidarModel::Vlp16),
+        _ => None,
+    }
+}
+
+impl Inspector {
+    /// `model`: the model to decode as, or `None` to take it from the first point packet.
+    pub fn new(config: &LidarConfig, model: Option<LidarModel>) -> Result<Inspector, String> {
+        let mut config = config.clone();
+        let decoder = match model {
+            Some(m) => {
+                config.model = m;
+                Some(PacketDecoder::from_config(&config)?)
+            }
+            None => None,
+        };
+        Ok(Inspector {
+            fixed_model: model,
+            decoder,
+            pending_difop: None,
+            assembler: ScanAssembler::new(config.split_azimuth_cdeg(), ScanLimits::default()),
+            points: Vec::with_capacity(384),
+            report: InspectReport { model, ..InspectReport::default() },
+            config,
+        })
+    }
+
+    /// One datagram: record number, capture time, UDP destination port and payload. Returns the
+    /// scan it finished, if any.
+    pub fn push(&mut self, index: u64, capture_time: Duration, dst_port: u16, payload: &[u8]) -> Option<Scan> {
+        let r = &mut self.report;
+        r.records += 1;
+        r.first_capture.get_or_insert(capture_time);
+        r.last_capture = Some(capture_time);
+        *r.by_port.entry(dst_port).or_default() += 1;
+        let kind = detect(payload);
+        *r.by_kind.entry(kind).or_default() += 1;
+        if self.decoder.is_none() && self.fixed_model.is_none() {
+            match model_of(kind) {
+                Some(m) => {
+                    let mut config = self.config.clone();
+                    config.model = m;
+                    self.decoder = PacketDecoder::from_config(&config).ok();
+                    self.report.model = Some(m);
+                    if let (Some(d), Some(difop)) = (self.decoder.as_mut(), self.pending_difop.take()) {
+                        let _ = d.decode(&difop, &mut self.points);
+                    }
+                }
+                None if matches!(kind, PacketKind::Rs16Difop | PacketKind::Helios16pDifop) => {
+                    self.pending_difop = Some(payload.to_vec());
+                    self.report.device_info_packets += 1;
+                    return None;
+                }
+                None => {}
+            }
+        }
+        let Some(decoder) = self.decoder.as_mut() else {
+            // no model yet and not a packet of any: it can only be an error
+            let kind = match payload.len() {
+                super::rs16::PACKET_LEN | super::vlp16::PACKET_LEN => ErrorKind::BadMagic,
+                _ => ErrorKind::WrongLength,
+            };
+            self.report.errors.record(kind, index);
+            return None;
+        };
+        self.points.clear();
+        match decoder.decode(payload, &mut self.points) {
+            Ok(Decoded::DeviceInfo) => {
+                self.report.device_info_packets += 1;
+                None
+            }
+            Ok(Decoded::Points(info)) => {
+                self.report.points += self.points.len() as u64;
+                self.report.out_of_range += u64::from(info.out_of_range);
+                self.report.duplicate_returns += u64::from(info.duplicate_returns);
+                let stamp = Stamp(u64::try_from(capture_time.as_nanos()).unwrap_or(u64::MAX));
+                let scan = self.assembler.push(&info, &self.points, stamp);
+                self.note(scan)
+            }
+            Err(e) => {
+                self.report.errors.record(e.kind(), index);
+                None
+            }
+        }
+    }
+
+    /// A record from [`Packets`].
+    pub fn push_captured(&mut self, c: &Captured) -> Option<Scan> {
+        match &c.datagram {
+            Ok(d) => self.push(c.index, c.capture_time, d.dst.port(), &d.payload),
+            Err(_) => {
+                self.report.records += 1;
+                self.report.errors.record(ErrorKind::NotUdp, c.index);
+                None
+            }
+        }
+    }
+
+    /// Ends the stream: the scan in progress, if any.
+    pub fn finish(&mut self) -> Option<Scan> {
+        let scan = self.assembler.flush();
+        self.note(scan)
+    }
+
+    fn note(&mut self, scan: Option<Scan>) -> Option<Scan> {
+        self.report.scan_counts = self.assembler.counts();
+        if let Some(s) = &scan {
+            self.report.scans.push(ScanSummary {
+                points: s.points.len(),
+                complete: s.complete,
+                start: s.start,
+                end: s.end,
+                packets: s.packets,
+                lost_packets: s.lost_packets,
+                reordered_packets: s.reordered_packets,
+            });
+        }
+        scan
+    }
+
+    pub fn report(&self) -> &InspectReport {
+        &self.report
+    }
+}
+
+/// Inspects a whole capture file, handing each scan to `on_scan`.
+pub fn inspect_file(
+    path: &std::path::Path,
+    config: &LidarConfig,
+    model: Option<LidarModel>,
+    mut on_scan: impl FnMut(&Scan),
+) -> Result<InspectReport, CaptureError> {
+    let mut inspector = Inspector::new(config, model).map_err(CaptureError::Format)?;
+    for record in Packets::open(path)? {
+        if let Some(scan) = inspector.push_captured(&record?) {
+            on_scan(&scan);
+        }
+    }
+    if let Some(scan) = inspector.finish() {
+        on_scan(&scan);
+    }
+    Ok(inspector.report().clone())
+}

@@ -1,0 +1,391 @@
+//! Scan assembly: decoded packets in, whole revolutions out. A pure state machine — packets and
+//! their receive [`Stamp`]s go in through [`ScanAssembler::push`], a [`Scan`] comes out when the
+//! azimuth crosses the split angle.
+//!
+//! - **Split** (as RoboSense's `rs_driver` does it): per block, with `p` the previous block's
+//!   azimuth and `a` this one's, unwrap `p` by a turn when `a < p`; a new scan starts at the block
+//!   where `p < split ≤ a`. The block that crosses belongs to the new scan, so a packet can be
+//!   divided between two scans. A scan that began at the split is `complete`; the first scan of a
+//!   stream, and one cut short by a gap or the size bound, is not.
+//! - **Time**: a point's `time_offset_ns` is its firing time after the scan's first point, from
+//!   the sensor's clock in the packets (µs resolution, no network jitter) plus the firing offsets.
+//!   A packet without a valid sensor time falls back on its receive stamp minus its duration. The
+//!   scan's `start`/`end` are the first and last point in the receive clock: the first packet's
+//!   stamp, less that packet's duration, plus the sensor-clock offsets.
+//! - **Lost packets**: a sensor-time gap to the previous packet of more than 1.5 packet durations
+//!   counts `round(gap / duration) − 1` lost packets; a gap over [`MAX_GAP_NS`] is a break in the
+//!   stream (counted, and the scan is cut there).
+//! - **Reordered packets**: a packet older than the previous one is counted; a reordered packet
+//!   that fills a gap un-counts one lost packet. Its points join the scan in progress if they are
+//!   not older than its start, and are dropped (and counted) otherwise. It does not take part in
+//!   the split. A packet with the same sensor time as the previous one is a duplicate, dropped.
+//! - **Bounds**: a scan holds at most [`ScanLimits::max_packets`] packets; past that it is
+//!   emitted as incomplete (a sensor whose azimuth never crosses the split cannot grow memory).
+
+use super::{PacketInfo, PacketPoint};
+use crate::time::Stamp;
+
+/// A gap in sensor time longer than this (1 s) is a break in the stream, not lost packets.
+pub const MAX_GAP_NS: u64 = 1_000_000_000;
+
+/// One point of a scan, in the sensor frame (REP-103: x forward, y left, z up).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ScanPoint {
+    pub xyz_m: [f32; 3],
+    pub intensity: u8,
+    /// 0 is the lowest beam.
+    pub ring: u8,
+    /// Firing time after the scan's first point (for deskewing).
+    pub time_offset_ns: u32,
+}
+
+/// One revolution.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Scan {
+    /// Time of the first point (receive clock).
+    pub start: Stamp,
+    /// Time of the last point (receive clock).
+    pub end: Stamp,
+    pub points: Vec<ScanPoint>,
+    /// Sensor-clock time of the first point, when the packets carried one.
+    pub sensor_start_ns: Option<u64>,
+    /// Began at the split azimuth (and was not cut short).
+    pub complete: bool,
+    /// Packets that contributed points (the packet split between two scans counts in both).
+    pub packets: u32,
+    /// Packets missing from the sequence (sensor-time gaps).
+    pub lost_packets: u32,
+    /// Packets that arrived after a later one.
+    pub reordered_packets: u32,
+}
+
+/// Totals over the whole stream.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ScanCounts {
+    pub packets: u64,
+    pub scans: u64,
+    pub incomplete_scans: u64,
+    pub lost_packets: u64,
+    pub reordered_packets: u64,
+    /// Reordered packets older than the scan in progress: their scan was already out.
+    pub late_packets_dropped: u64,
+    pub duplicate_packets: u64,
+    /// Sensor-time gaps over [`MAX_GAP_NS`] or backwards jumps beyond it.
+    pub stream_breaks: u64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ScanLimits {
+    pub max_packets: u32,
+}
+
+impl Default for ScanLimits {
+    fn default() -> Self {
+        // 2 s of the busiest stream here (RS-LiDAR-16 dual return at 1200 rpm: ~1500 packets/s)
+        ScanLimits { max_packets: 3000 }
+    }
+}
+
+/// The scan in progress.
+#[derive(Debug)]
+struct Building {
+    scan: Scan,
+    /// Sensor time (ns) of the scan's first point, or, in receive-clock mode, its stamp.
+    t0_ns: u64,
+    /// Times come from the sensor clock (else from receive stamps).
+    sensor_clock: bool,
+    /// Receive-clock stamp minus sensor time, at the scan's first packet.
+    stamp_minus_sensor_ns: i128,
+    last_offset_ns: u32,
+}
+
+#[derive(Debug)]
+pub struct ScanAssembler {
+    split_cdeg: i32,
+    limits: ScanLimits,
+    current: Option<Building>,
+    prev_block_az: Option<i32>,
+    /// Sensor time and duration of the newest packet so far.
+    prev_time: Option<(u64, u32, Option<u64>)>,
+    counts: ScanCounts,
+}
+
+/// The signed sensor-time difference `t − prev`, wrapping with the clock's period.
+fn time_delta(t: u64, prev: u64, period: Option<u64>) -> i128 {
+    let d = i128::from(t) - i128::from(prev);
+    match period {
+        Some(p) if p > 0 => {
+            let p = i128::from(p);
+            let d = d.rem_euclid(p);
+            if d > p / 2 { d - p } else { d }
+        }
+        _ => d,
+    }
+}
+
+impl ScanAssembler {
+    pub fn new(split_azimuth_cdeg: u16, limits: ScanLimits) -> ScanAssembler {
+        ScanAssembler {
+            split_cdeg: i32::from(split_azimuth_cdeg % 36_000),
+            limits,
+            current: None,
+            prev_block_az: None,
+            prev_time: None,
+            counts: ScanCounts::default(),
+        }
+    }
+
+    pub fn counts(&self) -> ScanCounts {
+        self.counts
+    }
+
+    /// Adds one decoded packet (its info and the points the decoder appended for it), received at
+    /// `stamp`. Returns the scan it completed, if any.
+    pub fn push(&mut self, info: &PacketInfo, points: &[PacketPoint], stamp: Stamp) -> Option<Scan> {
+        self.counts.packets += 1;
+        let mut finished = None;
+        let mut lost = 0u32;
+        if let (Some(t), Some((prev, prev_duration, period))) = (info.sensor_time_ns, self.prev_time) {
+            let d = time_delta(t, prev, period);
+            if d == 0 {
+                self.counts.duplicate_packets += 1;
+                return None;
+            }
+            if d.unsigned_abs() > u128::from(MAX_GAP_NS) {
+                self.counts.stream_breaks += 1;
+                finished = self.finish(false);
+                self.prev_block_az = None;
+            } else if d < 0 {
+                return self.push_reordered(info, points, stamp);
+            } else {
+                let duration = i128::from(prev_duration.max(1));
+                if d * 2 > duration * 3 {
+                    lost = u32::try_from((d + duration / 2) / duration - 1).unwrap_or(u32::MAX);
+                }
+            }
+        }
+        if let Some(t) = info.sensor_time_ns {
+            self.prev_time = Some((t, info.duration_ns, info.sensor_clock_period_ns));
+        }
+        self.counts.lost_packets += u64::from(lost);
+
+        // where (if anywhere) this packet crosses the split azimuth
+        let mut split_block = None;
+        for (b, &a) in info.block_azimuths_cdeg.iter().enumerate() {
+            let a = i32::from(a);
+            if let Some(mut p) = self.prev_block_az {
+                if a < p {
+                    p -= 36_000;
+                }
+                if split_block.is_none() && p < self.split_cdeg && self.split_cdeg <= a {
+                    split_block = Some(b as u8);
+                }
+            }
+            self.prev_block_az = Some(a);
+        }
+
+        let (before, after) = match split_block {
+            Some(b) => {
+                let cut = points.partition_point(|p| p.block < b);
+                (points.get(..cut).unwrap_or(&[]), points.get(cut..).unwrap_or(&[]))
+            }
+            None => (points, &[][..]),
+        };
+        if let Some(cur) = self.current.as_mut() {
+            cur.scan.lost_packets = cur.scan.lost_packets.saturating_add(lost);
+        }
+        if !before.is_empty() {
+            if self.current.is_none() {
+                self.current = Some(self.start(info, before, stamp, false));
+            }
+            if let Some(cur) = self.current.as_mut() {
+                Self::append(cur, info, before, stamp);
+            }
+        }
+        if split_block.is_some() {
+            let done = self.finish(true);
+            finished = finished.or(done);
+            if !after.is_empty() {
+                let mut b = self.start(info, after, stamp, true);
+                Self::append(&mut b, info, after, stamp);
+                self.current = Some(b);
+            }
+        }
+        if self.current.as_ref().is_some_and(|c| c.scan.packets >= self.limits.max_packets) {
+            let done = self.finish(false);
+            finished = finished.or(done);
+        }
+        finished
+    }
+
+    /// Emits the scan in progress (at the end of a stream).
+    pub fn flush(&mut self) -> Option<Scan> {
+        self.finish(false)
+    }
+
+    fn push_reordered(&mut self, info: &PacketInfo, points: &[PacketPoint], stamp: Stamp) -> Option<Scan> {
+        self.counts.reordered_packets += 1;
+        if self.counts.lost_packets > 0 {
+            self.counts.lost_packets -= 1;
+        }
+        let Some(cur) = self.current.as_mut() else {
+            self.counts.late_packets_dropped += 1;
+            return None;
+        };
+        cur.scan.reordered_packets += 1;
+        cur.scan.lost_packets = cur.scan.lost_packets.saturating_sub(1);
+        let first = points.iter().map(|p| p.time_offset_ns).min().unwrap_or(0);
+        let t = info.sensor_time_ns.unwrap_or(0) + u64::from(first);
+        if !cur.sensor_clock || t < cur.t0_ns {
+            self.counts.late_packets_dropped += 1;
+            return None;
+        }
+        Self::append(cur, info, points, stamp);
+        None
+    }
+
+    fn start(&self, info: &PacketInfo, points: &[PacketPoint], stamp: Stamp, at_split: bool) -> Building {
+        let first = points.iter().map(|p| p.time_offset_ns).min().unwrap_or(0);
+        let packet_start_stamp = stamp.0.saturating_sub(u64::from(info.duration_ns));
+        let (t0_ns, sensor_clock, stamp_minus_sensor_ns) = match info.sensor_time_ns {
+            Some(t) => (t + u64::from(first), true, i128::from(packet_start_stamp) - i128::from(t)),
+            None => (packet_start_stamp + u64::from(first), false, 0),
+        };
+        Building {
+            scan: Scan {
+                start: Stamp(packet_start_stamp + u64::from(first)),
+                end: Stamp(packet_start_stamp + u64::from(first)),
+                points: Vec::with_capacity(32 * 1024),
+                sensor_start_ns: sensor_clock.then_some(t0_ns),
+                complete: at_split,
+                ..Scan::default()
+            },
+            t0_ns,
+            sensor_clock,
+            stamp_minus_sensor_ns,
+            last_offset_ns: 0,
+        }
+    }
+
+    fn append(cur: &mut Building, info: &PacketInfo, points: &[PacketPoint], stamp: Stamp) {
+        // the packet's first firing relative to the scan's first point
+        let packet_t0: i128 = match (cur.sensor_clock, info.sensor_time_ns) {
+            (true, Some(t)) => time_delta(t, cur.t0_ns, info.sensor_clock_period_ns),
+            _ => {
+                let packet_start_stamp = i128::from(stamp.0.saturating_sub(u64::from(info.duration_ns)));
+                let scan_start_stamp = if cur.sensor_clock {
+                    i128::from(cur.t0_ns) + cur.stamp_minus_sensor_ns
+                } else {
+                    i128::from(cur.t0_ns)
+                };
+                packet_start_stamp - scan_start_stamp
+            }
+        };
+        cur.scan.packets += 1;
+        cur.scan.points.reserve(points.len());
+        for p in points {
+            let offset = (packet_t0 + i128::from(p.time_offset_ns)).clamp(0, i128::from(u32::MAX)) as u32;
+            cur.last_offset_ns = cur.last_offset_ns.max(offset);
+            cur.scan.points.push(ScanPoint { xyz_m: p.xyz_m, intensity: p.intensity, ring: p.ring, time_offset_ns: offset });
+        }
+        cur.scan.end = cur.scan.start.add(std::time::Duration::from_nanos(u64::from(cur.last_offset_ns)));
+    }
+
+    fn finish(&mut self, reached_split: bool) -> Option<Scan> {
+        let mut b = self.current.take()?;
+        b.scan.complete &= reached_split;
+        self.counts.scans += 1;
+        if !b.scan.complete {
+            self.counts.incomplete_scans += 1;
+        }
+        Some(b.scan)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A packet of 12 blocks from `az0` in steps of `step`, one point per block.
+    fn packet(t_us: u64, az0: u32, step: u32) -> (PacketInfo, Vec<PacketPoint>) {
+        let mut az = [0u16; 12];
+        let mut pts = Vec::new();
+        for (b, a) in az.iter_mut().enumerate() {
+            *a = ((az0 + step * b as u32) % 36_000) as u16;
+            pts.push(PacketPoint { block: b as u8, time_offset_ns: 111_000 * b as u32, ..PacketPoint::default() });
+        }
+        let info = PacketInfo {
+            sensor_time_ns: Some(t_us * 1000),
+            sensor_clock_period_ns: None,
+            block_azimuths_cdeg: az,
+            duration_ns: 1_332_000,
+            dual_return: false,
+            out_of_range: 0,
+            duplicate_returns: 0,
+        };
+        (info, pts)
+    }
+
+    #[test]
+    fn a_revolution_splits_at_the_block_that_crosses_zero() {
+        let mut asm = ScanAssembler::new(0, ScanLimits::default());
+        let mut scans = Vec::new();
+        // 480 cdeg per packet, 75 packets a turn, starting at 300°
+        for i in 0..200u64 {
+            let (info, pts) = packet(1_000_000 + 1332 * i, (30_000 + 480 * i as u32) % 36_000, 40);
+            if let Some(s) = asm.push(&info, &pts, Stamp((1332 * i + 2000) * 1000)) {
+                scans.push(s);
+            }
+        }
+        assert_eq!(scans.len(), 3, "splits in packets 12, 87 and 162");
+        assert!(!scans[0].complete && scans[1].complete && scans[2].complete);
+        assert_eq!(scans[1].points.len(), 75 * 12);
+        assert_eq!(scans[1].lost_packets, 0);
+        let last = scans[1].points.last().unwrap().time_offset_ns;
+        assert!((99_000_000..=100_000_000).contains(&last), "{last}");
+        assert_eq!(scans[1].end.0 - scans[1].start.0, u64::from(last));
+    }
+
+    #[test]
+    fn gaps_count_lost_packets_and_a_late_packet_is_counted_and_merged() {
+        let mut asm = ScanAssembler::new(0, ScanLimits::default());
+        let (a, pa) = packet(1_000, 100, 40);
+        let (c, pc) = packet(1_000 + 3 * 1332, 100 + 3 * 480, 40);
+        let (b, pb) = packet(1_000 + 1332, 100 + 480, 40);
+        asm.push(&a, &pa, Stamp(1));
+        asm.push(&c, &pc, Stamp(2));
+        assert_eq!(asm.counts().lost_packets, 2);
+        asm.push(&b, &pb, Stamp(3));
+        let n = asm.counts();
+        assert_eq!((n.lost_packets, n.reordered_packets, n.late_packets_dropped), (1, 1, 0));
+        let s = asm.flush().unwrap();
+        assert_eq!(s.points.len(), 36);
+        assert_eq!((s.lost_packets, s.reordered_packets), (1, 1));
+        asm.push(&a, &pa, Stamp(4));
+        assert_eq!(asm.counts().duplicate_packets, 0, "a new scan: a is older than c, reordered and late");
+        assert_eq!(asm.counts().late_packets_dropped, 1);
+    }
+
+    #[test]
+    fn a_packet_that_never_crosses_the_split_cannot_grow_a_scan_without_bound() {
+        let mut asm = ScanAssembler::new(0, ScanLimits { max_packets: 10 });
+        let mut out = 0;
+        for i in 0..35u64 {
+            let (info, pts) = packet(1_000 + 1332 * i, 5_000, 0);
+            out += usize::from(asm.push(&info, &pts, Stamp(i)).is_some());
+        }
+        assert_eq!(out, 3);
+        assert_eq!(asm.counts().incomplete_scans, 3);
+    }
+
+    #[test]
+    fn a_long_gap_breaks_the_stream_and_the_hour_wrap_does_not() {
+        let mut asm = ScanAssembler::new(0, ScanLimits::default());
+        let (a, pa) = packet(1_000, 100, 40);
+        let (b, pb) = packet(5_000_000, 580, 40);
+        asm.push(&a, &pa, Stamp(1));
+        assert!(asm.push(&b, &pb, Stamp(2)).is_some());
+        assert_eq!(asm.counts().stream_breaks, 1);
+        assert_eq!(time_delta(5, 3_600_000_000_000 - 5, Some(3_600_000_000_000)), 10);
+    }
+}
