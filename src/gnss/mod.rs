@@ -1,6 +1,21 @@
 //! The RTK-GNSS/INS receiver: a streaming framer for NMEA 0183 and NovAtel ASCII over a serial byte
-//! stream, the sentence parsers, one [`GnssFix`] per epoch, and the serial reader.
+//! stream that may also carry binary frames and noise ([`framer`]), the sentence parsers ([`nmea`],
+//! [`novatel`], [`fpd`] behind [`sentence::parse_sentence`]), one [`GnssFix`] per epoch ([`fix`]),
+//! and the serial reader ([`reader`]).
 
 mod config;
+mod fields;
+mod decoder;
+pub mod fix;
+pub mod fpd;
+pub mod framer;
+pub mod nmea;
+pub mod novatel;
+pub mod sentence;
 
-pub use config::GnssConfig;
+pub use config::{GnssConfig, Parity, Receiver};
+pub use decoder::{DecoderCounts, FirstSeen, GnssDecoder, Located};
+pub use fields::FieldError;
+pub use fix::{EpochAssembler, FixQuality, GnssFix};
+pub use framer::{FrameError, FrameEvent, FrameKind, Framer};
+pub use sentence::{Message, Sentence, SentenceError, parse_sentence};

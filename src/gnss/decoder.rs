@@ -1,0 +1,157 @@
+//! Bytes in, fixes out: the framer, the parsers and the epoch assembler in one pure state machine,
+//! with counters of everything seen. The serial reader, `inspect` and the replay all drive it.
+
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+use super::config::GnssConfig;
+use super::fix::{EpochAssembler, GnssFix};
+use super::framer::{FrameEvent, Framer};
+use super::sentence::{Sentence, parse_sentence};
+use crate::time::Stamp;
+
+/// Where an error kind was first seen.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct FirstSeen {
+    pub count: u64,
+    /// 1-based line and byte offset of its first occurrence.
+    pub first_line: u64,
+    pub first_offset: u64,
+    /// The first occurrence's message.
+    pub first_message: String,
+}
+
+/// Everything the decoder has seen.
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize)]
+pub struct DecoderCounts {
+    /// Decoded sentences by wire name (`GGA`, `BESTPOSA`, `GPFPD`, …).
+    pub sentences: BTreeMap<String, u64>,
+    /// Checksum-valid binary frames by kind (`RTCM3`, `UBX`, `NovAtel binary`).
+    pub binary: BTreeMap<String, u64>,
+    /// Rejected frames and undecodable sentences by kind.
+    pub errors: BTreeMap<String, FirstSeen>,
+    pub noise_bytes: u64,
+    pub bytes: u64,
+    pub fixes: u64,
+}
+
+impl DecoderCounts {
+    fn error(&mut self, kind: &str, line: u64, offset: u64, message: String) {
+        self.errors
+            .entry(kind.to_owned())
+            .and_modify(|e| e.count += 1)
+            .or_insert(FirstSeen { count: 1, first_line: line, first_offset: offset, first_message: message });
+    }
+
+    pub fn error_total(&self) -> u64 {
+        self.errors.values().map(|e| e.count).sum()
+    }
+}
+
+/// One decoded sentence with its place in the stream.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Located {
+    pub line: u64,
+    pub offset: u64,
+    pub sentence: Sentence,
+}
+
+/// The receiver stream decoder.
+#[derive(Debug, Clone)]
+pub struct GnssDecoder {
+    framer: Framer,
+    assembler: EpochAssembler,
+    pub counts: DecoderCounts,
+}
+
+impl GnssDecoder {
+    pub fn new(config: &GnssConfig) -> Self {
+        GnssDecoder {
+            framer: Framer::new(config.max_line_len),
+            assembler: EpochAssembler::new(config),
+            counts: DecoderCounts::default(),
+        }
+    }
+
+    /// Feeds bytes received at `stamp`. Each decoded sentence goes to `on_sentence`, each completed
+    /// fix to `on_fix`.
+    pub fn feed(
+        &mut self,
+        stamp: Stamp,
+        bytes: &[u8],
+        on_sentence: &mut impl FnMut(&Located),
+        on_fix: &mut impl FnMut(GnssFix),
+    ) {
+        self.counts.bytes += bytes.len() as u64;
+        let Self { framer, assembler, counts } = self;
+        framer.feed(bytes, &mut |e| handle(e, stamp, assembler, counts, on_sentence, on_fix));
+    }
+
+    /// Ends the stream, or a quiet spell on the line: pending bytes and the epoch in progress out.
+    pub fn flush(&mut self, stamp: Stamp, on_sentence: &mut impl FnMut(&Located), on_fix: &mut impl FnMut(GnssFix)) {
+        let Self { framer, assembler, counts } = self;
+        framer.finish(&mut |e| handle(e, stamp, assembler, counts, on_sentence, on_fix));
+        let mut counted = |f: GnssFix| {
+            counts.fixes += 1;
+            on_fix(f)
+        };
+        assembler.flush(&mut counted);
+    }
+
+    /// Fixes only; sentences are counted, not reported.
+    pub fn feed_fixes(&mut self, stamp: Stamp, bytes: &[u8], on_fix: &mut impl FnMut(GnssFix)) {
+        self.feed(stamp, bytes, &mut |_| {}, on_fix);
+    }
+}
+
+fn handle(
+    e: FrameEvent<'_>,
+    stamp: Stamp,
+    assembler: &mut EpochAssembler,
+    counts: &mut DecoderCounts,
+    on_sentence: &mut impl FnMut(&Located),
+    on_fix: &mut impl FnMut(GnssFix),
+) {
+    match e {
+        FrameEvent::Sentence { kind, text, offset, line } => match parse_sentence(kind, text) {
+            Ok(sentence) => {
+                *counts.sentences.entry(sentence.name.clone()).or_insert(0) += 1;
+                let located = Located { line, offset, sentence };
+                on_sentence(&located);
+                let mut counted = |f: GnssFix| {
+                    counts.fixes += 1;
+                    on_fix(f)
+                };
+                assembler.push(stamp, &located.sentence, &mut counted);
+            }
+            Err(err) => counts.error(err.kind(), line, offset, err.to_string()),
+        },
+        FrameEvent::Binary { kind, .. } => *counts.binary.entry(kind.as_str().to_owned()).or_insert(0) += 1,
+        FrameEvent::Error { error, offset, line, .. } => counts.error(error.kind(), line, offset, error.to_string()),
+        FrameEvent::Noise { len, .. } => counts.noise_bytes += len as u64,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn counts_sentences_by_wire_name_and_errors_with_their_first_line() {
+        let mut d = GnssDecoder::new(&GnssConfig::default());
+        let good = "$GNGGA,092542.00,4846.4008666,N,00854.7249096,E,4,12,0.47,419.166,M,47.535,M,0.0,0000*66\r\n";
+        let stream = format!("{good}{}{}", good.replace("*66", "*67"), crate::gnss::nmea::finish_sentence("GPGGA,1"));
+        let mut fixes = Vec::new();
+        d.feed(Stamp(1), stream.as_bytes(), &mut |_| {}, &mut |f| fixes.push(f));
+        d.flush(Stamp(2), &mut |_| {}, &mut |f| fixes.push(f));
+        assert_eq!(d.counts.sentences.get("GGA"), Some(&1));
+        let bad = &d.counts.errors["bad_checksum"];
+        assert_eq!((bad.count, bad.first_line), (1, 2));
+        let short = &d.counts.errors["field_count"];
+        assert_eq!((short.count, short.first_line), (1, 3));
+        assert!(short.first_message.contains("GPGGA: 1 fields"), "{}", short.first_message);
+        assert_eq!(fixes.len(), 1);
+        assert_eq!(d.counts.fixes, 1);
+        assert_eq!(d.counts.bytes, stream.len() as u64);
+    }
+}
