@@ -36,7 +36,7 @@ impl Stamp {
         Duration::from_nanos(self.0.saturating_sub(earlier.0))
     }
 
-    pub fn add(self, d: Duration) -> Stamp {
+    pub fn saturating_add(self, d: Duration) -> Stamp {
         Stamp(self.0.saturating_add(u64::try_from(d.as_nanos()).unwrap_or(u64::MAX)))
     }
 }
@@ -127,7 +127,7 @@ mod tests {
         assert_eq!(Stamp::from_secs_f64(-1.0), Stamp::ZERO);
         assert_eq!(Stamp::from_secs_f64(f64::NAN), Stamp::ZERO);
         assert_eq!(Stamp(5).saturating_since(Stamp(9)), Duration::ZERO);
-        assert_eq!(Stamp(u64::MAX).add(Duration::from_secs(1)), Stamp(u64::MAX));
+        assert_eq!(Stamp(u64::MAX).saturating_add(Duration::from_secs(1)), Stamp(u64::MAX));
         assert!((Stamp(2_500_000_000).as_secs_f64() - 2.5).abs() < 1e-12);
     }
 }

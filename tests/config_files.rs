@@ -82,6 +82,13 @@ fn bad_configs_name_file_line_column_key_found_and_expected() {
             "max_approach_angle_deg = 120.0",
             "`control.max_approach_angle_deg`: found 120, expected a number in (0, 90]",
         ),
+        ("max_line_len", "max_line_len = 40", "`gnss.max_line_len`: found 40, expected a length in 90..=4096 bytes"),
+        (
+            "receiver",
+            "receiver = \"ublox\"",
+            "`gnss.receiver`: unknown variant `ublox`, expected one of `auto`, `nmea`, `novatel`, `fpd`, `chc`",
+        ),
+        ("4B", "4B = \"rtk\"", "`gnss.fpd_status.4B`: unknown variant `rtk`, expected one of `no_fix`"),
         (
             "curvature_feedforward",
             "curvature_feedforward = 1",

@@ -67,10 +67,10 @@ impl Route {
             if !p.x.is_finite() || !p.y.is_finite() {
                 return Err(RouteError::NotFinite { index });
             }
-            if let Some(v) = *speed {
-                if !(v.is_finite() && v > 0.0) {
-                    return Err(RouteError::BadSpeed { index, speed_mps: v });
-                }
+            if let Some(v) = *speed
+                && !(v.is_finite() && v > 0.0)
+            {
+                return Err(RouteError::BadSpeed { index, speed_mps: v });
             }
             if vertices.last().is_some_and(|last| (p - last).norm() < 1e-6) {
                 continue;

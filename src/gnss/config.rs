@@ -44,8 +44,10 @@ pub struct GnssConfig {
     pub parity: Parity,
     /// Wait before reopening the port after a read error or unplug.
     pub reconnect_period_ms: u64,
-    /// Longest text line accepted (real receivers send 90–183 bytes).
+    /// Longest NMEA-framed line accepted, `$` to checksum (real receivers send 90–183 bytes).
     pub max_line_len: usize,
+    /// Longest NovAtel ASCII log accepted (INSPVAXA is ~300 bytes).
+    pub max_log_len: usize,
     /// Sentence families to use.
     pub receiver: Receiver,
     /// Count RTK float as a differential solution (the paper's status 2). Default: only RTK fixed does.
@@ -67,6 +69,7 @@ impl Default for GnssConfig {
             parity: Parity::None,
             reconnect_period_ms: 500,
             max_line_len: 256,
+            max_log_len: 512,
             receiver: Receiver::Auto,
             rtk_float_is_differential: false,
             gps_utc_offset_s: 18,
@@ -99,7 +102,13 @@ impl Default for GnssConfig {
 impl GnssConfig {
     pub(crate) fn validate(&self, e: &mut Vec<Invalid>) {
         check(e, !self.port.is_empty(), "gnss.port", "\"\"", "a serial device path".into());
-        check(e, (1200..=4_000_000).contains(&self.baud), "gnss.baud", self.baud, "a baud rate in 1200..=4000000".into());
+        check(
+            e,
+            (1200..=4_000_000).contains(&self.baud),
+            "gnss.baud",
+            self.baud,
+            "a baud rate in 1200..=4000000".into(),
+        );
         in_range(e, "gnss.reconnect_period_ms", self.reconnect_period_ms as f64, 0.0, 60_000.0);
         check(
             e,
@@ -108,7 +117,20 @@ impl GnssConfig {
             self.max_line_len,
             "a length in 90..=4096 bytes (receivers send up to 183)".into(),
         );
-        check(e, self.gps_utc_offset_s <= 60, "gnss.gps_utc_offset_s", self.gps_utc_offset_s, "0..=60 s (18 since 2017)".into());
+        check(
+            e,
+            (256..=8192).contains(&self.max_log_len),
+            "gnss.max_log_len",
+            self.max_log_len,
+            "a length in 256..=8192 bytes (INSPVAXA is ~300)".into(),
+        );
+        check(
+            e,
+            self.gps_utc_offset_s <= 60,
+            "gnss.gps_utc_offset_s",
+            self.gps_utc_offset_s,
+            "0..=60 s (18 since 2017)".into(),
+        );
         for code in self.fpd_status.keys() {
             let ok = code.len() == 2 && code.bytes().all(|b| b.is_ascii_digit() || (b'A'..=b'F').contains(&b));
             check(e, ok, "gnss.fpd_status", format!("\"{code}\""), "two upper-case hexadecimal characters".into());

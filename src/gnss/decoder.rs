@@ -37,10 +37,12 @@ pub struct DecoderCounts {
 
 impl DecoderCounts {
     fn error(&mut self, kind: &str, line: u64, offset: u64, message: String) {
-        self.errors
-            .entry(kind.to_owned())
-            .and_modify(|e| e.count += 1)
-            .or_insert(FirstSeen { count: 1, first_line: line, first_offset: offset, first_message: message });
+        self.errors.entry(kind.to_owned()).and_modify(|e| e.count += 1).or_insert(FirstSeen {
+            count: 1,
+            first_line: line,
+            first_offset: offset,
+            first_message: message,
+        });
     }
 
     pub fn error_total(&self) -> u64 {
@@ -67,7 +69,7 @@ pub struct GnssDecoder {
 impl GnssDecoder {
     pub fn new(config: &GnssConfig) -> Self {
         GnssDecoder {
-            framer: Framer::new(config.max_line_len),
+            framer: Framer::new(config.max_line_len, config.max_log_len),
             assembler: EpochAssembler::new(config),
             counts: DecoderCounts::default(),
         }
@@ -87,7 +89,16 @@ impl GnssDecoder {
         framer.feed(bytes, &mut |e| handle(e, stamp, assembler, counts, on_sentence, on_fix));
     }
 
-    /// Ends the stream, or a quiet spell on the line: pending bytes and the epoch in progress out.
+    /// A quiet line: the epoch in progress is complete (a partial line stays pending).
+    pub fn flush_epoch(&mut self, on_fix: &mut impl FnMut(GnssFix)) {
+        let Self { assembler, counts, .. } = self;
+        assembler.flush(&mut |f: GnssFix| {
+            counts.fixes += 1;
+            on_fix(f)
+        });
+    }
+
+    /// Ends the stream: pending bytes and the epoch in progress out.
     pub fn flush(&mut self, stamp: Stamp, on_sentence: &mut impl FnMut(&Located), on_fix: &mut impl FnMut(GnssFix)) {
         let Self { framer, assembler, counts } = self;
         framer.finish(&mut |e| handle(e, stamp, assembler, counts, on_sentence, on_fix));
@@ -96,6 +107,11 @@ impl GnssDecoder {
             on_fix(f)
         };
         assembler.flush(&mut counted);
+    }
+
+    /// The epoch assembler's counters (late and ignored sentences).
+    pub fn assembler_counts(&self) -> super::fix::AssemblerCounts {
+        self.assembler.counts
     }
 
     /// Fixes only; sentences are counted, not reported.

@@ -99,7 +99,12 @@ impl<'a> Fields<'a> {
     }
 
     /// A single character from `allowed`, or `None` for an empty field.
-    pub fn opt_char(&self, index: usize, name: &'static str, allowed: &'static str) -> Result<Option<char>, FieldError> {
+    pub fn opt_char(
+        &self,
+        index: usize,
+        name: &'static str,
+        allowed: &'static str,
+    ) -> Result<Option<char>, FieldError> {
         let s = self.raw(index).trim();
         let mut chars = s.chars();
         match (chars.next(), chars.next()) {
@@ -176,7 +181,7 @@ fn parse_hhmmss(s: &str) -> Option<u32> {
 /// so that no binary rounding of the combined number leaks into the result.
 fn parse_ddmm(s: &str, degree_digits: usize) -> Option<f64> {
     let dot = s.find('.').unwrap_or(s.len());
-    if dot < degree_digits + 2 || dot > degree_digits + 2 {
+    if dot != degree_digits + 2 {
         return None;
     }
     let deg_str = s.get(..degree_digits)?;

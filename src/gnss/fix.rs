@@ -161,7 +161,10 @@ fn rank(name: &str) -> u8 {
 }
 
 fn accepted(receiver: Receiver, s: &Sentence) -> bool {
-    let nmea = matches!(s.message, Message::Gga(_) | Message::Rmc(_) | Message::Vtg(_) | Message::Hdt(_) | Message::Gst(_) | Message::Gsa(_));
+    let nmea = matches!(
+        s.message,
+        Message::Gga(_) | Message::Rmc(_) | Message::Vtg(_) | Message::Hdt(_) | Message::Gst(_) | Message::Gsa(_)
+    );
     match receiver {
         Receiver::Auto => true,
         Receiver::Nmea => nmea,
@@ -235,7 +238,9 @@ impl EpochAssembler {
             Message::Gst(g) => g.time_of_day_ms,
             Message::Fpd(f) => gps_to_utc_ms(f.gps_seconds, offset),
             Message::Chc(c) => gps_to_utc_ms(c.gps_seconds, offset),
-            Message::Novatel(NovatelLog::BestPos(h, _) | NovatelLog::InsPvaX(h, _)) => gps_to_utc_ms(h.gps_seconds, offset),
+            Message::Novatel(NovatelLog::BestPos(h, _) | NovatelLog::InsPvaX(h, _)) => {
+                gps_to_utc_ms(h.gps_seconds, offset)
+            }
             Message::Novatel(NovatelLog::InsPva(_, p)) => gps_to_utc_ms(p.gps_seconds, offset),
             _ => None,
         }
@@ -256,12 +261,12 @@ impl EpochAssembler {
             return;
         }
         let key = self.key(s);
-        if let (Some(k), Some(cur)) = (key, &self.current) {
-            if cur.key_ms.is_some_and(|ck| ck != k) {
-                // the time moved on: the epoch in progress is over, and its last sentence ends epochs
-                self.learned_last = Some(cur.last_name.clone());
-                self.emit(sink);
-            }
+        if let (Some(k), Some(cur)) = (key, &self.current)
+            && cur.key_ms.is_some_and(|ck| ck != k)
+        {
+            // the time moved on: the epoch in progress is over, and its last sentence ends epochs
+            self.learned_last = Some(cur.last_name.clone());
+            self.emit(sink);
         }
         if self.current.is_none() && key.is_some() && key == self.last_emitted_key {
             // a straggler of an epoch already emitted: the learned order was wrong
@@ -398,14 +403,28 @@ fn merge(config: &GnssConfig, epoch: &mut Epoch, s: &Sentence) {
                 FixQuality::from_pos_type(PosType::from_name(&x.position_type)),
                 sigma(x.lat_sigma_m, x.lon_sigma_m),
             );
-            merge_ins(epoch, x.azimuth_deg, x.pitch_deg, x.roll_deg, [x.east_mps, x.north_mps, x.up_mps], &x.ins_status);
+            merge_ins(
+                epoch,
+                x.azimuth_deg,
+                x.pitch_deg,
+                x.roll_deg,
+                [x.east_mps, x.north_mps, x.up_mps],
+                &x.ins_status,
+            );
         }
         Message::Novatel(NovatelLog::InsPva(_, p)) => {
             // INSPVA has no position type: take the quality the epoch's other sentences give, and
             // propagate the position only if it has none yet
             let quality = epoch.fix.quality;
             take_position(epoch, rank, GeoPoint::new(p.lat_deg, p.lon_deg), Some(p.height_m), quality, None);
-            merge_ins(epoch, p.azimuth_deg, p.pitch_deg, p.roll_deg, [p.east_mps, p.north_mps, p.up_mps], &p.ins_status);
+            merge_ins(
+                epoch,
+                p.azimuth_deg,
+                p.pitch_deg,
+                p.roll_deg,
+                [p.east_mps, p.north_mps, p.up_mps],
+                &p.ins_status,
+            );
         }
         Message::Novatel(NovatelLog::Other(_)) | Message::Gtimu(_) | Message::Other => {}
     }

@@ -195,7 +195,9 @@ mod tests {
 
     #[test]
     fn fpd_reads_a_receiver_sentence() {
-        let f = fields("$GPFPD,2164,374485.800,261.108,0.862,-0.820,31.34534646,120.75819276,13.16,-0.006,-0.002,-0.008,2.047,30,31,4B*33");
+        let f = fields(
+            "$GPFPD,2164,374485.800,261.108,0.862,-0.820,31.34534646,120.75819276,13.16,-0.006,-0.002,-0.008,2.047,30,31,4B*33",
+        );
         let p = parse_fpd(&f).unwrap();
         assert_eq!((p.gps_week, p.gps_seconds, p.heading_deg), (2164, 374_485.8, 261.108));
         assert_eq!((p.lat_deg, p.lon_deg, p.altitude_m), (31.345_346_46, 120.758_192_76, 13.16));
@@ -207,18 +209,27 @@ mod tests {
         let f = fields("$GTIMU,2164,374485.500,0.0289,-0.0068,-0.0090,0.0137,0.0155,0.9935,53.0*63");
         let m = parse_gtimu(&f).unwrap();
         assert_eq!((m.gyro_dps[0], m.accel_g[2], m.temperature_c), (0.0289, 0.9935, 53.0));
-        let f = fields("$GPCHC,2066,272455.70,181.26,-0.09,0.70,-0.05,0.05,0.01,-0.0121,-0.0012,1.0015,40.12198055,116.45963268,20.71,-0.004,0.007,0.002,0.008,45,37,42,2,2*7F");
+        let f = fields(
+            "$GPCHC,2066,272455.70,181.26,-0.09,0.70,-0.05,0.05,0.01,-0.0121,-0.0012,1.0015,40.12198055,116.45963268,20.71,-0.004,0.007,0.002,0.008,45,37,42,2,2*7F",
+        );
         let c = parse_chc(&f).unwrap();
-        assert_eq!((c.lat_deg, c.lon_deg, c.status.as_str(), c.diff_age_s, c.warning), (40.121_980_55, 116.459_632_68, "42", 2.0, 2));
+        assert_eq!(
+            (c.lat_deg, c.lon_deg, c.status.as_str(), c.diff_age_s, c.warning),
+            (40.121_980_55, 116.459_632_68, "42", 2.0, 2)
+        );
     }
 
     #[test]
     fn malformed_ins_sentences_are_typed_errors() {
         let f = fields("$GPFPD,2164,374485.800,261.108*00");
         assert!(matches!(parse_fpd(&f), Err(FieldError::Count { found: 3, .. })));
-        let f = fields("$GPFPD,2164,374485.800,261.108,0.862,-0.820,91.3,120.7,13.16,-0.006,-0.002,-0.008,2.047,30,31,4B*33");
+        let f = fields(
+            "$GPFPD,2164,374485.800,261.108,0.862,-0.820,91.3,120.7,13.16,-0.006,-0.002,-0.008,2.047,30,31,4B*33",
+        );
         assert!(parse_fpd(&f).unwrap_err().to_string().contains("latitude"));
-        let f = fields("$GPFPD,2164,374485.800,261.108,0.862,-0.820,31.3,120.7,13.16,-0.006,-0.002,-0.008,2.047,30,31,XYZ*33");
+        let f = fields(
+            "$GPFPD,2164,374485.800,261.108,0.862,-0.820,31.3,120.7,13.16,-0.006,-0.002,-0.008,2.047,30,31,XYZ*33",
+        );
         assert!(parse_fpd(&f).unwrap_err().to_string().contains("status"));
     }
 }

@@ -11,7 +11,7 @@
 //! | frame | sync | length | check |
 //! |---|---|---|---|
 //! | NMEA | `$` | to `\n`, at most `max_line_len` | `*hh`: XOR of the bytes between `$` and `*` |
-//! | NovAtel ASCII | `#` or `%` | to `\n`, at most `max_line_len` | `*xxxxxxxx`: CRC-32 (reflected 0xEDB88320, init 0, no final XOR) of the bytes between the sync and `*` |
+//! | NovAtel ASCII | `#` or `%` | to `\n`, at most `max_log_len` (INSPVAXA is ~300 bytes) | `*xxxxxxxx`: CRC-32 (reflected 0xEDB88320, init 0, no final XOR) of the bytes between the sync and `*` |
 //! | RTCM 3 | `D3`, 6 zero bits, 10-bit length | 3 + length + 3 | CRC-24Q |
 //! | UBX | `B5 62` class id u16-LE length | 6 + length + 2 | 8-bit Fletcher over class … payload |
 //! | NovAtel binary | `AA 44 12` (long) / `AA 44 13` (short) | header + length + 4 | CRC-32 as ASCII |
@@ -102,6 +102,7 @@ enum State {
 #[derive(Debug, Clone)]
 pub struct Framer {
     max_line_len: usize,
+    max_log_len: usize,
     state: State,
     buf: Vec<u8>,
     /// Stream offset and line of `buf[0]`.
@@ -130,12 +131,14 @@ fn is_binary_sync(b: u8) -> bool {
 }
 
 impl Framer {
-    /// A framer that rejects text lines longer than `max_line_len` bytes (line ending excluded).
-    pub fn new(max_line_len: usize) -> Self {
+    /// A framer that rejects NMEA lines longer than `max_line_len` bytes and NovAtel ASCII logs longer
+    /// than `max_log_len` (line endings excluded).
+    pub fn new(max_line_len: usize, max_log_len: usize) -> Self {
         Framer {
             max_line_len: max_line_len.max(8),
+            max_log_len: max_log_len.max(8),
             state: State::Idle,
-            buf: Vec::with_capacity(max_line_len.max(8) + 2),
+            buf: Vec::with_capacity(max_line_len.max(max_log_len).max(8) + 2),
             start_offset: 0,
             start_line: 1,
             offset: 0,
@@ -161,7 +164,8 @@ impl Framer {
         }
     }
 
-    /// Ends the stream: whatever is pending is reported (a partial sentence as truncated).
+    /// Ends the stream: whatever is pending is reported (a last line without line ending as a
+    /// sentence if its checksum holds, else as truncated).
     pub fn finish(&mut self, sink: &mut impl FnMut(FrameEvent<'_>)) {
         // a binary candidate still waiting for bytes is not a frame: re-frame its bytes
         while self.state == State::Binary && !self.buf.is_empty() {
@@ -178,21 +182,12 @@ impl Framer {
                 self.byte(r, sink);
             }
         }
-        if !self.buf.is_empty() {
-            let len = self.buf.len();
-            let error = match self.state {
-                State::Text(_) => Some(FrameError::Truncated),
-                _ => None,
-            };
-            match error {
-                Some(error) => {
-                    self.flush_noise(sink);
-                    sink(FrameEvent::Error { error, len, offset: self.start_offset, line: self.start_line });
-                }
-                None => self.note_noise(self.start_offset, len),
+        if let State::Text(kind) = self.state {
+            // a last line without its line ending is judged by its checksum, if it has a whole one
+            match verify_text(kind, &self.buf) {
+                Ok(()) | Err(FrameError::BadChecksum { .. }) => self.finish_text(kind, sink),
+                Err(_) => self.reject(FrameError::Truncated, sink),
             }
-            self.buf.clear();
-            self.state = State::Idle;
         }
         self.flush_noise(sink);
     }
@@ -259,20 +254,25 @@ impl Framer {
             }
             _ if is_text_sync(b).is_some() || !(0x20..=0x7e).contains(&b) => {
                 // the sentence ends here without its line end: report it, then take this byte afresh
-                let error = if is_text_sync(b).is_some() { FrameError::Truncated } else { FrameError::NotText { byte: b } };
+                let error =
+                    if is_text_sync(b).is_some() { FrameError::Truncated } else { FrameError::NotText { byte: b } };
                 self.reject(error, sink);
                 self.byte(b, sink);
             }
-            _ if self.buf.len() >= self.max_line_len => {
+            _ if self.buf.len() >= self.limit(kind) => {
                 self.buf.push(b);
                 self.advance(b);
-                self.reject(FrameError::TooLong { limit: self.max_line_len }, sink);
+                self.reject(FrameError::TooLong { limit: self.limit(kind) }, sink);
             }
             _ => {
                 self.buf.push(b);
                 self.advance(b);
             }
         }
+    }
+
+    fn limit(&self, kind: FrameKind) -> usize {
+        if kind == FrameKind::Nmea { self.max_line_len } else { self.max_log_len }
     }
 
     fn reject(&mut self, error: FrameError, sink: &mut impl FnMut(FrameEvent<'_>)) {
@@ -373,7 +373,8 @@ fn binary_status(buf: &[u8]) -> Binary {
             if buf.len() < total {
                 return Binary::NeedMore;
             }
-            let (Some(body), Some(&ck_a), Some(&ck_b)) = (buf.get(2..total - 2), buf.get(total - 2), buf.get(total - 1))
+            let (Some(body), Some(&ck_a), Some(&ck_b)) =
+                (buf.get(2..total - 2), buf.get(total - 2), buf.get(total - 1))
             else {
                 return Binary::NotAFrame;
             };
@@ -455,6 +456,8 @@ pub fn nmea_checksum(body: &[u8]) -> u8 {
     body.iter().fold(0, |acc, b| acc ^ b)
 }
 
+// `i < 256` by the loop bound; `get_mut` is not available in a const fn
+#[allow(clippy::indexing_slicing)]
 const fn crc32_table() -> [u32; 256] {
     let mut table = [0u32; 256];
     let mut i = 0;
@@ -509,7 +512,7 @@ mod tests {
     }
 
     fn frame_chunks(chunks: &[&[u8]]) -> Vec<Ev> {
-        let mut f = Framer::new(256);
+        let mut f = Framer::new(256, 512);
         let mut out = Vec::new();
         let mut sink = |e: FrameEvent<'_>| {
             out.push(match e {
@@ -590,6 +593,12 @@ mod tests {
     }
 
     #[test]
+    fn a_last_line_without_line_ending_is_a_sentence_if_its_checksum_holds() {
+        assert_eq!(frame(GGA.as_bytes()), vec![Ev::S(FrameKind::Nmea, GGA.into(), 0, 1)]);
+        assert_eq!(frame(&GGA.as_bytes()[..GGA.len() - 1]), vec![Ev::E("truncated", GGA.len() - 1, 0)]);
+    }
+
+    #[test]
     fn missing_checksum_and_binary_inside_text_are_errors() {
         let ev = frame(b"$GPHDT,123.4,T\r\n");
         assert_eq!(ev, vec![Ev::E("missing_checksum", 16, 0)]);
@@ -608,7 +617,8 @@ mod tests {
     fn ubx_frame(class: u8, id: u8, payload: &[u8]) -> Vec<u8> {
         let mut f = vec![0xB5, 0x62, class, id, payload.len() as u8, (payload.len() >> 8) as u8];
         f.extend_from_slice(payload);
-        let (a, b) = f[2..].iter().fold((0u8, 0u8), |(a, b), &x| (a.wrapping_add(x), b.wrapping_add(a.wrapping_add(x))));
+        let (a, b) =
+            f[2..].iter().fold((0u8, 0u8), |(a, b), &x| (a.wrapping_add(x), b.wrapping_add(a.wrapping_add(x))));
         f.extend_from_slice(&[a, b]);
         f
     }
@@ -656,13 +666,15 @@ mod tests {
         let mut stream = b"garbage\x01\x02".to_vec();
         stream.extend(rtcm_frame(&[1, 2, 3]));
         stream.extend_from_slice(format!("{GGA}\r\n$GPBAD*00\r\n{BESTPOS}\r\n$partial").as_bytes());
+        assert!(matches!(frame(&stream).last(), Some(Ev::E("truncated", 8, _))));
         let ev = frame(&stream);
         let total: usize = ev
             .iter()
             .map(|e| match e {
                 Ev::S(_, t, off, _) => {
                     // sentence plus its line ending
-                    let end = stream[*off as usize + t.len()..].iter().take_while(|b| **b == b'\r' || **b == b'\n').count();
+                    let end =
+                        stream[*off as usize + t.len()..].iter().take_while(|b| **b == b'\r' || **b == b'\n').count();
                     t.len() + end.min(2)
                 }
                 Ev::B(_, len, _) | Ev::E(_, len, _) | Ev::N(len, _) => *len,

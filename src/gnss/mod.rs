@@ -4,13 +4,14 @@
 //! and the serial reader ([`reader`]).
 
 mod config;
-mod fields;
 mod decoder;
+mod fields;
 pub mod fix;
 pub mod fpd;
 pub mod framer;
 pub mod nmea;
 pub mod novatel;
+pub mod reader;
 pub mod sentence;
 
 pub use config::{GnssConfig, Parity, Receiver};

@@ -192,16 +192,16 @@ pub(crate) fn parse_vtg(f: &Fields<'_>) -> Result<Vtg, FieldError> {
 pub(crate) fn parse_hdt(f: &Fields<'_>) -> Result<Hdt, FieldError> {
     f.expect_count(1, 2)?;
     let heading = f.opt_f64(1, "heading")?;
-    if let Some(h) = heading {
-        if !(0.0..=360.0).contains(&h) {
-            return Err(FieldError::Value {
-                sentence: f.sentence.to_owned(),
-                index: 1,
-                name: "heading",
-                value: f.raw(1).to_owned(),
-                expected: "degrees in [0, 360]",
-            });
-        }
+    if let Some(h) = heading
+        && !(0.0..=360.0).contains(&h)
+    {
+        return Err(FieldError::Value {
+            sentence: f.sentence.to_owned(),
+            index: 1,
+            name: "heading",
+            value: f.raw(1).to_owned(),
+            expected: "degrees in [0, 360]",
+        });
     }
     Ok(Hdt { heading_true_deg: heading })
 }
@@ -435,7 +435,13 @@ mod tests {
 
     #[test]
     fn encoded_sentences_carry_a_valid_checksum_and_crlf() {
-        let g = Gga { time_of_day_ms: Some(33_942_000), lat_deg: Some(48.77), lon_deg: Some(8.91), quality: 4, ..Gga::default() };
+        let g = Gga {
+            time_of_day_ms: Some(33_942_000),
+            lat_deg: Some(48.77),
+            lon_deg: Some(8.91),
+            quality: 4,
+            ..Gga::default()
+        };
         let s = g.encode("GN");
         assert!(s.starts_with("$GNGGA,092542.00,4846.2000000,N,00854.6000000,E,4,"), "{s}");
         assert!(s.ends_with("\r\n"));

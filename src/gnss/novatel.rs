@@ -190,12 +190,20 @@ fn count_err(sentence: &str, what: &str) -> FieldError {
 /// Parses a CRC-verified NovAtel ASCII log (long or short header). Field numbers in errors count
 /// from 1 within the header (for header errors) or the body.
 pub fn parse(text: &str) -> Result<NovatelLog, FieldError> {
-    let (sync, header_text, body_text) = split(text).ok_or_else(|| count_err("NovAtel log", "a header ending in `;`"))?;
+    let (sync, header_text, body_text) =
+        split(text).ok_or_else(|| count_err("NovAtel log", "a header ending in `;`"))?;
     let name = header_text.split(',').next().unwrap_or("").to_owned();
     let h = Fields::new(&name, header_text.get(name.len()..).and_then(|s| s.strip_prefix(',')).unwrap_or(""));
     let header = if sync == '%' {
         h.expect_count(2, 2)?;
-        Header { name: name.clone(), port: None, sequence: None, time_status: None, gps_week: h.u32(1, "week")?, gps_seconds: h.f64(2, "seconds")? }
+        Header {
+            name: name.clone(),
+            port: None,
+            sequence: None,
+            time_status: None,
+            gps_week: h.u32(1, "week")?,
+            gps_seconds: h.f64(2, "seconds")?,
+        }
     } else {
         h.expect_count(9, 9)?;
         Header {
@@ -379,7 +387,10 @@ mod tests {
         let t = "#BESTPOSA,COM1,0,78.5,FINESTEERING,1419,336208.000,02000040,6145,2724;SOL_COMPUTED,NARROW_INT,51.11635910984,-114.03833105168,1063.8416,-16.2712,WGS84,0.0135,0.0084,0.0172,\"AAAA\",1.000,0.000,8,8,8,8,0,01,0,03*072421c0";
         let NovatelLog::BestPos(h, b) = parse(t).unwrap() else { panic!() };
         assert_eq!((h.gps_week, h.gps_seconds, h.port.as_deref()), (1419, 336_208.0, Some("COM1")));
-        assert_eq!((b.position_type.as_str(), b.lat_deg, b.lon_deg), ("NARROW_INT", 51.116_359_109_84, -114.038_331_051_68));
+        assert_eq!(
+            (b.position_type.as_str(), b.lat_deg, b.lon_deg),
+            ("NARROW_INT", 51.116_359_109_84, -114.038_331_051_68)
+        );
         assert_eq!((b.lat_sigma_m, b.lon_sigma_m, b.station_id.as_str()), (0.0135, 0.0084, "AAAA"));
         assert_eq!(PosType::from_name(&b.position_type), PosType::Integer);
     }
@@ -389,17 +400,24 @@ mod tests {
         let t = "%INSPVASA,2083,374524.200;2083,374524.200000000,31.51668826020,120.38636567293,13.9998,13.1095,-12.9404,-0.0070,2.093819658,2.854168081,316.626703726,INS_SOLUTION_GOOD*8fc5adb1";
         let NovatelLog::InsPva(h, p) = parse(t).unwrap() else { panic!() };
         assert_eq!((h.gps_week, h.port), (2083, None));
-        assert_eq!((p.azimuth_deg, p.north_mps, p.ins_status.as_str()), (316.626_703_726, 13.1095, "INS_SOLUTION_GOOD"));
+        assert_eq!(
+            (p.azimuth_deg, p.north_mps, p.ins_status.as_str()),
+            (316.626_703_726, 13.1095, "INS_SOLUTION_GOOD")
+        );
         let t = "#INSPVAXA,COM3,0,54.0,FINESTEERING,2060,199947.720,02008000,471d,14970;INS_SOLUTION_GOOD,INS_RTKFIXED,30.48279810362,114.16884102924,32.9221,-15.0000,-0.0016,-0.0011,0.0004,0.744013246,3.969861907,109.516743370,0.0226,0.0219,0.0277,0.0015,0.0015,0.0014,0.0277,0.0270,0.1252,0f0000d7,0*49c32c60";
         let NovatelLog::InsPvaX(_, x) = parse(t).unwrap() else { panic!() };
-        assert_eq!((x.position_type.as_str(), x.azimuth_deg, x.extended_status), ("INS_RTKFIXED", 109.516_743_37, 0x0f00_00d7));
+        assert_eq!(
+            (x.position_type.as_str(), x.azimuth_deg, x.extended_status),
+            ("INS_RTKFIXED", 109.516_743_37, 0x0f00_00d7)
+        );
     }
 
     #[test]
     fn unknown_logs_are_recognised_by_name_and_bad_bodies_are_typed_errors() {
         let t = "#TIMEA,COM1,0,86.5,FINESTEERING,1957,339804.000,00000800,9924,6938;VALID,1.0e-09,0.0,-18.0,2017,7,12,22,23,6000,VALID*ffffffff";
         assert!(matches!(parse(t).unwrap(), NovatelLog::Other(h) if h.name == "TIMEA"));
-        let t = "#BESTPOSA,COM1,0,78.5,FINESTEERING,1419,336208.000,02000040,6145,2724;SOL_COMPUTED,NARROW_INT*00000000";
+        let t =
+            "#BESTPOSA,COM1,0,78.5,FINESTEERING,1419,336208.000,02000040,6145,2724;SOL_COMPUTED,NARROW_INT*00000000";
         assert!(matches!(parse(t), Err(FieldError::Count { found: 2, .. })));
         assert!(parse("#BESTPOSA,no semicolon*00000000").is_err());
         let t = "#INSPVAXA,COM3,0,54.0,FINESTEERING,2060,199947.720,02008000,471d,14970;INS_SOLUTION_GOOD,INS_RTKFIXED,95.4,114.1,32.9,-15.0,-0.0016,-0.0011,0.0004,0.74,3.96,109.51,0.0226,0.0219,0.0277,0.0015,0.0015,0.0014,0.0277,0.0270,0.1252,0f0000d7,0*49c32c60";
@@ -429,7 +447,7 @@ mod tests {
         let s = b.encode(&h);
         let t = strip(&s);
         let star = t.rfind('*').unwrap();
-        assert_eq!(u32::from_str_radix(&t[star + 1..], 16).unwrap(), novatel_crc32(t[1..star].as_bytes()));
+        assert_eq!(u32::from_str_radix(&t[star + 1..], 16).unwrap(), novatel_crc32(&t.as_bytes()[1..star]));
         let NovatelLog::BestPos(h2, b2) = parse(t).unwrap() else { panic!() };
         assert_eq!((h2.gps_week, h2.gps_seconds), (2345, 123_456.5));
         assert_eq!(b2, b);

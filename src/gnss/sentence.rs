@@ -4,7 +4,9 @@
 use super::fields::{FieldError, Fields};
 use super::fpd::{Chc, Fpd, Gtimu, parse_chc, parse_fpd, parse_gtimu};
 use super::framer::FrameKind;
-use super::nmea::{Gga, Gsa, Gst, Hdt, Rmc, Vtg, parse_gga, parse_gsa, parse_gst, parse_hdt, parse_rmc, parse_vtg, split_sentence};
+use super::nmea::{
+    Gga, Gsa, Gst, Hdt, Rmc, Vtg, parse_gga, parse_gsa, parse_gst, parse_hdt, parse_rmc, parse_vtg, split_sentence,
+};
 use super::novatel::{NovatelLog, parse as parse_novatel};
 
 /// A decoded sentence.
@@ -58,9 +60,10 @@ pub fn parse_sentence(kind: FrameKind, text: &str) -> Result<Sentence, SentenceE
         FrameKind::NovatelAscii | FrameKind::NovatelShortAscii => {
             let log = parse_novatel(text)?;
             let name = match &log {
-                NovatelLog::BestPos(h, _) | NovatelLog::InsPva(h, _) | NovatelLog::InsPvaX(h, _) | NovatelLog::Other(h) => {
-                    h.name.clone()
-                }
+                NovatelLog::BestPos(h, _)
+                | NovatelLog::InsPva(h, _)
+                | NovatelLog::InsPvaX(h, _)
+                | NovatelLog::Other(h) => h.name.clone(),
             };
             Ok(Sentence { name, talker: None, message: Message::Novatel(log) })
         }
@@ -97,7 +100,8 @@ mod tests {
         assert_eq!((s.name.as_str(), s.talker.as_deref()), ("GGA", Some("BD")));
         let s = parse_sentence(FrameKind::Nmea, "$GPGSV,3,1,11*00").unwrap();
         assert_eq!((s.name.as_str(), &s.message), ("GSV", &Message::Other));
-        let s = parse_sentence(FrameKind::Nmea, "$GTIMU,0,6.000,3.3755,-0.0768,-3.0907,-0.1633,0.6105,0.7855,27.5*4C").unwrap();
+        let s = parse_sentence(FrameKind::Nmea, "$GTIMU,0,6.000,3.3755,-0.0768,-3.0907,-0.1633,0.6105,0.7855,27.5*4C")
+            .unwrap();
         assert_eq!((s.name.as_str(), s.talker), ("GTIMU", None));
     }
 

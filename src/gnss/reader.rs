@@ -1,0 +1,152 @@
+//! The receiver's serial adapter: open the port, read, stamp each chunk at receive time, decode, hand
+//! each fix to the caller. On a read error or an unplugged adapter it logs, waits
+//! `reconnect_period_ms`, reopens, and counts; it returns only when told to stop.
+//!
+//! Generic over [`PortOpener`] so that tests open a pseudo-terminal through the same serial code; a
+//! quiet line (a read timeout) flushes the epoch in progress, so the last fix of a burst never waits
+//! for the next one.
+
+use std::io::{ErrorKind, Read};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::Duration;
+
+use super::config::{GnssConfig, Parity};
+use super::decoder::GnssDecoder;
+use super::fix::GnssFix;
+use crate::time::Clock;
+
+/// Opens the byte source, again after each failure.
+pub trait PortOpener {
+    type Port: Read;
+    fn open(&mut self) -> std::io::Result<Self::Port>;
+    /// What to call it in logs.
+    fn name(&self) -> String;
+}
+
+/// A serial port (or pseudo-terminal) by path, 8 data bits, 1 stop bit.
+#[derive(Debug, Clone)]
+pub struct SerialOpener {
+    pub path: String,
+    pub baud: u32,
+    pub parity: Parity,
+    /// Read timeout: a quiet line of this long flushes the epoch in progress.
+    pub read_timeout: Duration,
+}
+
+impl SerialOpener {
+    pub fn from_config(c: &GnssConfig) -> Self {
+        SerialOpener { path: c.port.clone(), baud: c.baud, parity: c.parity, read_timeout: Duration::from_millis(50) }
+    }
+}
+
+impl PortOpener for SerialOpener {
+    type Port = Box<dyn serialport::SerialPort>;
+
+    fn open(&mut self) -> std::io::Result<Self::Port> {
+        let parity = match self.parity {
+            Parity::None => serialport::Parity::None,
+            Parity::Even => serialport::Parity::Even,
+            Parity::Odd => serialport::Parity::Odd,
+        };
+        serialport::new(&self.path, self.baud)
+            .data_bits(serialport::DataBits::Eight)
+            .stop_bits(serialport::StopBits::One)
+            .flow_control(serialport::FlowControl::None)
+            .parity(parity)
+            .timeout(self.read_timeout)
+            .open()
+            .map_err(std::io::Error::from)
+    }
+
+    fn name(&self) -> String {
+        self.path.clone()
+    }
+}
+
+/// Counters, readable from other threads while the reader runs.
+#[derive(Debug, Default)]
+pub struct ReaderStats {
+    pub bytes: AtomicU64,
+    pub fixes: AtomicU64,
+    pub opens: AtomicU64,
+    pub open_failures: AtomicU64,
+    pub read_errors: AtomicU64,
+    /// Times the port was reopened after having been open.
+    pub reconnects: AtomicU64,
+    /// Frames rejected by the framer or the parsers.
+    pub decode_errors: AtomicU64,
+}
+
+/// Sleeps `total` in short steps, returning early when `stop` is set.
+fn nap(total: Duration, stop: &AtomicBool) {
+    let step = Duration::from_millis(20);
+    let mut left = total;
+    while !stop.load(Ordering::Relaxed) && !left.is_zero() {
+        let d = left.min(step);
+        std::thread::sleep(d);
+        left = left.saturating_sub(d);
+    }
+}
+
+/// Runs until `stop` is set. Each fix goes to `on_fix` as soon as its epoch completes.
+pub fn run<O: PortOpener>(
+    mut opener: O,
+    config: &GnssConfig,
+    clock: &dyn Clock,
+    stop: &AtomicBool,
+    stats: &Arc<ReaderStats>,
+    mut on_fix: impl FnMut(GnssFix),
+) {
+    let reconnect = Duration::from_millis(config.reconnect_period_ms);
+    let mut decoder = GnssDecoder::new(config);
+    let mut was_open = false;
+    let mut buf = [0u8; 4096];
+    while !stop.load(Ordering::Relaxed) {
+        let mut port = match opener.open() {
+            Ok(p) => p,
+            Err(e) => {
+                if stats.open_failures.fetch_add(1, Ordering::Relaxed).is_multiple_of(20) {
+                    tracing::warn!("GNSS receiver {}: cannot open: {e}; retrying every {reconnect:?}", opener.name());
+                }
+                nap(reconnect, stop);
+                continue;
+            }
+        };
+        stats.opens.fetch_add(1, Ordering::Relaxed);
+        if was_open {
+            stats.reconnects.fetch_add(1, Ordering::Relaxed);
+        }
+        was_open = true;
+        tracing::info!("GNSS receiver {}: open", opener.name());
+        let mut emit = |f: GnssFix| {
+            stats.fixes.fetch_add(1, Ordering::Relaxed);
+            on_fix(f)
+        };
+        while !stop.load(Ordering::Relaxed) {
+            match port.read(&mut buf) {
+                Ok(0) => {
+                    tracing::warn!("GNSS receiver {}: end of stream", opener.name());
+                    break;
+                }
+                Ok(n) => {
+                    stats.bytes.fetch_add(n as u64, Ordering::Relaxed);
+                    decoder.feed_fixes(clock.now(), buf.get(..n).unwrap_or_default(), &mut emit);
+                }
+                Err(e) if e.kind() == ErrorKind::TimedOut || e.kind() == ErrorKind::WouldBlock => {
+                    decoder.flush_epoch(&mut emit);
+                }
+                Err(e) if e.kind() == ErrorKind::Interrupted => {}
+                Err(e) => {
+                    stats.read_errors.fetch_add(1, Ordering::Relaxed);
+                    tracing::warn!("GNSS receiver {}: read error: {e}; reopening", opener.name());
+                    break;
+                }
+            }
+            stats.decode_errors.store(decoder.counts.error_total(), Ordering::Relaxed);
+        }
+        decoder.flush(clock.now(), &mut |_| {}, &mut emit);
+        drop(port);
+        nap(reconnect, stop);
+    }
+}
