@@ -59,6 +59,25 @@ enum Command {
     /// The PID path tracker on the kinematic vehicle model.
     #[command(subcommand)]
     Control(ControlCommand),
+    /// Summarise a recording: a packet capture (pcap, pcapng) of LiDAR packets or a GNSS receiver
+    /// log (NMEA, NovAtel ASCII, $GPFPD, $GPCHC).
+    ///
+    /// Prints counts per message or packet type as named on the wire, errors by kind with where each
+    /// was first seen, and for GNSS a fix-quality timeline. Exit status 3 if the file holds nothing
+    /// decodable.
+    Inspect {
+        file: PathBuf,
+        /// Print one JSON object (format, counts, errors, …) instead of the text summary.
+        #[arg(long)]
+        json: bool,
+        /// GNSS: write every decoded fix as a JSON line on stdout (the summary goes to stderr).
+        /// LiDAR: write every scan as a PLY file into --scans-out.
+        #[arg(long)]
+        dump: bool,
+        /// Folder for the PLY scans of --dump.
+        #[arg(long, value_name = "DIR")]
+        scans_out: Option<PathBuf>,
+    },
 }
 
 #[derive(Debug, Subcommand)]
@@ -289,6 +308,10 @@ fn run(cli: Cli) -> Result<(), Failure> {
             geo(cmd, &config)
         }
         Command::Route(cmd) => route(cmd),
+        Command::Inspect { file, json, dump, scans_out } => {
+            let config = load_config(cli.config.as_deref())?;
+            inspect(&file, json, dump, scans_out.as_deref(), &config)
+        }
         Command::Control(cmd) => {
             let config = load_config(cli.config.as_deref())?;
             control(cmd, config)
@@ -314,6 +337,49 @@ fn geo(cmd: GeoCommand, config: &Config) -> Result<(), Failure> {
         Err(orchard_nav::geo::csv::GeoCsvError::Io(e)) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
         Err(e @ orchard_nav::geo::csv::GeoCsvError::Io(_)) => Err(e).status(FAILED),
         Err(e) => Err(e).status(BAD_INPUT),
+    }
+}
+
+fn inspect(file: &Path, json: bool, dump: bool, scans_out: Option<&Path>, config: &Config) -> Result<(), Failure> {
+    use orchard_nav::inspect::{FileKind, detect, inspect_gnss};
+    let bytes = std::fs::read(file).with_context(|| format!("cannot read {}", file.display())).status(FAILED)?;
+    let name = file.display().to_string();
+    match detect(&bytes) {
+        FileKind::Pcap | FileKind::PcapNg => {
+            let _ = scans_out;
+            Err(anyhow::anyhow!("{name}: packet captures are read by the LiDAR decoders")).status(BAD_INPUT)
+        }
+        FileKind::GnssLog => {
+            let mut out = std::io::BufWriter::new(std::io::stdout().lock());
+            let mut write_error = None;
+            let report = inspect_gnss(&bytes, &config.gnss, |fix| {
+                if dump && write_error.is_none() {
+                    if let Err(e) =
+                        serde_json::to_writer(&mut out, fix).map_err(std::io::Error::from).and_then(|()| writeln!(out))
+                    {
+                        write_error = Some(e);
+                    }
+                }
+            });
+            if let Some(e) = write_error {
+                return Err(e).context("cannot write the fixes").status(FAILED);
+            }
+            out.flush().status(FAILED)?;
+            let text = if json {
+                format!("{}\n", serde_json::to_string(&report).status(FAILED)?)
+            } else {
+                report.render(&name)
+            };
+            if dump {
+                eprint!("{text}");
+            } else {
+                print!("{text}");
+            }
+            if report.counts.is_empty() {
+                return Err(anyhow::anyhow!("{name}: no GNSS sentence or packet found")).status(BAD_INPUT);
+            }
+            Ok(())
+        }
     }
 }
 

@@ -195,3 +195,38 @@ fn every_subcommand_explains_itself() {
     let out = bin().arg("no-such-command").output().unwrap();
     assert_eq!(out.status.code(), Some(2));
 }
+
+#[test]
+fn inspect_summarises_a_gnss_log_as_json_with_counts_and_errors() {
+    let out = bin()
+        .args(["inspect", "--json"])
+        .arg(root().join("fixtures/gnss/gpgga-gprmc-bestpos.tcp-payload.txt"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["format"], "NMEA+NovAtel");
+    assert_eq!(v["counts"]["BESTPOSA"], 40);
+    assert_eq!(v["counts"]["GGA"], 40);
+    assert_eq!(v["errors"], serde_json::json!({}));
+    assert_eq!(v["timeline"][0]["quality"], "single");
+}
+
+#[test]
+fn inspect_dump_writes_one_json_fix_per_line() {
+    let out = bin().args(["inspect", "--dump"]).arg(root().join("fixtures/gnss/nmea.log")).output().unwrap();
+    assert!(out.status.success());
+    let lines: Vec<serde_json::Value> = text(&out.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 120);
+    assert!(lines.iter().all(|f| f["quality"] == "rtk_fixed" && f["status"] == 2));
+    assert!(text(&out.stderr).contains("fix quality timeline"));
+}
+
+#[test]
+fn inspect_of_a_file_with_nothing_decodable_exits_3() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("noise.bin");
+    std::fs::write(&f, [0u8, 1, 2, 3, 250, 251]).unwrap();
+    let out = bin().arg("inspect").arg(&f).output().unwrap();
+    assert_eq!(out.status.code(), Some(3));
+}

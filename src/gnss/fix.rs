@@ -57,6 +57,22 @@ pub const STATUS_SBAS_FIX: i8 = 1;
 pub const STATUS_GBAS_FIX: i8 = 2;
 
 impl FixQuality {
+    /// The name used in configuration and reports.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            FixQuality::NoFix => "no_fix",
+            FixQuality::Single => "single",
+            FixQuality::Dgps => "dgps",
+            FixQuality::Sbas => "sbas",
+            FixQuality::Ppp => "ppp",
+            FixQuality::RtkFloat => "rtk_float",
+            FixQuality::RtkFixed => "rtk_fixed",
+            FixQuality::DeadReckoning => "dead_reckoning",
+            FixQuality::Manual => "manual",
+            FixQuality::Simulator => "simulator",
+        }
+    }
+
     /// GGA quality indicator.
     pub fn from_gga(q: u8) -> FixQuality {
         match q {
