@@ -353,12 +353,12 @@ fn inspect(file: &Path, json: bool, dump: bool, scans_out: Option<&Path>, config
             let mut out = std::io::BufWriter::new(std::io::stdout().lock());
             let mut write_error = None;
             let report = inspect_gnss(&bytes, &config.gnss, |fix| {
-                if dump && write_error.is_none() {
-                    if let Err(e) =
+                if dump
+                    && write_error.is_none()
+                    && let Err(e) =
                         serde_json::to_writer(&mut out, fix).map_err(std::io::Error::from).and_then(|()| writeln!(out))
-                    {
-                        write_error = Some(e);
-                    }
+                {
+                    write_error = Some(e);
                 }
             });
             if let Some(e) = write_error {
