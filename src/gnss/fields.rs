@@ -114,6 +114,19 @@ impl<'a> Fields<'a> {
         }
     }
 
+    /// Decimal degrees of latitude at `index` and longitude at `index + 1`, range-checked.
+    pub fn lat_lon_deg(&self, index: usize) -> Result<(f64, f64), FieldError> {
+        let lat = self.f64(index, "latitude")?;
+        let lon = self.f64(index + 1, "longitude")?;
+        if lat.abs() > 90.0 {
+            return Err(self.err(index, "latitude", "degrees within [-90, 90]"));
+        }
+        if lon.abs() > 180.0 {
+            return Err(self.err(index + 1, "longitude", "degrees within [-180, 180]"));
+        }
+        Ok((lat, lon))
+    }
+
     /// NMEA `hhmmss.ss` → milliseconds of the day.
     pub fn opt_time_of_day_ms(&self, index: usize, name: &'static str) -> Result<Option<u32>, FieldError> {
         let s = self.raw(index).trim();

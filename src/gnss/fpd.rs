@@ -80,28 +80,9 @@ fn status(f: &Fields<'_>, index: usize) -> Result<String, FieldError> {
     }
 }
 
-fn lat_lon(f: &Fields<'_>, lat_index: usize) -> Result<(f64, f64), FieldError> {
-    let lat = f.f64(lat_index, "latitude")?;
-    let lon = f.f64(lat_index + 1, "longitude")?;
-    let bad = |index, name| FieldError::Value {
-        sentence: f.sentence.to_owned(),
-        index,
-        name,
-        value: f.raw(index).to_owned(),
-        expected: "degrees within range",
-    };
-    if lat.abs() > 90.0 {
-        return Err(bad(lat_index, "latitude"));
-    }
-    if lon.abs() > 180.0 {
-        return Err(bad(lat_index + 1, "longitude"));
-    }
-    Ok((lat, lon))
-}
-
 pub(crate) fn parse_fpd(f: &Fields<'_>) -> Result<Fpd, FieldError> {
     f.expect_count(15, 15)?;
-    let (lat_deg, lon_deg) = lat_lon(f, 6)?;
+    let (lat_deg, lon_deg) = f.lat_lon_deg(6)?;
     Ok(Fpd {
         gps_week: f.u32(1, "GPS week")?,
         gps_seconds: f.f64(2, "GPS time")?,
@@ -134,7 +115,7 @@ pub(crate) fn parse_gtimu(f: &Fields<'_>) -> Result<Gtimu, FieldError> {
 
 pub(crate) fn parse_chc(f: &Fields<'_>) -> Result<Chc, FieldError> {
     f.expect_count(23, 23)?;
-    let (lat_deg, lon_deg) = lat_lon(f, 12)?;
+    let (lat_deg, lon_deg) = f.lat_lon_deg(12)?;
     Ok(Chc {
         gps_week: f.u32(1, "GPS week")?,
         gps_seconds: f.f64(2, "GPS time")?,

@@ -169,15 +169,7 @@ impl Framer {
     pub fn finish(&mut self, sink: &mut impl FnMut(FrameEvent<'_>)) {
         // a binary candidate still waiting for bytes is not a frame: re-frame its bytes
         while self.state == State::Binary && !self.buf.is_empty() {
-            let first = self.start_offset;
-            for &b in self.buf.iter().skip(1).rev() {
-                self.replay.push_front(b);
-            }
-            self.buf.clear();
-            self.state = State::Idle;
-            self.note_noise(first, 1);
-            self.offset = first + 1;
-            self.line = self.start_line;
+            self.abandon_binary_candidate();
             while let Some(r) = self.replay.pop_front() {
                 self.byte(r, sink);
             }
@@ -319,20 +311,22 @@ impl Framer {
                 self.buf.clear();
                 self.state = State::Idle;
             }
-            Binary::NotAFrame => {
-                // the sync byte was noise; everything after it is framed again, ahead of new input
-                let first = self.start_offset;
-                for &b in self.buf.iter().skip(1).rev() {
-                    self.replay.push_front(b);
-                }
-                self.buf.clear();
-                self.state = State::Idle;
-                self.note_noise(first, 1);
-                // rewind the position to just after the false sync byte
-                self.offset = first + 1;
-                self.line = self.start_line;
-            }
+            Binary::NotAFrame => self.abandon_binary_candidate(),
         }
+    }
+
+    /// The binary candidate's sync byte was noise: everything after it is queued to be framed again,
+    /// ahead of new input, from the position just after that byte.
+    fn abandon_binary_candidate(&mut self) {
+        let first = self.start_offset;
+        for &b in self.buf.iter().skip(1).rev() {
+            self.replay.push_front(b);
+        }
+        self.buf.clear();
+        self.state = State::Idle;
+        self.note_noise(first, 1);
+        self.offset = first + 1;
+        self.line = self.start_line;
     }
 }
 

@@ -166,23 +166,6 @@ fn word(f: &Fields<'_>, index: usize, name: &'static str) -> Result<String, Fiel
     }
 }
 
-fn lat_lon(f: &Fields<'_>, index: usize) -> Result<(f64, f64), FieldError> {
-    let lat = f.f64(index, "latitude")?;
-    let lon = f.f64(index + 1, "longitude")?;
-    for (i, v, limit, name) in [(index, lat, 90.0, "latitude"), (index + 1, lon, 180.0, "longitude")] {
-        if v.abs() > limit {
-            return Err(FieldError::Value {
-                sentence: f.sentence.to_owned(),
-                index: i,
-                name,
-                value: f.raw(i).to_owned(),
-                expected: "degrees within range",
-            });
-        }
-    }
-    Ok((lat, lon))
-}
-
 fn count_err(sentence: &str, what: &str) -> FieldError {
     FieldError::Count { sentence: sentence.to_owned(), found: 0, expected: what.to_owned() }
 }
@@ -219,7 +202,7 @@ pub fn parse(text: &str) -> Result<NovatelLog, FieldError> {
     match name.as_str() {
         "BESTPOSA" => {
             f.expect_count(21, 21)?;
-            let (lat_deg, lon_deg) = lat_lon(&f, 3)?;
+            let (lat_deg, lon_deg) = f.lat_lon_deg(3)?;
             Ok(NovatelLog::BestPos(
                 header,
                 BestPos {
@@ -243,7 +226,7 @@ pub fn parse(text: &str) -> Result<NovatelLog, FieldError> {
         }
         "INSPVAA" | "INSPVASA" => {
             f.expect_count(12, 12)?;
-            let (lat_deg, lon_deg) = lat_lon(&f, 3)?;
+            let (lat_deg, lon_deg) = f.lat_lon_deg(3)?;
             Ok(NovatelLog::InsPva(
                 header,
                 InsPva {
@@ -264,7 +247,7 @@ pub fn parse(text: &str) -> Result<NovatelLog, FieldError> {
         }
         "INSPVAXA" => {
             f.expect_count(23, 23)?;
-            let (lat_deg, lon_deg) = lat_lon(&f, 3)?;
+            let (lat_deg, lon_deg) = f.lat_lon_deg(3)?;
             Ok(NovatelLog::InsPvaX(
                 header,
                 InsPvaX {
