@@ -12,6 +12,7 @@
 //!   dual-return pair at the next pair's azimuth and stopped interpolating in the last pair;
 //!   [`AzimuthRule::Nebula`] reproduces that for the comparison, and the manual's rule (our default)
 //!   is measured against the reference too.
+//!
 //! Both decoders already give REP-103 axes (x forward, y left, z up), as nebula does.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
@@ -155,7 +156,8 @@ fn helios16p_points_match_nebulas_reference_within_a_millimetre() {
 #[test]
 fn vlp16_dual_points_match_nebulas_reference_within_a_millimetre() {
     let reference = read_pcd(&fixture("vlp16-dual/1673400472138016708.pcd"));
-    let options = DecoderOptions { min_range_m: 0.3, max_range_m: 300.0, return_mode: None, distance_resolution_m: None };
+    let options =
+        DecoderOptions { min_range_m: 0.3, max_range_m: 300.0, return_mode: None, distance_resolution_m: None };
     let capture = fixture("vlp16-dual/vlp16_dual_derived.pcap");
     let nebula_rule = Vlp16Decoder::new(options.clone()).with_azimuth_rule(AzimuthRule::Nebula);
     let scans = scans_of(&capture, 2368, |b, out| nebula_rule.decode(b, out));
@@ -190,11 +192,8 @@ fn vlp16_dual_points_match_nebulas_reference_within_a_millimetre() {
         reference.len()
     );
     assert!(beyond > 0 && beyond < reference.len() / 5);
-    assert_eq!(scans.iter().map(|s| (s.complete, s.lost_packets)).collect::<Vec<_>>(), [
-        (false, 0),
-        (true, 0),
-        (true, 0),
-        (true, 0),
-        (false, 0)
-    ]);
+    assert_eq!(
+        scans.iter().map(|s| (s.complete, s.lost_packets)).collect::<Vec<_>>(),
+        [(false, 0), (true, 0), (true, 0), (true, 0), (false, 0)]
+    );
 }

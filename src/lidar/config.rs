@@ -20,6 +20,16 @@ pub enum LidarModel {
     Vlp16,
 }
 
+impl LidarModel {
+    pub fn name(self) -> &'static str {
+        match self {
+            LidarModel::Rs16 => "RS-LiDAR-16",
+            LidarModel::Helios16p => "RS-Helios-16P",
+            LidarModel::Vlp16 => "VLP-16",
+        }
+    }
+}
+
 /// `"auto"` or a fixed value.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub enum ResolutionSetting {

@@ -32,8 +32,8 @@ const LENS: Lens = Lens { rx_m: 0.034_98, rz_m: 0.0 };
 const BLOCK_US: f32 = 55.56;
 /// Firing time of each record after its block's first firing (µs).
 const FIRING_US: [f32; 32] = [
-    0.00, 3.15, 6.30, 9.45, 13.26, 17.08, 20.56, 23.71, 26.53, 27.77, 31.49, 32.73, 36.46, 38.94, 41.42, 43.91,
-    55.56, 58.70, 61.85, 65.00, 68.82, 72.64, 76.12, 79.27, 82.08, 83.32, 87.05, 88.29, 92.01, 94.50, 96.98, 99.46,
+    0.00, 3.15, 6.30, 9.45, 13.26, 17.08, 20.56, 23.71, 26.53, 27.77, 31.49, 32.73, 36.46, 38.94, 41.42, 43.91, 55.56,
+    58.70, 61.85, 65.00, 68.82, 72.64, 76.12, 79.27, 82.08, 83.32, 87.05, 88.29, 92.01, 94.50, 96.98, 99.46,
 ];
 const VERTICAL_AT: usize = 468;
 const HORIZONTAL_AT: usize = 564;
@@ -125,7 +125,11 @@ pub(crate) fn looks_like_helios_difop(b: &[u8]) -> bool {
 impl HeliosDifop {
     pub fn parse(b: &[u8]) -> Result<HeliosDifop, DecodeError> {
         if b.len() != PACKET_LEN {
-            return Err(DecodeError::WrongLength { kind: PacketKind::Helios16pDifop, found: b.len(), expected: PACKET_LEN });
+            return Err(DecodeError::WrongLength {
+                kind: PacketKind::Helios16pDifop,
+                found: b.len(),
+                expected: PACKET_LEN,
+            });
         }
         if !b.starts_with(&DIFOP_MAGIC) {
             return Err(DecodeError::BadMagic { expected: PacketKind::Helios16pDifop, found: head4(b) });
@@ -210,7 +214,11 @@ impl Helios16pDecoder {
 
     pub fn decode(&self, b: &[u8], out: &mut Vec<PacketPoint>) -> Result<PacketInfo, DecodeError> {
         if b.len() != PACKET_LEN {
-            return Err(DecodeError::WrongLength { kind: PacketKind::Helios16pMsop, found: b.len(), expected: PACKET_LEN });
+            return Err(DecodeError::WrongLength {
+                kind: PacketKind::Helios16pMsop,
+                found: b.len(),
+                expected: PACKET_LEN,
+            });
         }
         if !b.starts_with(&MSOP_MAGIC) {
             return Err(match super::detect(b) {

@@ -1,18 +1,20 @@
-//! What `orchard-nav inspect FILE` needs: a stream of capture records in, a report out — packet
-//! kinds, UDP ports, errors by kind with the first record of each, the scans with their counts —
-//! and each finished scan handed to the caller (to dump as PLY). The model is the configured one
-//! or, with `model = None`, the one the first point packet shows.
+//! What `orchard-nav inspect FILE` needs for a packet capture: a stream of records in, a
+//! [`LidarReport`] out — packet kinds, UDP ports, errors by kind with the first record of each, the
+//! scans with their counts — and each finished scan handed to the caller (to dump as PLY). The
+//! model is the configured one or, with `model = None`, the one the first point packet shows.
+//! Record numbers are 1-based, as Wireshark numbers frames.
 
+use serde::Serialize;
 use std::collections::BTreeMap;
 use std::time::Duration;
 
 use super::pcap::{CaptureError, Captured, Packets};
 use super::scan::{Scan, ScanAssembler, ScanCounts, ScanLimits};
-use super::{Decoded, ErrorCounts, ErrorKind, LidarConfig, LidarModel, PacketDecoder, PacketKind, PacketPoint, detect};
+use super::{Decoded, LidarConfig, LidarModel, PacketDecoder, PacketKind, PacketPoint, detect};
 use crate::time::Stamp;
 
 /// One scan, summed up.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
 pub struct ScanSummary {
     pub points: usize,
     pub complete: bool,
@@ -23,13 +25,26 @@ pub struct ScanSummary {
     pub reordered_packets: u32,
 }
 
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct InspectReport {
+/// Where an error kind was first seen.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct FirstPacket {
+    pub count: u64,
+    /// 1-based record number of its first occurrence.
+    pub first_record: u64,
+    pub first_message: String,
+}
+
+/// The report on a LiDAR capture.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct LidarReport {
+    /// Capture records read.
     pub records: u64,
-    pub by_kind: BTreeMap<PacketKind, u64>,
+    /// Datagrams by packet kind ("RS-LiDAR-16 MSOP", …).
+    pub packets: BTreeMap<String, u64>,
     /// Datagrams per UDP destination port.
-    pub by_port: BTreeMap<u16, u64>,
-    pub errors: ErrorCounts,
+    pub ports: BTreeMap<u16, u64>,
+    /// Rejected records by error kind.
+    pub errors: BTreeMap<String, FirstPacket>,
     pub model: Option<LidarModel>,
     pub device_info_packets: u64,
     pub points: u64,
@@ -49,7 +64,7 @@ pub struct Inspector {
     pending_difop: Option<Vec<u8>>,
     assembler: ScanAssembler,
     points: Vec<PacketPoint>,
-    report: InspectReport,
+    report: LidarReport,
 }
 
 fn model_of(kind: PacketKind) -> Option<LidarModel> {
@@ -78,7 +93,7 @@ impl Inspector {
             pending_difop: None,
             assembler: ScanAssembler::new(config.split_azimuth_cdeg(), ScanLimits::default()),
             points: Vec::with_capacity(384),
-            report: InspectReport { model, ..InspectReport::default() },
+            report: LidarReport { model, ..LidarReport::default() },
             config,
         })
     }
@@ -90,9 +105,9 @@ impl Inspector {
         r.records += 1;
         r.first_capture.get_or_insert(capture_time);
         r.last_capture = Some(capture_time);
-        *r.by_port.entry(dst_port).or_default() += 1;
+        *r.ports.entry(dst_port).or_default() += 1;
         let kind = detect(payload);
-        *r.by_kind.entry(kind).or_default() += 1;
+        *r.packets.entry(kind.name().to_owned()).or_default() += 1;
         if self.decoder.is_none() && self.fixed_model.is_none() {
             match model_of(kind) {
                 Some(m) => {
@@ -115,10 +130,11 @@ impl Inspector {
         let Some(decoder) = self.decoder.as_mut() else {
             // no model yet and not a packet of any: it can only be an error
             let kind = match payload.len() {
-                super::rs16::PACKET_LEN | super::vlp16::PACKET_LEN => ErrorKind::BadMagic,
-                _ => ErrorKind::WrongLength,
+                super::rs16::PACKET_LEN | super::vlp16::PACKET_LEN => "bad header magic",
+                _ => "wrong length",
             };
-            self.report.errors.record(kind, index);
+            let message = format!("{} bytes starting {:02x?}", payload.len(), super::head4(payload));
+            self.error(kind, index, message);
             return None;
         };
         self.points.clear();
@@ -136,19 +152,28 @@ impl Inspector {
                 self.note(scan)
             }
             Err(e) => {
-                self.report.errors.record(e.kind(), index);
+                self.error(e.kind().name(), index, e.to_string());
                 None
             }
         }
+    }
+
+    fn error(&mut self, kind: &str, index: u64, message: String) {
+        let e = self.report.errors.entry(kind.to_owned()).or_insert(FirstPacket {
+            count: 0,
+            first_record: index + 1,
+            first_message: message,
+        });
+        e.count += 1;
     }
 
     /// A record from [`Packets`].
     pub fn push_captured(&mut self, c: &Captured) -> Option<Scan> {
         match &c.datagram {
             Ok(d) => self.push(c.index, c.capture_time, d.dst.port(), &d.payload),
-            Err(_) => {
+            Err(e) => {
                 self.report.records += 1;
-                self.report.errors.record(ErrorKind::NotUdp, c.index);
+                self.error(super::ErrorKind::NotUdp.name(), c.index, e.to_string());
                 None
             }
         }
@@ -176,8 +201,65 @@ impl Inspector {
         scan
     }
 
-    pub fn report(&self) -> &InspectReport {
+    pub fn report(&self) -> &LidarReport {
         &self.report
+    }
+}
+
+impl LidarReport {
+    /// The text summary `inspect` prints.
+    pub fn render(&self, name: &str) -> String {
+        let model = self.model.map_or("no LiDAR model found", LidarModel::name);
+        let span = match (self.first_capture, self.last_capture) {
+            (Some(a), Some(b)) => b.saturating_sub(a).as_secs_f64(),
+            _ => 0.0,
+        };
+        let mut s = format!("{name}: LiDAR capture ({model}), {} records over {span:.3} s\n", self.records);
+        s.push_str("packets:\n");
+        for (k, v) in &self.packets {
+            s.push_str(&format!("  {k:<22} {v:>8}\n"));
+        }
+        s.push_str("UDP destination ports:\n");
+        for (k, v) in &self.ports {
+            s.push_str(&format!("  {k:<22} {v:>8}\n"));
+        }
+        if self.errors.is_empty() {
+            s.push_str("errors: none\n");
+        } else {
+            s.push_str("errors:\n");
+            for (k, e) in &self.errors {
+                s.push_str(&format!(
+                    "  {k:<22} {:>8}  first at record {}: {}\n",
+                    e.count, e.first_record, e.first_message
+                ));
+            }
+        }
+        let c = &self.scan_counts;
+        s.push_str(&format!(
+            "points: {} (dropped: {} out of range, {} repeated second returns)\n\
+             scans: {} ({} incomplete); packets lost {}, reordered {}, late {}, duplicate {}, stream breaks {}\n",
+            self.points,
+            self.out_of_range,
+            self.duplicate_returns,
+            c.scans,
+            c.incomplete_scans,
+            c.lost_packets,
+            c.reordered_packets,
+            c.late_packets_dropped,
+            c.duplicate_packets,
+            c.stream_breaks
+        ));
+        for (i, sc) in self.scans.iter().enumerate() {
+            s.push_str(&format!(
+                "  scan {i:>4}: {:>7} points, {:>4} packets, {:.3} s{}{}\n",
+                sc.points,
+                sc.packets,
+                sc.end.saturating_since(sc.start).as_secs_f64(),
+                if sc.complete { "" } else { ", incomplete" },
+                if sc.lost_packets > 0 { format!(", {} lost", sc.lost_packets) } else { String::new() },
+            ));
+        }
+        s
     }
 }
 
@@ -187,7 +269,7 @@ pub fn inspect_file(
     config: &LidarConfig,
     model: Option<LidarModel>,
     mut on_scan: impl FnMut(&Scan),
-) -> Result<InspectReport, CaptureError> {
+) -> Result<LidarReport, CaptureError> {
     let mut inspector = Inspector::new(config, model).map_err(CaptureError::Format)?;
     for record in Packets::open(path)? {
         if let Some(scan) = inspector.push_captured(&record?) {

@@ -322,9 +322,12 @@ impl PacketDecoder {
         }
         let text = std::fs::read_to_string(&config.angles_file)
             .map_err(|e| format!("lidar.angles_file {}: {e}", config.angles_file))?;
-        let angles = helios16p::parse_angle_csv(&text).map_err(|e| format!("lidar.angles_file {}: {e}", config.angles_file))?;
+        let angles =
+            helios16p::parse_angle_csv(&text).map_err(|e| format!("lidar.angles_file {}: {e}", config.angles_file))?;
         Ok(match decoder {
-            PacketDecoder::Rs16(d) => PacketDecoder::Rs16(d.with_elevations_deg(&angles.map(|(v, _)| f64::from(v) * 0.01))),
+            PacketDecoder::Rs16(d) => {
+                PacketDecoder::Rs16(d.with_elevations_deg(&angles.map(|(v, _)| f64::from(v) * 0.01)))
+            }
             PacketDecoder::Helios16p(d) => PacketDecoder::Helios16p(d.with_angles_cdeg(&angles)),
             PacketDecoder::Vlp16(_) => return Err("lidar.angles_file applies to RoboSense models only".into()),
         })
@@ -341,23 +344,28 @@ impl PacketDecoder {
     /// Decodes any packet of this decoder's model: point packets append to `out`, device-info
     /// packets update the calibration. A packet of another model is a [`DecodeError::WrongModel`].
     pub fn decode(&mut self, payload: &[u8], out: &mut Vec<PacketPoint>) -> Result<Decoded, DecodeError> {
+        let kind = detect(payload);
         match self {
-            PacketDecoder::Rs16(d) => {
-                if payload.starts_with(&rs16::DIFOP_MAGIC) && payload.len() == rs16::PACKET_LEN {
+            PacketDecoder::Rs16(d) => match kind {
+                PacketKind::Rs16Difop => {
                     d.apply_difop(&rs16::Difop::parse(payload)?);
                     Ok(Decoded::DeviceInfo)
-                } else {
-                    d.decode(payload, out).map(Decoded::Points)
                 }
-            }
-            PacketDecoder::Helios16p(d) => {
-                if payload.starts_with(&rs16::DIFOP_MAGIC) && payload.len() == rs16::PACKET_LEN {
+                PacketKind::Helios16pDifop => {
+                    Err(DecodeError::WrongModel { expected: PacketKind::Rs16Difop, found: PacketKind::Helios16pDifop })
+                }
+                _ => d.decode(payload, out).map(Decoded::Points),
+            },
+            PacketDecoder::Helios16p(d) => match kind {
+                PacketKind::Helios16pDifop => {
                     d.apply_difop(&helios16p::HeliosDifop::parse(payload)?);
                     Ok(Decoded::DeviceInfo)
-                } else {
-                    d.decode(payload, out).map(Decoded::Points)
                 }
-            }
+                PacketKind::Rs16Difop => {
+                    Err(DecodeError::WrongModel { expected: PacketKind::Helios16pDifop, found: PacketKind::Rs16Difop })
+                }
+                _ => d.decode(payload, out).map(Decoded::Points),
+            },
             PacketDecoder::Vlp16(d) => d.decode(payload, out).map(Decoded::Points),
         }
     }

@@ -100,7 +100,10 @@ impl<R: Read> Packets<R> {
         let source = io::Cursor::new(magic).chain(reader);
         let inner = match magic {
             [0x0A, 0x0D, 0x0D, 0x0A] => Inner::PcapNg(PcapNgReader::new(source)?),
-            [0xD4, 0xC3, 0xB2, 0xA1] | [0xA1, 0xB2, 0xC3, 0xD4] | [0x4D, 0x3C, 0xB2, 0xA1] | [0xA1, 0xB2, 0x3C, 0x4D] => {
+            [0xD4, 0xC3, 0xB2, 0xA1]
+            | [0xA1, 0xB2, 0xC3, 0xD4]
+            | [0x4D, 0x3C, 0xB2, 0xA1]
+            | [0xA1, 0xB2, 0x3C, 0x4D] => {
                 let reader = PcapReader::new(source)?;
                 let link = u32::from(reader.header().datalink);
                 Inner::Pcap(reader, link)
@@ -290,7 +293,7 @@ impl Pacer {
     /// first packet's maps to the first packet's stamp.
     pub fn pace(&mut self, capture_time: Duration, clock: &dyn Clock, sleep: &mut dyn FnMut(Duration)) -> Stamp {
         let (t0, s0) = *self.origin.get_or_insert_with(|| (capture_time, clock.now()));
-        let due = s0.add(capture_time.saturating_sub(t0));
+        let due = s0.saturating_add(capture_time.saturating_sub(t0));
         if self.pace == Pace::Original {
             let now = clock.now();
             if now < due {
@@ -348,7 +351,10 @@ mod tests {
         let raw = Duration::from_nanos(1_500_000);
         assert_eq!(scale_pcapng_time(raw, &[]), Duration::from_millis(1500));
         assert_eq!(scale_pcapng_time(raw, &[InterfaceDescriptionOption::IfTsResol(9)]), raw);
-        assert_eq!(scale_pcapng_time(raw, &[InterfaceDescriptionOption::IfTsResol(0x80 | 10)]).as_nanos(), 1_464_843_750_000);
+        assert_eq!(
+            scale_pcapng_time(raw, &[InterfaceDescriptionOption::IfTsResol(0x80 | 10)]).as_nanos(),
+            1_464_843_750_000
+        );
     }
 
     #[test]

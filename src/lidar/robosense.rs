@@ -11,7 +11,7 @@
 //! integers in 0.01°, truncated after interpolation as RoboSense's `rs_driver` does, so a point
 //! lands on the same 0.01° step as in the vendor's driver (at 150 m one step is 2.6 cm).
 
-use super::trig::{sin_cos_cdeg, wrap_cdeg};
+use super::trig::{SinCos, wrap_cdeg};
 use super::{DecodeError, DecoderOptions, PacketPoint, be16, byte};
 
 pub(crate) const BLOCKS: usize = 12;
@@ -151,6 +151,7 @@ pub(crate) fn decode_blocks(
     let (delta, block_time) = steps(&az, layout);
     let mut info = BlocksInfo { block_azimuths_cdeg: az, out_of_range: 0, duplicate_returns: 0 };
     out.reserve(BLOCKS * RECORDS);
+    let trig = SinCos::get();
     for b in 0..BLOCKS {
         let base = FIRST_BLOCK + b * BLOCK_LEN + 4;
         let block_az = i32::from(az.get(b).copied().unwrap_or(0));
@@ -183,8 +184,8 @@ pub(crate) fn decode_blocks(
             let frac = layout.chan_az_fraction.get(k).copied().unwrap_or(0.0);
             let az_h = block_az + (d * frac) as i32;
             let az_final = az_h + beams.horiz_offset_cdeg.get(laser).copied().unwrap_or(0);
-            let (sin_f, cos_f) = sin_cos_cdeg(az_final);
-            let (sin_h, cos_h) = sin_cos_cdeg(az_h);
+            let (sin_f, cos_f) = trig.of(az_final);
+            let (sin_h, cos_h) = if az_final == az_h { (sin_f, cos_f) } else { trig.of(az_h) };
             let cos_el = beams.cos_el.get(laser).copied().unwrap_or(1.0);
             let sin_el = beams.sin_el.get(laser).copied().unwrap_or(0.0);
             out.push(PacketPoint {

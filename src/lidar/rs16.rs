@@ -27,9 +27,7 @@
 //! [`Rs16Decoder`] turns MSOPs into points, with the calibration the DIFOPs give it.
 
 use super::robosense::{self, Beams, Layout, Lens, RECORDS};
-use super::{
-    DecodeError, DecoderOptions, PacketInfo, PacketKind, PacketPoint, ReturnMode, be16, byte, head4,
-};
+use super::{DecodeError, DecoderOptions, PacketInfo, PacketKind, PacketPoint, ReturnMode, be16, byte, head4};
 
 pub const PACKET_LEN: usize = 1248;
 pub const MSOP_MAGIC: [u8; 8] = [0x55, 0xAA, 0x05, 0x0A, 0x5A, 0xA5, 0x50, 0xA0];
@@ -178,11 +176,8 @@ impl Channel {
     /// or not a positive finite number).
     pub fn from_range_m(range_m: f32, intensity: u8, resolution_m: f32) -> Channel {
         let counts = (range_m / resolution_m).round();
-        let distance_raw = if counts.is_finite() && counts >= 1.0 && counts <= f32::from(u16::MAX) {
-            counts as u16
-        } else {
-            0
-        };
+        let distance_raw =
+            if counts.is_finite() && counts >= 1.0 && counts <= f32::from(u16::MAX) { counts as u16 } else { 0 };
         Channel { distance_raw, intensity }
     }
 }
@@ -223,7 +218,11 @@ pub enum EncodeError {
 }
 
 fn check_len(kind: PacketKind, b: &[u8]) -> Result<(), DecodeError> {
-    if b.len() == PACKET_LEN { Ok(()) } else { Err(DecodeError::WrongLength { kind, found: b.len(), expected: PACKET_LEN }) }
+    if b.len() == PACKET_LEN {
+        Ok(())
+    } else {
+        Err(DecodeError::WrongLength { kind, found: b.len(), expected: PACKET_LEN })
+    }
 }
 
 /// What a 1248-byte packet with the wrong magic for `expected` is instead.
@@ -596,7 +595,16 @@ mod tests {
 
     #[test]
     fn calendar_time_converts_as_utc() {
-        let t = RsTime { year: 2024, month: 2, day: 29, hour: 23, minute: 59, second: 58, millisecond: 999, microsecond: 7 };
+        let t = RsTime {
+            year: 2024,
+            month: 2,
+            day: 29,
+            hour: 23,
+            minute: 59,
+            second: 58,
+            millisecond: 999,
+            microsecond: 7,
+        };
         // 2024-02-29T23:59:58Z = 1709251198 s
         assert_eq!(t.to_unix_ns(), Some(1_709_251_198_999_007_000));
         assert_eq!(RsTime::from_unix_ns(1_709_251_198_999_007_999), Some(t));

@@ -51,7 +51,8 @@ pub struct Scan {
     pub sensor_start_ns: Option<u64>,
     /// Began at the split azimuth (and was not cut short).
     pub complete: bool,
-    /// Packets that contributed points (the packet split between two scans counts in both).
+    /// Packets of this revolution, with or without points in range (the packet split between two
+    /// scans counts in both).
     pub packets: u32,
     /// Packets missing from the sequence (sensor-time gaps).
     pub lost_packets: u32,
@@ -60,7 +61,7 @@ pub struct Scan {
 }
 
 /// Totals over the whole stream.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
 pub struct ScanCounts {
     pub packets: u64,
     pub scans: u64,
@@ -194,22 +195,20 @@ impl ScanAssembler {
         if let Some(cur) = self.current.as_mut() {
             cur.scan.lost_packets = cur.scan.lost_packets.saturating_add(lost);
         }
-        if !before.is_empty() {
-            if self.current.is_none() {
-                self.current = Some(self.start(info, before, stamp, false));
-            }
-            if let Some(cur) = self.current.as_mut() {
-                Self::append(cur, info, before, stamp);
-            }
+        if self.current.is_none() && !before.is_empty() {
+            self.current = Some(self.start(info, before, stamp, false));
+        }
+        if split_block != Some(0)
+            && let Some(cur) = self.current.as_mut()
+        {
+            Self::append(cur, info, before, stamp);
         }
         if split_block.is_some() {
             let done = self.finish(true);
             finished = finished.or(done);
-            if !after.is_empty() {
-                let mut b = self.start(info, after, stamp, true);
-                Self::append(&mut b, info, after, stamp);
-                self.current = Some(b);
-            }
+            let mut b = self.start(info, after, stamp, true);
+            Self::append(&mut b, info, after, stamp);
+            self.current = Some(b);
         }
         if self.current.as_ref().is_some_and(|c| c.scan.packets >= self.limits.max_packets) {
             let done = self.finish(false);
@@ -255,7 +254,7 @@ impl ScanAssembler {
             scan: Scan {
                 start: Stamp(packet_start_stamp + u64::from(first)),
                 end: Stamp(packet_start_stamp + u64::from(first)),
-                points: Vec::with_capacity(32 * 1024),
+                points: Vec::with_capacity(4096),
                 sensor_start_ns: sensor_clock.then_some(t0_ns),
                 complete: at_split,
                 ..Scan::default()
@@ -286,9 +285,14 @@ impl ScanAssembler {
         for p in points {
             let offset = (packet_t0 + i128::from(p.time_offset_ns)).clamp(0, i128::from(u32::MAX)) as u32;
             cur.last_offset_ns = cur.last_offset_ns.max(offset);
-            cur.scan.points.push(ScanPoint { xyz_m: p.xyz_m, intensity: p.intensity, ring: p.ring, time_offset_ns: offset });
+            cur.scan.points.push(ScanPoint {
+                xyz_m: p.xyz_m,
+                intensity: p.intensity,
+                ring: p.ring,
+                time_offset_ns: offset,
+            });
         }
-        cur.scan.end = cur.scan.start.add(std::time::Duration::from_nanos(u64::from(cur.last_offset_ns)));
+        cur.scan.end = cur.scan.start.saturating_add(std::time::Duration::from_nanos(u64::from(cur.last_offset_ns)));
     }
 
     fn finish(&mut self, reached_split: bool) -> Option<Scan> {

@@ -19,11 +19,21 @@ static TABLE: LazyLock<Table> = LazyLock::new(|| Table {
         .collect(),
 });
 
-/// (sin, cos) of `cdeg` × 0.01°, any integer (wrapped into one turn).
-#[inline]
-pub(crate) fn sin_cos_cdeg(cdeg: i32) -> (f32, f32) {
-    let i = cdeg.rem_euclid(STEPS as i32) as usize;
-    TABLE.sin_cos.get(i).copied().unwrap_or((0.0, 1.0))
+/// The table, to look up many angles without touching the lazy static each time.
+#[derive(Clone, Copy)]
+pub(crate) struct SinCos(&'static [(f32, f32)]);
+
+impl SinCos {
+    pub(crate) fn get() -> SinCos {
+        SinCos(&TABLE.sin_cos)
+    }
+
+    /// (sin, cos) of `cdeg` × 0.01°, any integer (wrapped into one turn).
+    #[inline]
+    pub(crate) fn of(self, cdeg: i32) -> (f32, f32) {
+        let i = cdeg.rem_euclid(STEPS as i32) as usize;
+        self.0.get(i).copied().unwrap_or((0.0, 1.0))
+    }
 }
 
 /// Wraps an angle in 0.01° into [0, 36000).
@@ -39,7 +49,7 @@ mod tests {
     #[test]
     fn the_table_agrees_with_sin_cos_and_wraps() {
         for cdeg in [-9000, -1, 0, 1, 4500, 9000, 17999, 35999, 36000, 45001] {
-            let (s, c) = sin_cos_cdeg(cdeg);
+            let (s, c) = SinCos::get().of(cdeg);
             let (es, ec) = (cdeg as f64 * 0.01).to_radians().sin_cos();
             assert!((s as f64 - es).abs() < 1e-7 && (c as f64 - ec).abs() < 1e-7, "{cdeg}");
         }

@@ -16,7 +16,7 @@
 //! before it. [`AzimuthRule::Nebula`] instead reproduces what tier4/nebula's decoder did at the
 //! commit of our reference cloud — used only to compare against that cloud (`tests/lidar_nebula.rs`).
 
-use super::trig::sin_cos_cdeg;
+use super::trig::SinCos;
 use super::{DecodeError, DecoderOptions, PacketInfo, PacketKind, PacketPoint, ReturnMode, byte, le16};
 
 pub const PACKET_LEN: usize = 1206;
@@ -122,6 +122,7 @@ impl Vlp16Decoder {
         let mut out_of_range = 0u16;
         let mut duplicates = 0u16;
         out.reserve(BLOCKS * 32);
+        let trig = SinCos::get();
         for blk in 0..BLOCKS {
             let base = blk * BLOCK_LEN + 4;
             let block_az = azimuth.get(blk).copied().unwrap_or(0) as f32;
@@ -143,7 +144,7 @@ impl Vlp16Decoder {
                     }
                     let t_us = laser as f32 * LASER_US + firing as f32 * SEQUENCE_US;
                     let az = (block_az + d * t_us / BLOCK_US).round() as i32 % 36_000;
-                    let (sin_a, cos_a) = sin_cos_cdeg(az);
+                    let (sin_a, cos_a) = trig.of(az);
                     let cos_el = self.cos_el.get(laser).copied().unwrap_or(1.0);
                     let sin_el = self.sin_el.get(laser).copied().unwrap_or(0.0);
                     let xy = range_m * cos_el;

@@ -1,0 +1,45 @@
+//! RS-Helios-16P MSOP and DIFOP on arbitrary bytes: a typed error or points, never a panic; at
+//! most 384 finite points a packet, nothing appended on an error.
+#![no_main]
+
+use libfuzzer_sys::fuzz_target;
+use orchard_nav::lidar::helios16p::{Helios16pDecoder, HeliosDifop, MSOP_MAGIC};
+use orchard_nav::lidar::rs16::{DIFOP_MAGIC, PACKET_LEN};
+use orchard_nav::lidar::{DecoderOptions, ReturnMode, detect};
+
+fuzz_target!(|data: &[u8]| {
+    let Some((&flags, rest)) = data.split_first() else { return };
+    let mut packet = rest.to_vec();
+    if flags & 0x80 != 0 {
+        packet.resize(PACKET_LEN, 0);
+        if flags & 0x40 != 0 {
+            packet[..8].copy_from_slice(&DIFOP_MAGIC);
+        } else {
+            packet[..4].copy_from_slice(&MSOP_MAGIC);
+            for b in 0..12 {
+                packet[42 + 100 * b] = 0xFF;
+                packet[43 + 100 * b] = 0xEE;
+                packet[44 + 100 * b] &= 0x7F;
+            }
+        }
+    }
+    let options = DecoderOptions {
+        min_range_m: 0.0,
+        max_range_m: 1000.0,
+        return_mode: [None, Some(ReturnMode::Single), Some(ReturnMode::Dual)][usize::from(flags % 3)],
+        distance_resolution_m: None,
+    };
+    let mut decoder = Helios16pDecoder::new(options);
+    let _ = detect(&packet);
+    if let Ok(difop) = HeliosDifop::parse(&packet) {
+        decoder.apply_difop(&difop);
+    }
+    let mut out = Vec::new();
+    match decoder.decode(&packet, &mut out) {
+        Ok(_) => {
+            assert!(out.len() <= 384);
+            assert!(out.iter().all(|p| p.xyz_m.iter().all(|c| c.is_finite()) && p.azimuth_cdeg < 36_000));
+        }
+        Err(_) => assert!(out.is_empty()),
+    }
+});
