@@ -133,7 +133,61 @@ fn inspect_finds_the_model_counts_packets_and_dumps_scans_as_ply() {
         assert!(header.contains(&format!("element vertex {n}\n")));
         assert_eq!(bytes.len() - header_end, 18 * n);
     }
+    let json = serde_json::to_string(&report).unwrap();
+    assert!(json.contains("\"RS-Helios-16P MSOP\":750") && json.contains("\"model\":\"helios16p\""), "{json}");
     let text = report.render("helios16p_derived.pcap");
     assert!(text.contains("RS-Helios-16P") && text.contains("errors: none"), "{text}");
     println!("{text}");
+}
+
+/// An Ethernet/IPv4/UDP frame around `payload`.
+fn frame(payload: &[u8], dst_port: u16) -> Vec<u8> {
+    let mut f = vec![0u8; 12];
+    f.extend_from_slice(&[0x08, 0x00]);
+    let total = (28 + payload.len()) as u16;
+    f.extend_from_slice(&[0x45, 0, (total >> 8) as u8, total as u8, 0, 0, 0x40, 0, 64, 17, 0, 0]);
+    f.extend_from_slice(&[192, 168, 1, 200, 192, 168, 1, 102]);
+    f.extend_from_slice(&dst_port.to_be_bytes());
+    f.extend_from_slice(&dst_port.to_be_bytes());
+    f.extend_from_slice(&((8 + payload.len()) as u16).to_be_bytes());
+    f.extend_from_slice(&[0, 0]);
+    f.extend_from_slice(payload);
+    f
+}
+
+#[test]
+fn a_simulated_rs16_capture_inspects_as_one_with_its_difop_and_a_whole_turn() {
+    use orchard_nav::lidar::rs16::{Channel, Difop, Msop, Rs16ReturnMode, RsTime};
+    use pcap_file::pcap::{PcapPacket, PcapWriter};
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("rs16.pcap");
+    let mut w = PcapWriter::new(std::fs::File::create(&path).unwrap()).unwrap();
+    let t0 = 1_700_000_000_000_000_000u64;
+    let difop = Difop { rpm: 600, return_mode: Rs16ReturnMode::Strongest, ..Difop::default() }.encode().unwrap();
+    let mut write = |t_ns: u64, payload: &[u8], port: u16| {
+        let f = frame(payload, port);
+        w.write_packet(&PcapPacket::new(Duration::from_nanos(t_ns), f.len() as u32, &f)).unwrap();
+    };
+    write(t0, &difop, 7788);
+    // 200 packets from 10°, 4.8° each: 0° is crossed in packets 72 and 147
+    for n in 0..200u64 {
+        let t = t0 + n * 1_332_000;
+        let mut m = Msop { time: RsTime::from_unix_ns(t).unwrap(), ..Msop::default() };
+        for (i, b) in m.blocks.iter_mut().enumerate() {
+            b.azimuth_cdeg = ((1000 + 480 * n + 40 * i as u64) % 36_000) as u16;
+            b.records = [[Channel { distance_raw: 1000, intensity: 9 }; 16]; 2];
+        }
+        write(t + 1_400_000, &m.encode().unwrap(), 6699);
+    }
+    write(t0 + 300_000_000, b"not a lidar packet", 6699);
+    drop(w);
+    let report = inspect_file(&path, &LidarConfig::default(), None, |_| {}).unwrap();
+    assert_eq!(report.model, Some(LidarModel::Rs16));
+    assert_eq!((report.packets["RS-LiDAR-16 MSOP"], report.packets["RS-LiDAR-16 DIFOP"]), (200, 1));
+    assert_eq!(report.device_info_packets, 1);
+    assert_eq!(report.errors["wrong length"].first_record, 202);
+    let whole: Vec<_> = report.scans.iter().filter(|s| s.complete).collect();
+    assert_eq!(whole.len(), 1);
+    assert_eq!(whole[0].points, 75 * 384);
+    assert_eq!(report.scans.len(), 3);
 }

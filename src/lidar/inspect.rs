@@ -113,7 +113,11 @@ impl Inspector {
                 Some(m) => {
                     let mut config = self.config.clone();
                     config.model = m;
-                    self.decoder = PacketDecoder::from_config(&config).ok();
+                    let decoder = PacketDecoder::from_config(&config).unwrap_or_else(|e| {
+                        self.error("configuration", index, e);
+                        PacketDecoder::new(m, config.decoder_options())
+                    });
+                    self.decoder = Some(decoder);
                     self.report.model = Some(m);
                     if let (Some(d), Some(difop)) = (self.decoder.as_mut(), self.pending_difop.take()) {
                         let _ = d.decode(&difop, &mut self.points);

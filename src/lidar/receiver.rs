@@ -1,6 +1,7 @@
 //! The UDP adapter: two sockets (MSOP and DIFOP, each on its own port; a VLP-16 needs only the
 //! first), bound through socket2 with `SO_REUSEADDR` and a large `SO_RCVBUF` (4 MiB by default:
 //! 3 s of RS-LiDAR-16 packets, so a stalled consumer loses packets in the kernel only after that).
+//! The kernel grants at most `net.core.rmem_max` (`receive_buffer_bytes` tells what it gave).
 //! Each datagram is stamped with the clock the moment `recv` returns it — the one place a LiDAR
 //! packet gets its [`Stamp`]. Datagrams of the wrong length are counted as malformed and not
 //! passed on; a sink that refuses a packet (its bounded queue full) has it counted as dropped.

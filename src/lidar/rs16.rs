@@ -480,7 +480,7 @@ impl Rs16Decoder {
     pub fn new(options: DecoderOptions) -> Rs16Decoder {
         let return_mode = options.return_mode.unwrap_or(ReturnMode::Single);
         let resolution_m = options.distance_resolution_m.unwrap_or(0.005);
-        let mut d = Rs16Decoder {
+        Rs16Decoder {
             options,
             beams: Beams::new(&NOMINAL_ELEVATION_DEG, [0; 16]),
             angles_from_difop: false,
@@ -489,9 +489,7 @@ impl Rs16Decoder {
             return_mode,
             resolution_m,
             layout: layout(return_mode, 600, 0),
-        };
-        d.layout = layout(d.return_mode, d.rpm, d.fov_blind_ns);
-        d
+        }
     }
 
     /// Uses these elevations (degrees, packet order) from now on, whatever the DIFOPs say (an angle
