@@ -12,6 +12,7 @@ use pcap_file::pcapng::PcapNgWriter;
 use pcap_file::pcapng::blocks::enhanced_packet::EnhancedPacketBlock;
 use pcap_file::pcapng::blocks::interface_description::{InterfaceDescriptionBlock, InterfaceDescriptionOption};
 use std::borrow::Cow;
+use std::net::{Ipv4Addr, SocketAddrV4};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -35,6 +36,22 @@ fn the_helios_capture_holds_750_msop_and_one_difop_in_time_order() {
     assert!(r.iter().all(|c| c.datagram.as_ref().unwrap().payload.len() == 1248));
 }
 
+/// An Ethernet/IPv4/UDP frame around `payload`, as the fixtures' own headers are.
+fn frame(src: SocketAddrV4, dst: SocketAddrV4, payload: &[u8]) -> Vec<u8> {
+    let mut f = vec![0u8; 12];
+    f.extend_from_slice(&[0x08, 0x00]);
+    let total = (28 + payload.len()) as u16;
+    f.extend_from_slice(&[0x45, 0, (total >> 8) as u8, total as u8, 0, 0, 0x40, 0, 64, 17, 0, 0]);
+    f.extend_from_slice(&src.ip().octets());
+    f.extend_from_slice(&dst.ip().octets());
+    f.extend_from_slice(&src.port().to_be_bytes());
+    f.extend_from_slice(&dst.port().to_be_bytes());
+    f.extend_from_slice(&((8 + payload.len()) as u16).to_be_bytes());
+    f.extend_from_slice(&[0, 0]);
+    f.extend_from_slice(payload);
+    f
+}
+
 /// Writes `records` as pcapng; `nanosecond` picks `if_tsresol` 9, else the default (µs).
 fn write_pcapng(records: &[Captured], path: &Path, nanosecond: bool) {
     let file = std::fs::File::create(path).unwrap();
@@ -43,18 +60,7 @@ fn write_pcapng(records: &[Captured], path: &Path, nanosecond: bool) {
     w.write_pcapng_block(InterfaceDescriptionBlock { linktype: DataLink::ETHERNET, snaplen: 0, options }).unwrap();
     for c in records {
         let d = c.datagram.as_ref().unwrap();
-        // rebuild the frame: Ethernet + IPv4 + UDP, as the fixture's own headers are
-        let mut f = vec![0u8; 12];
-        f.extend_from_slice(&[0x08, 0x00]);
-        let total = (28 + d.payload.len()) as u16;
-        f.extend_from_slice(&[0x45, 0, (total >> 8) as u8, total as u8, 0, 0, 0x40, 0, 64, 17, 0, 0]);
-        f.extend_from_slice(&d.src.ip().octets());
-        f.extend_from_slice(&d.dst.ip().octets());
-        f.extend_from_slice(&d.src.port().to_be_bytes());
-        f.extend_from_slice(&d.dst.port().to_be_bytes());
-        f.extend_from_slice(&((8 + d.payload.len()) as u16).to_be_bytes());
-        f.extend_from_slice(&[0, 0]);
-        f.extend_from_slice(&d.payload);
+        let f = frame(d.src, d.dst, &d.payload);
         // pcap-file writes the Duration's nanoseconds as the raw tick count
         let ticks = if nanosecond { c.capture_time.as_nanos() } else { c.capture_time.as_micros() };
         let block = EnhancedPacketBlock {
@@ -140,21 +146,6 @@ fn inspect_finds_the_model_counts_packets_and_dumps_scans_as_ply() {
     println!("{text}");
 }
 
-/// An Ethernet/IPv4/UDP frame around `payload`.
-fn frame(payload: &[u8], dst_port: u16) -> Vec<u8> {
-    let mut f = vec![0u8; 12];
-    f.extend_from_slice(&[0x08, 0x00]);
-    let total = (28 + payload.len()) as u16;
-    f.extend_from_slice(&[0x45, 0, (total >> 8) as u8, total as u8, 0, 0, 0x40, 0, 64, 17, 0, 0]);
-    f.extend_from_slice(&[192, 168, 1, 200, 192, 168, 1, 102]);
-    f.extend_from_slice(&dst_port.to_be_bytes());
-    f.extend_from_slice(&dst_port.to_be_bytes());
-    f.extend_from_slice(&((8 + payload.len()) as u16).to_be_bytes());
-    f.extend_from_slice(&[0, 0]);
-    f.extend_from_slice(payload);
-    f
-}
-
 #[test]
 fn a_simulated_rs16_capture_inspects_as_one_with_its_difop_and_a_whole_turn() {
     use orchard_nav::lidar::rs16::{Channel, Difop, Msop, Rs16ReturnMode, RsTime};
@@ -165,7 +156,8 @@ fn a_simulated_rs16_capture_inspects_as_one_with_its_difop_and_a_whole_turn() {
     let t0 = 1_700_000_000_000_000_000u64;
     let difop = Difop { rpm: 600, return_mode: Rs16ReturnMode::Strongest, ..Difop::default() }.encode().unwrap();
     let mut write = |t_ns: u64, payload: &[u8], port: u16| {
-        let f = frame(payload, port);
+        let (lidar, host) = (Ipv4Addr::new(192, 168, 1, 200), Ipv4Addr::new(192, 168, 1, 102));
+        let f = frame(SocketAddrV4::new(lidar, port), SocketAddrV4::new(host, port), payload);
         w.write_packet(&PcapPacket::new(Duration::from_nanos(t_ns), f.len() as u32, &f)).unwrap();
     };
     write(t0, &difop, 7788);

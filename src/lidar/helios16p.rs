@@ -23,7 +23,9 @@
 
 use super::robosense::{self, Beams, Layout, Lens, RECORDS};
 use super::rs16::{DIFOP_MAGIC, PACKET_LEN};
-use super::{DecodeError, DecoderOptions, PacketInfo, PacketKind, PacketPoint, ReturnMode, be16, byte, head4};
+use super::{
+    DecodeError, DecoderOptions, PacketInfo, PacketKind, PacketPoint, ReturnMode, be16, byte, check_len, not_a,
+};
 
 pub const MSOP_MAGIC: [u8; 4] = [0x55, 0xAA, 0x05, 0x5A];
 pub const DISTANCE_RESOLUTION_M: f32 = 0.0025;
@@ -124,15 +126,9 @@ pub(crate) fn looks_like_helios_difop(b: &[u8]) -> bool {
 
 impl HeliosDifop {
     pub fn parse(b: &[u8]) -> Result<HeliosDifop, DecodeError> {
-        if b.len() != PACKET_LEN {
-            return Err(DecodeError::WrongLength {
-                kind: PacketKind::Helios16pDifop,
-                found: b.len(),
-                expected: PACKET_LEN,
-            });
-        }
+        check_len(PacketKind::Helios16pDifop, b, PACKET_LEN)?;
         if !b.starts_with(&DIFOP_MAGIC) {
-            return Err(DecodeError::BadMagic { expected: PacketKind::Helios16pDifop, found: head4(b) });
+            return Err(not_a(PacketKind::Helios16pDifop, b));
         }
         let ip = |at: usize| [byte(b, at), byte(b, at + 1), byte(b, at + 2), byte(b, at + 3)];
         let mut angles = [(0, 0); 16];
@@ -213,18 +209,9 @@ impl Helios16pDecoder {
     }
 
     pub fn decode(&self, b: &[u8], out: &mut Vec<PacketPoint>) -> Result<PacketInfo, DecodeError> {
-        if b.len() != PACKET_LEN {
-            return Err(DecodeError::WrongLength {
-                kind: PacketKind::Helios16pMsop,
-                found: b.len(),
-                expected: PACKET_LEN,
-            });
-        }
+        check_len(PacketKind::Helios16pMsop, b, PACKET_LEN)?;
         if !b.starts_with(&MSOP_MAGIC) {
-            return Err(match super::detect(b) {
-                PacketKind::Unknown => DecodeError::BadMagic { expected: PacketKind::Helios16pMsop, found: head4(b) },
-                found => DecodeError::WrongModel { expected: PacketKind::Helios16pMsop, found },
-            });
+            return Err(not_a(PacketKind::Helios16pMsop, b));
         }
         let resolution_m = self.options.distance_resolution_m.unwrap_or(DISTANCE_RESOLUTION_M);
         let info = robosense::decode_blocks(b, &self.options, &self.layout, &self.beams, LENS, resolution_m, out)?;

@@ -371,6 +371,19 @@ impl PacketDecoder {
     }
 }
 
+/// `Ok` if `b` is `expected` bytes long, else the `WrongLength` of a `kind` packet.
+pub(crate) fn check_len(kind: PacketKind, b: &[u8], expected: usize) -> Result<(), DecodeError> {
+    if b.len() == expected { Ok(()) } else { Err(DecodeError::WrongLength { kind, found: b.len(), expected }) }
+}
+
+/// What a packet of the right length but the wrong magic for `expected` is instead.
+pub(crate) fn not_a(expected: PacketKind, b: &[u8]) -> DecodeError {
+    match detect(b) {
+        PacketKind::Unknown => DecodeError::BadMagic { expected, found: head4(b) },
+        found => DecodeError::WrongModel { expected, found },
+    }
+}
+
 /// Reads a big-endian u16 at `at`; 0 past the end (callers check the length first).
 pub(crate) fn be16(b: &[u8], at: usize) -> u16 {
     match b.get(at..at + 2) {

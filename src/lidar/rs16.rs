@@ -27,7 +27,9 @@
 //! [`Rs16Decoder`] turns MSOPs into points, with the calibration the DIFOPs give it.
 
 use super::robosense::{self, Beams, Layout, Lens, RECORDS};
-use super::{DecodeError, DecoderOptions, PacketInfo, PacketKind, PacketPoint, ReturnMode, be16, byte, head4};
+use super::{
+    DecodeError, DecoderOptions, PacketInfo, PacketKind, PacketPoint, ReturnMode, be16, byte, check_len, not_a,
+};
 
 pub const PACKET_LEN: usize = 1248;
 pub const MSOP_MAGIC: [u8; 8] = [0x55, 0xAA, 0x05, 0x0A, 0x5A, 0xA5, 0x50, 0xA0];
@@ -217,29 +219,13 @@ pub enum EncodeError {
     UnflashedTable,
 }
 
-fn check_len(kind: PacketKind, b: &[u8]) -> Result<(), DecodeError> {
-    if b.len() == PACKET_LEN {
-        Ok(())
-    } else {
-        Err(DecodeError::WrongLength { kind, found: b.len(), expected: PACKET_LEN })
-    }
-}
-
-/// What a 1248-byte packet with the wrong magic for `expected` is instead.
-fn other_kind(expected: PacketKind, b: &[u8]) -> DecodeError {
-    match super::detect(b) {
-        PacketKind::Unknown => DecodeError::BadMagic { expected, found: head4(b) },
-        found => DecodeError::WrongModel { expected, found },
-    }
-}
-
 impl Msop {
     /// Parses an MSOP packet: length, magic, block flags and azimuths are checked; the time fields
     /// are kept as sent (see [`RsTime::to_unix_ns`]).
     pub fn parse(b: &[u8]) -> Result<Msop, DecodeError> {
-        check_len(PacketKind::Rs16Msop, b)?;
+        check_len(PacketKind::Rs16Msop, b, PACKET_LEN)?;
         if !b.starts_with(&MSOP_MAGIC) {
-            return Err(other_kind(PacketKind::Rs16Msop, b));
+            return Err(not_a(PacketKind::Rs16Msop, b));
         }
         let azimuths = robosense::block_azimuths(b)?;
         let mut msop = Msop {
@@ -364,9 +350,9 @@ pub struct Difop {
 impl Difop {
     /// Parses a DIFOP: length and magic are checked; every field is taken as sent.
     pub fn parse(b: &[u8]) -> Result<Difop, DecodeError> {
-        check_len(PacketKind::Rs16Difop, b)?;
+        check_len(PacketKind::Rs16Difop, b, PACKET_LEN)?;
         if !b.starts_with(&DIFOP_MAGIC) {
-            return Err(other_kind(PacketKind::Rs16Difop, b));
+            return Err(not_a(PacketKind::Rs16Difop, b));
         }
         let take = |at: usize, dst: &mut [u8]| {
             if let Some(src) = b.get(at..at + dst.len()) {
@@ -543,9 +529,9 @@ impl Rs16Decoder {
     /// Decodes an MSOP packet: appends its in-range points to `out` and returns the rest. On an
     /// error nothing is appended.
     pub fn decode(&self, b: &[u8], out: &mut Vec<PacketPoint>) -> Result<PacketInfo, DecodeError> {
-        check_len(PacketKind::Rs16Msop, b)?;
+        check_len(PacketKind::Rs16Msop, b, PACKET_LEN)?;
         if !b.starts_with(&MSOP_MAGIC) {
-            return Err(other_kind(PacketKind::Rs16Msop, b));
+            return Err(not_a(PacketKind::Rs16Msop, b));
         }
         let info = robosense::decode_blocks(b, &self.options, &self.layout, &self.beams, LENS, self.resolution_m, out)?;
         let dual = self.return_mode == ReturnMode::Dual;

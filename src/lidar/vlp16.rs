@@ -17,7 +17,7 @@
 //! commit of our reference cloud — used only to compare against that cloud (`tests/lidar_nebula.rs`).
 
 use super::trig::SinCos;
-use super::{DecodeError, DecoderOptions, PacketInfo, PacketKind, PacketPoint, ReturnMode, byte, le16};
+use super::{DecodeError, DecoderOptions, PacketInfo, PacketKind, PacketPoint, ReturnMode, byte, check_len, le16};
 
 pub const PACKET_LEN: usize = 1206;
 pub const DATA_PORT: u16 = 2368;
@@ -88,9 +88,7 @@ impl Vlp16Decoder {
 
     /// Decodes a data packet: appends its in-range points to `out`. On an error nothing is appended.
     pub fn decode(&self, b: &[u8], out: &mut Vec<PacketPoint>) -> Result<PacketInfo, DecodeError> {
-        if b.len() != PACKET_LEN {
-            return Err(DecodeError::WrongLength { kind: PacketKind::Vlp16Data, found: b.len(), expected: PACKET_LEN });
-        }
+        check_len(PacketKind::Vlp16Data, b, PACKET_LEN)?;
         let mut rot = [0u16; BLOCKS];
         for (i, r) in rot.iter_mut().enumerate() {
             let at = i * BLOCK_LEN;
