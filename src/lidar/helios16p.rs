@@ -301,6 +301,38 @@ mod tests {
     }
 
     #[test]
+    fn a_dual_return_packet_pairs_blocks_and_drops_repeated_second_returns() {
+        let mut b = vec![0u8; PACKET_LEN];
+        b[..4].copy_from_slice(&MSOP_MAGIC);
+        b[20..26].copy_from_slice(&[0, 0, 0x65, 0x5F, 0x1E, 0x00]);
+        for blk in 0..12 {
+            let at = 42 + 100 * blk;
+            b[at..at + 2].copy_from_slice(&[0xFF, 0xEE]);
+            b[at + 2..at + 4].copy_from_slice(&(1000 + 20 * (blk / 2) as u16).to_be_bytes());
+            for k in 0..32 {
+                // second returns (odd blocks) repeat the first on even records
+                let raw: u16 = if blk % 2 == 1 && k % 2 == 1 { 3000 } else { 2000 };
+                b[at + 4 + 3 * k..at + 6 + 3 * k].copy_from_slice(&raw.to_be_bytes());
+            }
+        }
+        let d =
+            Helios16pDecoder::new(DecoderOptions { return_mode: Some(ReturnMode::Dual), ..DecoderOptions::default() });
+        let mut out = Vec::new();
+        let info = d.decode(&b, &mut out).unwrap();
+        assert_eq!(info.duplicate_returns, 6 * 16);
+        assert_eq!(out.len(), 384 - 96);
+        assert_eq!(info.duration_ns, 6 * 55_560);
+        assert_eq!(info.sensor_time_ns, Some(0x655F_1E00 * 1_000_000_000));
+        for p in out.iter().filter(|p| p.return_index == 1) {
+            let first = out
+                .iter()
+                .find(|q| q.block + 1 == p.block && q.laser == p.laser && q.time_offset_ns == p.time_offset_ns);
+            let first = first.expect("a first return of the same firing");
+            assert!((p.range_m - first.range_m - 2.5).abs() < 1e-3);
+        }
+    }
+
+    #[test]
     fn signed_angles_use_a_sign_byte() {
         assert_eq!(signed_angle(&[0x01, 0x01, 0x95], 0), Some(-405));
         assert_eq!(signed_angle(&[0x00, 0x05, 0xd6], 0), Some(1494));

@@ -228,6 +228,44 @@ fn nebula_azimuths(rot: &[u16; BLOCKS], dual: bool) -> ([u16; BLOCKS], [f32; BLO
 mod tests {
     use super::*;
 
+    /// A single-return packet: blocks 0.20° apart from 90°, every record 5 m.
+    fn single_packet() -> Vec<u8> {
+        let mut b = vec![0u8; PACKET_LEN];
+        for blk in 0..BLOCKS {
+            let at = blk * BLOCK_LEN;
+            b[at] = 0xFF;
+            b[at + 1] = 0xEE;
+            b[at + 2..at + 4].copy_from_slice(&(9000 + 20 * blk as u16).to_le_bytes());
+            for k in 0..32 {
+                b[at + 4 + 3 * k..at + 6 + 3 * k].copy_from_slice(&2500u16.to_le_bytes());
+            }
+        }
+        b[1200..1204].copy_from_slice(&1_234_567u32.to_le_bytes());
+        b[1204] = MODE_STRONGEST;
+        b[1205] = PRODUCT_VLP16;
+        b
+    }
+
+    #[test]
+    fn a_single_return_packet_follows_the_manuals_timing_and_axes() {
+        let d = Vlp16Decoder::new(DecoderOptions::default());
+        let mut out = Vec::new();
+        let info = d.decode(&single_packet(), &mut out).unwrap();
+        assert_eq!(out.len(), 384);
+        assert_eq!(info.sensor_time_ns, Some(1_234_567_000));
+        assert_eq!(info.duration_ns, 1_327_104);
+        let last = out.last().unwrap();
+        // block 11, second sequence, laser 15: 11 × 110.592 + 55.296 + 15 × 2.304 µs
+        assert_eq!(last.time_offset_ns, 1_306_368);
+        // half a block after block 11 at 92.20°, stepping 0.20°: 92.20 + 0.20 × 90.864 / 110.592
+        assert_eq!(last.azimuth_cdeg, 9236);
+        // laser 0 at 90°: to the right (−y), 15° down
+        let p = out[0];
+        assert!((p.xyz_m[1] + 5.0 * 15f32.to_radians().cos()).abs() < 1e-4 && p.xyz_m[0].abs() < 1e-4);
+        assert!((p.xyz_m[2] + 5.0 * 15f32.to_radians().sin()).abs() < 1e-4);
+        assert_eq!((p.ring, out[1].ring, out[15].ring), (0, 8, 15));
+    }
+
     #[test]
     fn manual_azimuths_share_a_pair_and_extrapolate_the_last() {
         let rot = [100, 100, 140, 140, 180, 180, 220, 220, 260, 260, 300, 300];
