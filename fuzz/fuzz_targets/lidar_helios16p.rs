@@ -5,7 +5,9 @@
 use libfuzzer_sys::fuzz_target;
 use orchard_nav::lidar::helios16p::{Helios16pDecoder, HeliosDifop, MSOP_MAGIC};
 use orchard_nav::lidar::rs16::{DIFOP_MAGIC, PACKET_LEN};
+use orchard_nav::lidar::scan::{ScanAssembler, ScanLimits};
 use orchard_nav::lidar::{DecoderOptions, ReturnMode, detect};
+use orchard_nav::time::Stamp;
 
 fuzz_target!(|data: &[u8]| {
     let Some((&flags, rest)) = data.split_first() else { return };
@@ -36,9 +38,14 @@ fuzz_target!(|data: &[u8]| {
     }
     let mut out = Vec::new();
     match decoder.decode(&packet, &mut out) {
-        Ok(_) => {
+        Ok(info) => {
             assert!(out.len() <= 384);
             assert!(out.iter().all(|p| p.xyz_m.iter().all(|c| c.is_finite()) && p.azimuth_cdeg < 36_000));
+            let mut asm = ScanAssembler::new(u16::from(flags) * 100, ScanLimits { max_packets: 4 });
+            for i in 0..2 {
+                let _ = asm.push(&info, &out, Stamp(i));
+            }
+            let _ = asm.flush();
         }
         Err(_) => assert!(out.is_empty()),
     }

@@ -217,8 +217,11 @@ impl Helios16pDecoder {
         let info = robosense::decode_blocks(b, &self.options, &self.layout, &self.beams, LENS, resolution_m, out)?;
         let seconds = (u64::from(be16(b, 20)) << 32) | (u64::from(be16(b, 22)) << 16) | u64::from(be16(b, 24));
         let micros = (u64::from(be16(b, 26)) << 16) | u64::from(be16(b, 28));
-        let sensor_time_ns =
-            if micros < 1_000_000 { seconds.checked_mul(1_000_000_000).map(|s| s + micros * 1000) } else { None };
+        let sensor_time_ns = if micros < 1_000_000 {
+            seconds.checked_mul(1_000_000_000).and_then(|s| s.checked_add(micros * 1000))
+        } else {
+            None
+        };
         let groups = if self.layout.paired_blocks { 6 } else { 12 };
         Ok(PacketInfo {
             sensor_time_ns,

@@ -234,7 +234,7 @@ impl ScanAssembler {
         cur.scan.reordered_packets += 1;
         cur.scan.lost_packets = cur.scan.lost_packets.saturating_sub(1);
         let first = points.iter().map(|p| p.time_offset_ns).min().unwrap_or(0);
-        let t = info.sensor_time_ns.unwrap_or(0) + u64::from(first);
+        let t = info.sensor_time_ns.unwrap_or(0).saturating_add(u64::from(first));
         if !cur.sensor_clock || t < cur.t0_ns {
             self.counts.late_packets_dropped += 1;
             return None;
@@ -246,14 +246,15 @@ impl ScanAssembler {
     fn start(&self, info: &PacketInfo, points: &[PacketPoint], stamp: Stamp, at_split: bool) -> Building {
         let first = points.iter().map(|p| p.time_offset_ns).min().unwrap_or(0);
         let packet_start_stamp = stamp.0.saturating_sub(u64::from(info.duration_ns));
+        let first_stamp = packet_start_stamp.saturating_add(u64::from(first));
         let (t0_ns, sensor_clock, stamp_minus_sensor_ns) = match info.sensor_time_ns {
-            Some(t) => (t + u64::from(first), true, i128::from(packet_start_stamp) - i128::from(t)),
-            None => (packet_start_stamp + u64::from(first), false, 0),
+            Some(t) => (t.saturating_add(u64::from(first)), true, i128::from(packet_start_stamp) - i128::from(t)),
+            None => (first_stamp, false, 0),
         };
         Building {
             scan: Scan {
-                start: Stamp(packet_start_stamp + u64::from(first)),
-                end: Stamp(packet_start_stamp + u64::from(first)),
+                start: Stamp(first_stamp),
+                end: Stamp(first_stamp),
                 points: Vec::with_capacity(4096),
                 sensor_start_ns: sensor_clock.then_some(t0_ns),
                 complete: at_split,
