@@ -14,7 +14,8 @@
 //!   stamp, less that packet's duration, plus the sensor-clock offsets.
 //! - **Lost packets**: a sensor-time gap to the previous packet of more than 1.5 packet durations
 //!   counts `round(gap / duration) − 1` lost packets; a gap over [`MAX_GAP_NS`] is a break in the
-//!   stream (counted, and the scan is cut there).
+//!   stream (counted, and the scan is cut there). A packet without a valid sensor time is checked
+//!   by its azimuth gap instead: the step between its own firing groups says how far a packet turns.
 //! - **Reordered packets**: a packet older than the previous one is counted; a reordered packet
 //!   that fills a gap un-counts one lost packet. Its points join the scan in progress if they are
 //!   not older than its start, and are dropped (and counted) otherwise. It does not take part in
@@ -124,6 +125,24 @@ fn time_delta(t: u64, prev: u64, period: Option<u64>) -> i128 {
     }
 }
 
+/// Packets missing between a block at `prev_cdeg` and a packet with these block azimuths, from
+/// the azimuth gap: the packet's own step between firing groups tells how far one packet turns.
+fn lost_by_azimuth(prev_cdeg: i32, az: &[u16; 12]) -> u32 {
+    let wrap = |d: i32| d.rem_euclid(36_000);
+    let (first, last) = (i32::from(az[0]), i32::from(az[11]));
+    let groups = 1 + az.windows(2).filter(|w| w[0] != w[1]).count() as i32;
+    if groups < 2 {
+        return 0;
+    }
+    let step = wrap(last - first) / (groups - 1);
+    let gap = wrap(first - prev_cdeg);
+    if step == 0 || gap > 18_000 {
+        return 0;
+    }
+    let per_packet = step * groups;
+    u32::try_from((gap - step + per_packet / 2).max(0) / per_packet).unwrap_or(0)
+}
+
 impl ScanAssembler {
     pub fn new(split_azimuth_cdeg: u16, limits: ScanLimits) -> ScanAssembler {
         ScanAssembler {
@@ -165,8 +184,9 @@ impl ScanAssembler {
                 }
             }
         }
-        if let Some(t) = info.sensor_time_ns {
-            self.prev_time = Some((t, info.duration_ns, info.sensor_clock_period_ns));
+        match info.sensor_time_ns {
+            Some(t) => self.prev_time = Some((t, info.duration_ns, info.sensor_clock_period_ns)),
+            None => lost = self.prev_block_az.map_or(0, |prev| lost_by_azimuth(prev, &info.block_azimuths_cdeg)),
         }
         self.counts.lost_packets += u64::from(lost);
 
@@ -381,6 +401,26 @@ mod tests {
         }
         assert_eq!(out, 3);
         assert_eq!(asm.counts().incomplete_scans, 3);
+    }
+
+    #[test]
+    fn without_sensor_time_lost_packets_show_in_the_azimuth_gap() {
+        let az = |a0: u16, step: u16, paired: bool| -> [u16; 12] {
+            std::array::from_fn(|b| (a0 + step * if paired { b as u16 / 2 } else { b as u16 }) % 36_000)
+        };
+        assert_eq!(lost_by_azimuth(35_960, &az(0, 40, false)), 0);
+        assert_eq!(lost_by_azimuth(35_960, &az(480, 40, false)), 1);
+        assert_eq!(lost_by_azimuth(35_960, &az(3 * 480, 40, false)), 3);
+        assert_eq!(lost_by_azimuth(200, &az(240, 40, true)), 0, "pairs: 6 groups a packet");
+        assert_eq!(lost_by_azimuth(200, &az(240 + 2 * 240, 40, true)), 2);
+        assert_eq!(lost_by_azimuth(100, &[100; 12]), 0, "a standing sensor");
+        let mut asm = ScanAssembler::new(0, ScanLimits::default());
+        for (i, a0) in [1000u16, 1480, 2440].into_iter().enumerate() {
+            let (mut info, pts) = packet(0, u32::from(a0), 40);
+            info.sensor_time_ns = None;
+            asm.push(&info, &pts, Stamp(i as u64 * 1_332_000));
+        }
+        assert_eq!(asm.counts().lost_packets, 1);
     }
 
     #[test]
