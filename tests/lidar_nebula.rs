@@ -8,6 +8,8 @@
 //!   truncates 8.90° to 8.89° (and the like); the test gives our decoder the angles nebula used,
 //!   and checks that they differ from the file's by at most 0.01°.
 //! - Range filters: nebula's Helios keeps [0.2, 180] m, its VLP-16 (0.3, 300) m; ours are set so.
+//!   nebula's VLP-16 test also keeps azimuths within [0°, 359°] only; the test applies that
+//!   window to our points.
 //! - VLP-16 azimuths: nebula (at the reference's commit) placed the second return of each
 //!   dual-return pair at the next pair's azimuth and stopped interpolating in the last pair;
 //!   [`AzimuthRule::Nebula`] reproduces that for the comparison, and the manual's rule (our default)
@@ -153,47 +155,56 @@ fn helios16p_points_match_nebulas_reference_within_a_millimetre() {
     assert!(worst <= 1e-3, "{worst} m");
 }
 
+/// nebula's VLP-16 test keeps azimuths in [cloud_min_angle, cloud_max_angle] = [0°, 359°]: a block
+/// whose azimuth (by nebula's rule, see [`AzimuthRule::Nebula`]) is past 359°, and a point whose
+/// interpolated azimuth is, are dropped. The same window applied to our points.
+fn nebula_window(rule: AzimuthRule, info: &PacketInfo, out: &mut Vec<PacketPoint>) {
+    let rot = info.block_azimuths_cdeg;
+    let block_azimuth = |b: usize| match rule {
+        AzimuthRule::Nebula if b > 0 => rot[(b + 1).min(11)], // dual: one block on, read early
+        _ => rot[b],
+    };
+    out.retain(|p| p.azimuth_cdeg <= 35_900 && block_azimuth(usize::from(p.block)) <= 35_900);
+}
+
 #[test]
 fn vlp16_dual_points_match_nebulas_reference_within_a_millimetre() {
     let reference = read_pcd(&fixture("vlp16-dual/1673400472138016708.pcd"));
     let options =
         DecoderOptions { min_range_m: 0.3, max_range_m: 300.0, return_mode: None, distance_resolution_m: None };
     let capture = fixture("vlp16-dual/vlp16_dual_derived.pcap");
-    let nebula_rule = Vlp16Decoder::new(options.clone()).with_azimuth_rule(AzimuthRule::Nebula);
-    let scans = scans_of(&capture, 2368, |b, out| nebula_rule.decode(b, out));
-    // the reference is the capture's last whole revolution, from the 0° crossing in packet 452 to
-    // the one in packet 602 (our second-to-last scan; the last is the 32 points after that
-    // crossing); nebula's cut leaves out its last 48 points, the final packet's blocks 2–7
-    // (359.05°–359.85°)
-    let last = &scans[scans.len() - 2];
-    assert!(last.complete);
-    assert_eq!(last.points.len(), reference.len() + 48);
-    let (worst, beyond) = compare(last, &reference);
-    println!(
-        "VLP-16 dual, nebula's azimuth rule: {} points ours, {} nebula (+48 after nebula's cut); \
-         max difference {:.4} mm; {} beyond 1 mm",
-        last.points.len(),
-        reference.len(),
-        worst * 1e3,
-        beyond
-    );
-    assert!(worst <= 1e-3, "{worst} m");
-
-    // the manual's rule moves exactly the points nebula misplaces: second returns and the last pair
-    let manual = Vlp16Decoder::new(options);
-    let scans = scans_of(&capture, 2368, |b, out| manual.decode(b, out));
-    let last = &scans[scans.len() - 2];
-    assert_eq!(last.points.len(), reference.len() + 48);
-    let (worst, beyond) = compare(last, &reference);
-    println!(
-        "VLP-16 dual, the manual's azimuth rule (our default): max difference {:.1} mm, {} of {} points beyond 1 mm",
-        worst * 1e3,
-        beyond,
-        reference.len()
-    );
-    assert!(beyond > 0 && beyond < reference.len() / 5);
-    assert_eq!(
-        scans.iter().map(|s| (s.complete, s.lost_packets)).collect::<Vec<_>>(),
-        [(false, 0), (true, 0), (true, 0), (true, 0), (false, 0)]
-    );
+    for rule in [AzimuthRule::Nebula, AzimuthRule::Manual] {
+        let decoder = Vlp16Decoder::new(options.clone()).with_azimuth_rule(rule);
+        let unfiltered = scans_of(&capture, 2368, |b, out| decoder.decode(b, out));
+        let scans = scans_of(&capture, 2368, |b, out| {
+            let info = decoder.decode(b, out)?;
+            nebula_window(rule, &info, out);
+            Ok(info)
+        });
+        assert_eq!(
+            scans.iter().map(|s| (s.complete, s.lost_packets, s.reordered_packets)).collect::<Vec<_>>(),
+            [(false, 0, 0), (true, 0, 0), (true, 0, 0), (true, 0, 0), (false, 0, 0)]
+        );
+        // the reference is the capture's last whole revolution: from the 0° crossing in packet 452
+        // to the one in packet 602 (our second-to-last scan; the last holds the 32 points after it)
+        let ours = &scans[scans.len() - 2];
+        let (worst, beyond) = compare(ours, &reference);
+        let window = unfiltered[scans.len() - 2].points.len() - ours.points.len();
+        println!(
+            "VLP-16 dual, {rule:?} azimuth rule: {} points ours, {} nebula ({window} of ours outside nebula's \
+             [0°, 359°] window); max difference {:.4} mm; {beyond} beyond 1 mm",
+            ours.points.len(),
+            reference.len(),
+            worst * 1e3,
+        );
+        match rule {
+            AzimuthRule::Nebula => {
+                assert_eq!(ours.points.len(), reference.len());
+                assert_eq!(window, 48, "the last packet's blocks 2–7, 359.05°–359.85°");
+                assert!(worst <= 1e-3, "{worst} m");
+            }
+            // the manual's rule moves the points nebula misplaces: second returns and the last pair
+            AzimuthRule::Manual => assert!(beyond > 0 && beyond < reference.len() / 5),
+        }
+    }
 }

@@ -14,8 +14,9 @@ What it established (and the Rust test asserts):
   crossing.
 - VLP-16 dual (nebula at 606ac41): 2 mm/LSB, range (0.3, 300) m, azimuth rounded to 0.01 deg; the odd
   (second-return) block of each pair takes the next pair's azimuth with no interpolation and the last
-  pair steps by 0; a second return equal to the first is dropped; the reference revolution runs from
-  the 0 deg crossing in packet 452 to block 1 of packet 602.
+  pair steps by 0; a second return equal to the first is dropped; its test keeps azimuths within
+  [0, 359] deg (block and point); the reference revolution runs from the 0 deg crossing in packet 452
+  to the one in packet 602.
 """
 
 import math
@@ -93,9 +94,10 @@ def vlp():
         dual = p[1204] == 0x39
         last, nxt = 0.0, 0
         for b in range(12):
-            if n == 602 and b >= 2:
-                return out
+            if n == 602 and rot[b] < rot[0]:
+                return out  # the 0 deg crossing: the next revolution
             a = rot[0] if b == 0 else nxt
+            outside = a > 35900  # nebula's test keeps azimuths in [0, 359] deg
             if b < 12 - (1 + dual):
                 nxt = rot[b + 1 + dual]
                 last = step = f32((36000 + nxt - a) % 36000)
@@ -114,6 +116,8 @@ def vlp():
                         continue
                     t = f32(f32(dsr * f32(2.304)) + f32(firing * f32(55.296)))
                     azc = math.floor(f32(a + f32(f32(step * t) / f32(110.592))) + 0.5) % 36000  # C round(): half away from zero
+                    if outside or azc > 35900:
+                        continue
                     xy = f32(dist * cv[dsr])
                     ca, sa = f32(math.cos(f32(math.radians(azc * 0.01)))), f32(math.sin(f32(math.radians(azc * 0.01))))
                     out.append((f32(xy * ca), -f32(xy * sa), f32(dist * sv[dsr]), p[b * 100 + 6 + k], ring[dsr]))
