@@ -2,6 +2,11 @@
 //! range), a real RS-Helios-16P and VLP-16 packet from the fixtures, and scan assembly of one
 //! packet. The goal is 100 × the sensor's 750 packets/s on one core: ≤ 13.3 µs a packet.
 //! `cargo bench --bench decode`.
+//!
+//! Measured (criterion medians, one run on a shared 2-core machine, another process busy on the
+//! other core): RS-LiDAR-16 single return 4.36 µs (229,000 packets/s: 306 × the sensor's 750),
+//! dual 4.71 µs, Helios-16P 4.65 µs, VLP-16 dual 3.23 µs, RS-LiDAR-16 encode + decode + assembly
+//! 6.78 µs.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -65,11 +70,11 @@ fn decode(c: &mut Criterion) {
             black_box(vd.decode(black_box(&vlp), &mut out).unwrap());
         })
     });
-    // decode + assembly, per packet, over a stream of revolutions
+    // the simulator's encode, then decode and assembly, per packet, over a stream of revolutions
     let mut asm = ScanAssembler::new(0, ScanLimits::default());
     let mut m = Msop::parse(&rs).unwrap();
     let mut n = 0u64;
-    c.bench_function("rs16 msop decode + scan assembly", |b| {
+    c.bench_function("rs16 msop encode + decode + scan assembly", |b| {
         b.iter(|| {
             n += 1;
             m.time = RsTime::from_unix_ns(1_700_000_000_000_000_000 + n * 1_332_000).unwrap();
