@@ -260,6 +260,27 @@ impl<T, E: Into<anyhow::Error>> Status<T> for Result<T, E> {
     }
 }
 
+/// `print!` that treats a closed stdout (`orchard-nav … | head`) as the reader having seen enough.
+macro_rules! out {
+    ($($arg:tt)*) => { write_stdout(&format!($($arg)*)) };
+}
+
+macro_rules! outln {
+    ($($arg:tt)*) => { write_stdout(&format!("{}\n", format!($($arg)*))) };
+}
+
+fn write_stdout(text: &str) {
+    let mut stdout = std::io::stdout().lock();
+    match stdout.write_all(text.as_bytes()).and_then(|()| stdout.flush()) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => std::process::exit(0),
+        Err(e) => {
+            eprintln!("error: cannot write to stdout: {e}");
+            std::process::exit(i32::from(FAILED));
+        }
+    }
+}
+
 const FAILED: u8 = 1;
 const BAD_CONFIG: u8 = 2;
 const BAD_INPUT: u8 = 3;
@@ -300,7 +321,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             let file = file.or(cli.config).unwrap_or_else(|| PathBuf::from("config.toml"));
             let config = Config::load(&file).status(BAD_CONFIG)?;
             let text = toml::to_string(&config).context("cannot print the configuration").status(FAILED)?;
-            println!("# {}: valid; every key with its value, defaults filled in\n{text}", file.display());
+            outln!("# {}: valid; every key with its value, defaults filled in\n{text}", file.display());
             Ok(())
         }
         Command::Geo(cmd) => {
@@ -345,9 +366,54 @@ fn inspect(file: &Path, json: bool, dump: bool, scans_out: Option<&Path>, config
     let bytes = std::fs::read(file).with_context(|| format!("cannot read {}", file.display())).status(FAILED)?;
     let name = file.display().to_string();
     match detect(&bytes) {
-        FileKind::Pcap | FileKind::PcapNg => {
-            let _ = scans_out;
-            Err(anyhow::anyhow!("{name}: packet captures are read by the LiDAR decoders")).status(BAD_INPUT)
+        kind @ (FileKind::Pcap | FileKind::PcapNg) => {
+            use orchard_nav::lidar::ply::{PlyFormat, write_ply};
+            let scans_dir = match (dump, scans_out) {
+                (true, Some(dir)) => {
+                    std::fs::create_dir_all(dir)
+                        .with_context(|| format!("cannot create {}", dir.display()))
+                        .status(FAILED)?;
+                    Some(dir)
+                }
+                (true, None) => {
+                    return Err(anyhow::anyhow!("--dump of a packet capture needs --scans-out DIR")).status(BAD_CONFIG);
+                }
+                (false, _) => None,
+            };
+            let mut written = 0usize;
+            let mut write_error = None;
+            let report = orchard_nav::lidar::inspect::inspect_file(file, &config.lidar, None, |scan| {
+                let Some(dir) = scans_dir else { return };
+                if write_error.is_some() {
+                    return;
+                }
+                let path = dir.join(format!("scan_{written:06}.ply"));
+                let result = std::fs::File::create(&path)
+                    .and_then(|f| write_ply(std::io::BufWriter::new(f), scan, PlyFormat::BinaryLittleEndian));
+                match result {
+                    Ok(()) => written += 1,
+                    Err(e) => {
+                        write_error = Some(anyhow::Error::from(e).context(format!("cannot write {}", path.display())))
+                    }
+                }
+            });
+            let mut report = report.with_context(|| format!("cannot read {name}")).status(BAD_INPUT)?;
+            if let Some(e) = write_error {
+                return Err(e).status(FAILED);
+            }
+            report.format = if kind == FileKind::Pcap { "pcap" } else { "pcapng" }.to_owned();
+            if json {
+                outln!("{}", serde_json::to_string(&report).status(FAILED)?);
+            } else {
+                out!("{}", report.render(&name));
+            }
+            if let Some(dir) = scans_dir {
+                eprintln!("wrote {written} scans as PLY into {}", dir.display());
+            }
+            if report.counts.is_empty() {
+                return Err(anyhow::anyhow!("{name}: no LiDAR packet found")).status(BAD_INPUT);
+            }
+            Ok(())
         }
         FileKind::GnssLog => {
             let mut out = std::io::BufWriter::new(std::io::stdout().lock());
@@ -373,7 +439,7 @@ fn inspect(file: &Path, json: bool, dump: bool, scans_out: Option<&Path>, config
             if dump {
                 eprint!("{text}");
             } else {
-                print!("{text}");
+                out!("{text}");
             }
             if report.counts.is_empty() {
                 return Err(anyhow::anyhow!("{name}: no GNSS sentence or packet found")).status(BAD_INPUT);
@@ -462,7 +528,7 @@ fn control(cmd: ControlCommand, mut config: Config) -> Result<(), Failure> {
             let files = write_step_response(&out, &samples, &figures, &setup).status(FAILED)?;
             let l = figures.lateral;
             let opt = |v: Option<f64>| v.map_or("never".to_owned(), |t| format!("{t:.2} s"));
-            println!(
+            outln!(
                 "step response from {offset:+.3} m: rise (10–90 %) {}, lateral overshoot {:.3} m, heading peak {:.3} rad, \
                  heading overshoot {:.3} rad, settling to ±2 cm {}, steady-state error {:.4} m",
                 opt(l.rise_time_s),
@@ -501,7 +567,7 @@ fn control(cmd: ControlCommand, mut config: Config) -> Result<(), Failure> {
             });
             let files = write_track(&out, &odom_route, &samples, &summary, &setup).status(FAILED)?;
             match &summary.lateral_m {
-                Some(s) => println!(
+                Some(s) => outln!(
                     "{}: {:.1} of {:.1} m in {:.0} s ({}); lateral deviation max {:.3} m, mean {:.3} m, std {:.3} m, RMSE {:.3} m",
                     name,
                     summary.progress_m,
@@ -513,7 +579,7 @@ fn control(cmd: ControlCommand, mut config: Config) -> Result<(), Failure> {
                     s.std_abs,
                     s.rmse
                 ),
-                None => println!("{name}: nothing driven"),
+                None => outln!("{name}: nothing driven"),
             }
             print_files(&files);
             if summary.final_mode != "arrived" {
@@ -526,7 +592,7 @@ fn control(cmd: ControlCommand, mut config: Config) -> Result<(), Failure> {
 
 fn print_files(files: &[PathBuf]) {
     for f in files {
-        println!("wrote {}", f.display());
+        outln!("wrote {}", f.display());
     }
 }
 

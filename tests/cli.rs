@@ -230,3 +230,34 @@ fn inspect_of_a_file_with_nothing_decodable_exits_3() {
     let out = bin().arg("inspect").arg(&f).output().unwrap();
     assert_eq!(out.status.code(), Some(3));
 }
+
+#[test]
+fn inspect_summarises_a_lidar_capture_and_dumps_its_scans_as_ply() {
+    let pcap = root().join("fixtures/lidar/helios16p/helios16p_derived.pcap");
+    let out = bin().args(["inspect", "--json"]).arg(&pcap).output().unwrap();
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["format"], "pcap");
+    assert_eq!(v["counts"]["MSOP"], 750);
+    assert_eq!(v["counts"]["DIFOP"], 1);
+    assert_eq!(v["errors"], serde_json::json!({}));
+
+    let dir = tempfile::tempdir().unwrap();
+    let out = bin().args(["inspect", "--dump", "--scans-out"]).arg(dir.path()).arg(&pcap).output().unwrap();
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let mut plys: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().path()).collect();
+    plys.sort();
+    assert_eq!(plys.len(), v["scans"].as_array().unwrap().len());
+    let head = std::fs::read(&plys[1]).unwrap();
+    assert!(head.starts_with(b"ply\nformat binary_little_endian 1.0\n"));
+    let points = v["scans"][1]["points"].as_u64().unwrap();
+    assert!(String::from_utf8_lossy(&head[..400]).contains(&format!("element vertex {points}")));
+}
+
+#[test]
+fn inspect_dump_of_a_capture_needs_a_folder() {
+    let pcap = root().join("fixtures/lidar/vlp16-dual/vlp16_dual_derived.pcap");
+    let out = bin().args(["inspect", "--dump"]).arg(&pcap).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(text(&out.stderr).contains("--scans-out"));
+}

@@ -37,6 +37,10 @@ pub struct FirstPacket {
 /// The report on a LiDAR capture.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct LidarReport {
+    /// The container: "pcap" or "pcapng" (set by the caller that opened the file).
+    pub format: String,
+    /// Datagrams by packet type as the manuals name them: `MSOP`, `DIFOP`, `DATA`.
+    pub counts: BTreeMap<String, u64>,
     /// Capture records read.
     pub records: u64,
     /// Datagrams by packet kind ("RS-LiDAR-16 MSOP", …).
@@ -108,6 +112,7 @@ impl Inspector {
         *r.ports.entry(dst_port).or_default() += 1;
         let kind = detect(payload);
         *r.packets.entry(kind.name().to_owned()).or_default() += 1;
+        *r.counts.entry(kind.wire_name().to_owned()).or_default() += 1;
         if self.decoder.is_none() && self.fixed_model.is_none() {
             match model_of(kind) {
                 Some(m) => {

@@ -110,6 +110,17 @@ impl PacketKind {
             PacketKind::Unknown => "unknown",
         }
     }
+
+    /// The packet type as the sensor's manual names it: `MSOP` and `DIFOP` (RoboSense), `DATA`
+    /// (Velodyne's data packet).
+    pub fn wire_name(self) -> &'static str {
+        match self {
+            PacketKind::Rs16Msop | PacketKind::Helios16pMsop => "MSOP",
+            PacketKind::Rs16Difop | PacketKind::Helios16pDifop => "DIFOP",
+            PacketKind::Vlp16Data => "DATA",
+            PacketKind::Unknown => "unknown",
+        }
+    }
 }
 
 impl fmt::Display for PacketKind {
