@@ -19,20 +19,18 @@ fuzz_target!(|data: &[u8]| {
     decoder.flush(Stamp(u64::MAX), &mut |_| {}, &mut |_| {});
     assert_eq!(decoder.counts.bytes, bytes.len() as u64);
 
-    // the framer alone reports every byte exactly once (text frames may carry up to two line-end bytes)
+    // the framer alone reports every byte exactly once
     let mut framer = Framer::new(256, 512);
     let mut reported = 0usize;
-    let mut sentence_slack = 0usize;
     let mut sink = |e: FrameEvent<'_>| match e {
-        FrameEvent::Sentence { text, .. } => {
-            reported += text.len();
-            sentence_slack += 2;
-        }
-        FrameEvent::Binary { len, .. } | FrameEvent::Error { len, .. } | FrameEvent::Noise { len, .. } => reported += len,
+        FrameEvent::Sentence { len, .. }
+        | FrameEvent::Binary { len, .. }
+        | FrameEvent::Error { len, .. }
+        | FrameEvent::Noise { len, .. } => reported += len,
     };
     for c in bytes.chunks(chunk) {
         framer.feed(c, &mut sink);
     }
     framer.finish(&mut sink);
-    assert!(reported <= bytes.len() && bytes.len() <= reported + sentence_slack);
+    assert_eq!(reported, bytes.len());
 });

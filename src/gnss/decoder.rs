@@ -129,7 +129,7 @@ fn handle(
     on_fix: &mut impl FnMut(GnssFix),
 ) {
     match e {
-        FrameEvent::Sentence { kind, text, offset, line } => match parse_sentence(kind, text) {
+        FrameEvent::Sentence { kind, text, offset, line, .. } => match parse_sentence(kind, text) {
             Ok(sentence) => {
                 *counts.sentences.entry(sentence.name.clone()).or_insert(0) += 1;
                 let located = Located { line, offset, sentence };

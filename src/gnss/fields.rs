@@ -95,7 +95,9 @@ impl<'a> Fields<'a> {
 
     /// An unsigned integer in hexadecimal (NovAtel status words, CHC warnings).
     pub fn hex_u32(&self, index: usize, name: &'static str) -> Result<u32, FieldError> {
-        u32::from_str_radix(self.raw(index).trim(), 16).map_err(|_| self.err(index, name, "a hexadecimal number"))
+        let s = self.raw(index).trim();
+        let digits = !s.is_empty() && s.bytes().all(|b| b.is_ascii_hexdigit());
+        u32::from_str_radix(s, 16).ok().filter(|_| digits).ok_or_else(|| self.err(index, name, "a hexadecimal number"))
     }
 
     /// A single character from `allowed`, or `None` for an empty field.
@@ -243,6 +245,9 @@ mod tests {
         let e = f.expect_count(14, 15).unwrap_err();
         assert_eq!(e.to_string(), "GPGGA: 3 fields, expected 14 to 15");
         assert_eq!(f.raw(99), "");
+        let f = Fields::new("GPCHC", "00a2,+1f");
+        assert_eq!(f.hex_u32(1, "warning").unwrap(), 0xa2);
+        assert!(f.hex_u32(2, "warning").is_err(), "a sign is not a hex digit");
         assert_eq!(f.raw(0), "");
     }
 }

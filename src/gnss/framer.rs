@@ -74,8 +74,8 @@ impl FrameError {
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum FrameEvent<'a> {
     /// A checksum-verified text sentence, without its line ending (from the sync character through
-    /// the checksum digits).
-    Sentence { kind: FrameKind, text: &'a str, offset: u64, line: u64 },
+    /// the checksum digits); `len` counts the bytes it took in the stream, line ending included.
+    Sentence { kind: FrameKind, text: &'a str, len: usize, offset: u64, line: u64 },
     /// A checksum-verified binary frame (not decoded further).
     Binary { kind: FrameKind, len: usize, offset: u64 },
     /// A rejected frame of `len` bytes.
@@ -283,9 +283,13 @@ impl Framer {
         let verdict = verify_text(kind, &self.buf);
         self.flush_noise(sink);
         match (verdict, std::str::from_utf8(&self.buf)) {
-            (Ok(()), Ok(text)) => {
-                sink(FrameEvent::Sentence { kind, text, offset: self.start_offset, line: self.start_line })
-            }
+            (Ok(()), Ok(text)) => sink(FrameEvent::Sentence {
+                kind,
+                text,
+                len: consumed,
+                offset: self.start_offset,
+                line: self.start_line,
+            }),
             (Err(error), _) => {
                 sink(FrameEvent::Error { error, len: consumed, offset: self.start_offset, line: self.start_line })
             }
@@ -421,6 +425,8 @@ fn verify_text(kind: FrameKind, line: &[u8]) -> Result<(), FrameError> {
     let body = body.get(1..).unwrap_or_default();
     let digits = tail.get(1..).unwrap_or_default();
     let stated = std::str::from_utf8(digits).unwrap_or("");
+    // from_str_radix alone would take a sign: `*+0` is not a checksum
+    let hex = digits.iter().all(u8::is_ascii_hexdigit);
     match kind {
         FrameKind::Nmea => {
             if digits.len() != 2 {
@@ -428,7 +434,7 @@ fn verify_text(kind: FrameKind, line: &[u8]) -> Result<(), FrameError> {
             }
             let computed = nmea_checksum(body);
             match u8::from_str_radix(stated, 16) {
-                Ok(v) if v == computed => Ok(()),
+                Ok(v) if hex && v == computed => Ok(()),
                 _ => Err(FrameError::BadChecksum { computed: format!("{computed:02X}"), stated: stated.to_owned() }),
             }
         }
@@ -438,7 +444,7 @@ fn verify_text(kind: FrameKind, line: &[u8]) -> Result<(), FrameError> {
             }
             let computed = novatel_crc32(body);
             match u32::from_str_radix(stated, 16) {
-                Ok(v) if v == computed => Ok(()),
+                Ok(v) if hex && v == computed => Ok(()),
                 _ => Err(FrameError::BadChecksum { computed: format!("{computed:08x}"), stated: stated.to_owned() }),
             }
         }
@@ -510,7 +516,7 @@ mod tests {
         let mut out = Vec::new();
         let mut sink = |e: FrameEvent<'_>| {
             out.push(match e {
-                FrameEvent::Sentence { kind, text, offset, line } => Ev::S(kind, text.to_owned(), offset, line),
+                FrameEvent::Sentence { kind, text, offset, line, .. } => Ev::S(kind, text.to_owned(), offset, line),
                 FrameEvent::Binary { kind, len, offset } => Ev::B(kind, len, offset),
                 FrameEvent::Error { error, len, offset, .. } => Ev::E(error.kind(), len, offset),
                 FrameEvent::Noise { len, offset } => Ev::N(len, offset),
@@ -584,6 +590,27 @@ mod tests {
         // the rest of the long line is noise, then the good sentence
         assert!(matches!(ev[1], Ev::N(_, 257)));
         assert!(matches!(ev[2], Ev::S(FrameKind::Nmea, _, _, 2)));
+    }
+
+    #[test]
+    fn regression_a_signed_checksum_is_not_a_checksum() {
+        // fuzzing found `$*+0` accepted: u8::from_str_radix("+0", 16) is 0, the XOR of nothing
+        assert!(matches!(frame(b"$*+0\r\n")[0], Ev::E("bad_checksum", 6, 0)));
+        assert!(matches!(frame(b"$GPHDT,,T*+1B\r\n")[0], Ev::E(..)));
+    }
+
+    #[test]
+    fn regression_sentence_lengths_count_every_carriage_return() {
+        // fuzzing found a sentence ended by five CRs and a LF reported as if it took two bytes
+        let stream = format!("{GGA}\r\r\r\r\r\n");
+        let mut f = Framer::new(256, 512);
+        let mut lens = Vec::new();
+        f.feed(stream.as_bytes(), &mut |e| {
+            if let FrameEvent::Sentence { len, .. } = e {
+                lens.push(len)
+            }
+        });
+        assert_eq!(lens, [stream.len()]);
     }
 
     #[test]
@@ -661,19 +688,16 @@ mod tests {
         stream.extend(rtcm_frame(&[1, 2, 3]));
         stream.extend_from_slice(format!("{GGA}\r\n$GPBAD*00\r\n{BESTPOS}\r\n$partial").as_bytes());
         assert!(matches!(frame(&stream).last(), Some(Ev::E("truncated", 8, _))));
-        let ev = frame(&stream);
-        let total: usize = ev
-            .iter()
-            .map(|e| match e {
-                Ev::S(_, t, off, _) => {
-                    // sentence plus its line ending
-                    let end =
-                        stream[*off as usize + t.len()..].iter().take_while(|b| **b == b'\r' || **b == b'\n').count();
-                    t.len() + end.min(2)
-                }
-                Ev::B(_, len, _) | Ev::E(_, len, _) | Ev::N(len, _) => *len,
-            })
-            .sum();
-        assert_eq!(total, stream.len(), "{ev:?}");
+        let mut f = Framer::new(256, 512);
+        let mut total = 0;
+        let mut sink = |e: FrameEvent<'_>| match e {
+            FrameEvent::Sentence { len, .. }
+            | FrameEvent::Binary { len, .. }
+            | FrameEvent::Error { len, .. }
+            | FrameEvent::Noise { len, .. } => total += len,
+        };
+        f.feed(&stream, &mut sink);
+        f.finish(&mut sink);
+        assert_eq!(total, stream.len());
     }
 }
