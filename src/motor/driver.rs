@@ -1,0 +1,366 @@
+//! The motor driver adapter: executes what [`DriveMachine`] decides over a [`Link`] (KEYA frames on a
+//! [`CanPort`], Modbus frames on a serial stream), with the system clock. Thin on purpose: every
+//! decision is in the machine; this file only moves bytes, counts I/O errors, reopens a lost port, and
+//! stops the drive on [`Driver::shutdown`] and on `Drop`.
+//!
+//! The application builds one with [`open`] from `[motor]` and calls [`run`] on its own thread (or
+//! [`MotorDrive::turn`] from its loop), feeding the latest [`TrackSpeeds`] of the path tracker.
+
+use std::collections::VecDeque;
+use std::io;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use super::can::{CanPort, Incoming};
+use super::keya::{Command, SpeedEncoding};
+use super::machine::{DriveMachine, Protocol, Status, Timing};
+use super::port::{self, ByteStream, DryRunPort, DryRunStream, SlcanPort};
+use super::protocol::{Exchange, KeyaProtocol, ZlacProtocol};
+use super::slcan::Bitrate;
+use super::zlac8015d::{Direction, Request, Response, RtuFramer};
+use super::{DriverKind, MotorConfig, SpeedScale, Transport};
+use crate::control::kinematics::TrackSpeeds;
+use crate::time::{Clock, Stamp};
+
+/// How often a lost port is reopened.
+const REOPEN_PERIOD: Duration = Duration::from_secs(1);
+
+/// One protocol's messages over one transport.
+pub trait Link {
+    type Tx;
+    type Rx;
+    fn send(&mut self, tx: &Self::Tx) -> io::Result<()>;
+    fn recv(&mut self, timeout: Duration) -> io::Result<Incoming<Self::Rx>>;
+    /// Reopens the transport after an I/O error, where it can.
+    fn reopen(&mut self) -> io::Result<()> {
+        Ok(())
+    }
+}
+
+type Opener<T> = Box<dyn FnMut() -> io::Result<T> + Send>;
+
+/// KEYA commands as CAN frames on a port.
+pub struct KeyaLink<P> {
+    port: P,
+    node: u8,
+    encoding: SpeedEncoding,
+    opener: Option<Opener<P>>,
+}
+
+impl<P: CanPort> KeyaLink<P> {
+    pub fn new(port: P, node: u8, encoding: SpeedEncoding) -> KeyaLink<P> {
+        KeyaLink { port, node, encoding, opener: None }
+    }
+
+    /// Reopens the port with `opener` after an I/O error.
+    pub fn reopen_with(mut self, opener: Opener<P>) -> KeyaLink<P> {
+        self.opener = Some(opener);
+        self
+    }
+
+    pub fn port(&self) -> &P {
+        &self.port
+    }
+}
+
+impl<P: CanPort> Link for KeyaLink<P> {
+    type Tx = Command;
+    type Rx = super::can::CanFrame;
+
+    fn send(&mut self, tx: &Command) -> io::Result<()> {
+        self.port.send(&tx.to_frame(self.node, self.encoding))
+    }
+
+    fn recv(&mut self, timeout: Duration) -> io::Result<Incoming<Self::Rx>> {
+        self.port.recv(timeout)
+    }
+
+    fn reopen(&mut self) -> io::Result<()> {
+        if let Some(open) = self.opener.as_mut() {
+            self.port = open()?;
+        }
+        Ok(())
+    }
+}
+
+/// Modbus requests and responses on a serial stream; a response is paired with the request it
+/// answers.
+pub struct ZlacLink<S> {
+    stream: S,
+    framer: RtuFramer,
+    expected: Option<Request>,
+    inbox: VecDeque<Incoming<Exchange>>,
+    out: Vec<u8>,
+    opener: Option<Opener<S>>,
+}
+
+impl<S: ByteStream> ZlacLink<S> {
+    pub fn new(stream: S) -> ZlacLink<S> {
+        ZlacLink {
+            stream,
+            framer: RtuFramer::new(Direction::Response),
+            expected: None,
+            inbox: VecDeque::new(),
+            out: Vec::with_capacity(64),
+            opener: None,
+        }
+    }
+
+    pub fn reopen_with(mut self, opener: Opener<S>) -> ZlacLink<S> {
+        self.opener = Some(opener);
+        self
+    }
+}
+
+impl<S: ByteStream> Link for ZlacLink<S> {
+    type Tx = Request;
+    type Rx = Exchange;
+
+    fn send(&mut self, request: &Request) -> io::Result<()> {
+        // whatever is still buffered belongs to an earlier, timed-out request
+        self.framer.reset();
+        self.inbox.clear();
+        self.expected = Some(*request);
+        self.out.clear();
+        request.encode(&mut self.out);
+        self.stream.write_all(&self.out)?;
+        self.stream.flush()
+    }
+
+    fn recv(&mut self, timeout: Duration) -> io::Result<Incoming<Exchange>> {
+        let deadline = Instant::now() + timeout;
+        let mut buf = [0u8; 256];
+        loop {
+            if let Some(item) = self.inbox.pop_front() {
+                return Ok(item);
+            }
+            let n = port::read_until(&mut self.stream, &mut buf, deadline)?;
+            if n == 0 {
+                return Ok(Incoming::Timeout);
+            }
+            let (inbox, expected) = (&mut self.inbox, &mut self.expected);
+            self.framer.push(buf.get(..n).unwrap_or(&[]), |frame| {
+                let item = match frame.and_then(Response::decode) {
+                    Ok(response) => Incoming::Message(Exchange { request: expected.take(), response }),
+                    Err(e) => Incoming::Garbage(e.into()),
+                };
+                if inbox.len() < 64 {
+                    inbox.push_back(item);
+                }
+            });
+        }
+    }
+
+    fn reopen(&mut self) -> io::Result<()> {
+        if let Some(open) = self.opener.as_mut() {
+            self.stream = open()?;
+            self.framer.reset();
+        }
+        Ok(())
+    }
+}
+
+/// The machine and its link; see the module docs.
+pub struct Driver<P: Protocol, L: Link<Tx = P::Tx, Rx = P::Rx>> {
+    machine: DriveMachine<P>,
+    link: L,
+    clock: Arc<dyn Clock>,
+    shutdown_timeout: Duration,
+    last_reopen: Option<Instant>,
+}
+
+impl<P: Protocol, L: Link<Tx = P::Tx, Rx = P::Rx>> Driver<P, L> {
+    pub fn new(machine: DriveMachine<P>, link: L, clock: Arc<dyn Clock>, shutdown_timeout: Duration) -> Driver<P, L> {
+        Driver { machine, link, clock, shutdown_timeout, last_reopen: None }
+    }
+
+    pub fn link(&self) -> &L {
+        &self.link
+    }
+
+    fn io_error(&mut self, what: &str, e: &io::Error) {
+        tracing::warn!(%e, "motor link: {what} failed");
+        self.machine.io_error();
+        if self.last_reopen.is_none_or(|t| t.elapsed() >= REOPEN_PERIOD) {
+            self.last_reopen = Some(Instant::now());
+            match self.link.reopen() {
+                Ok(()) => tracing::info!("motor link reopened"),
+                Err(e) => tracing::warn!(%e, "motor link: reopening failed"),
+            }
+        }
+    }
+
+    fn send_due(&mut self) {
+        while let Some(tx) = self.machine.poll(self.clock.now()) {
+            if let Err(e) = self.link.send(&tx) {
+                self.io_error("send", &e);
+            }
+        }
+    }
+
+    /// Sends what is due, then waits for one message until the machine's next deadline (at most
+    /// `max_wait`).
+    pub fn turn(&mut self, max_wait: Duration) {
+        self.send_due();
+        let wait = self.machine.next_deadline().saturating_since(self.clock.now()).min(max_wait);
+        match self.link.recv(wait) {
+            Ok(Incoming::Message(rx)) => self.machine.handle(self.clock.now(), &rx),
+            Ok(Incoming::Garbage(e)) => self.machine.garbage(e),
+            Ok(Incoming::Timeout) => {}
+            Err(e) => {
+                self.io_error("receive", &e);
+                std::thread::sleep(wait.min(Duration::from_millis(10)));
+            }
+        }
+    }
+
+    /// Zero, disable, and wait (at most `[motor.safety] shutdown_timeout_ms`) for the answers.
+    pub fn shutdown(&mut self) -> Status {
+        self.machine.shutdown();
+        let until = Instant::now() + self.shutdown_timeout;
+        while !self.machine.is_stopped() && Instant::now() < until {
+            self.turn(until.saturating_duration_since(Instant::now()));
+        }
+        if !self.machine.is_stopped() {
+            tracing::warn!("motor driver did not confirm the stop in time; sending it unanswered");
+            self.send_stop_blindly();
+        }
+        self.machine.status()
+    }
+
+    fn send_stop_blindly(&mut self) {
+        for tx in self.machine.stop_sequence() {
+            if self.link.send(&tx).is_err() {
+                self.machine.io_error();
+            }
+        }
+    }
+}
+
+impl<P: Protocol, L: Link<Tx = P::Tx, Rx = P::Rx>> Drop for Driver<P, L> {
+    fn drop(&mut self) {
+        if !self.machine.is_stopped() {
+            self.send_stop_blindly();
+        }
+    }
+}
+
+/// A driver of either protocol, as the application holds it.
+pub trait MotorDrive: Send {
+    /// The latest command of the path tracker, stamped when it was computed.
+    fn set_command(&mut self, speeds: TrackSpeeds, stamp: Stamp);
+    /// One turn of the adapter (see [`Driver::turn`]).
+    fn turn(&mut self, max_wait: Duration);
+    /// Stops the drive and returns the final status.
+    fn shutdown(&mut self) -> Status;
+    fn status(&self) -> Status;
+}
+
+impl<P, L> MotorDrive for Driver<P, L>
+where
+    P: Protocol + Send,
+    P::Tx: Send,
+    L: Link<Tx = P::Tx, Rx = P::Rx> + Send,
+{
+    fn set_command(&mut self, speeds: TrackSpeeds, stamp: Stamp) {
+        self.machine.set_command(speeds, stamp);
+    }
+    fn turn(&mut self, max_wait: Duration) {
+        Driver::turn(self, max_wait);
+    }
+    fn shutdown(&mut self) -> Status {
+        Driver::shutdown(self)
+    }
+    fn status(&self) -> Status {
+        self.machine.status()
+    }
+}
+
+/// Runs `drive` until `stop`, reading the latest command from `latest` every turn, then shuts it
+/// down and returns its final status.
+pub fn run(
+    drive: &mut dyn MotorDrive,
+    latest: &mut dyn FnMut() -> Option<(TrackSpeeds, Stamp)>,
+    stop: &AtomicBool,
+) -> Status {
+    while !stop.load(Ordering::Acquire) {
+        if let Some((speeds, stamp)) = latest() {
+            drive.set_command(speeds, stamp);
+        }
+        drive.turn(Duration::from_millis(5));
+    }
+    drive.shutdown()
+}
+
+/// A port or device that could not be opened.
+#[derive(Debug, thiserror::Error)]
+#[error("cannot open the motor {what} `{name}`: {source}")]
+pub struct OpenError {
+    pub what: &'static str,
+    pub name: String,
+    #[source]
+    pub source: io::Error,
+}
+
+fn slcan_port(config: &MotorConfig) -> io::Result<SlcanPort<Box<dyn serialport::SerialPort>>> {
+    let mut p = SlcanPort::new(port::open_serial(&config.port, config.serial_baud)?);
+    p.open(Bitrate::from_kbps(config.can_bitrate_kbps).unwrap_or(Bitrate::K500))?;
+    Ok(p)
+}
+
+/// Builds the driver `[motor]` describes: KEYA over SLCAN (default) or SocketCAN, or the ZLAC8015D
+/// on a serial port; with `dry_run`, a logger (cansend lines or Modbus hex on stderr) instead.
+pub fn open(config: &MotorConfig, clock: Arc<dyn Clock>) -> Result<Box<dyn MotorDrive>, OpenError> {
+    let timing = Timing::from_config(config);
+    let scale = SpeedScale::from_config(config);
+    let shutdown = Duration::from_millis(config.safety.shutdown_timeout_ms);
+    let now = clock.now();
+    fn err<'a>(what: &'static str, name: &'a str) -> impl FnOnce(io::Error) -> OpenError + 'a {
+        move |source| OpenError { what, name: name.to_owned(), source }
+    }
+    Ok(match config.driver {
+        DriverKind::Keya => {
+            let machine = DriveMachine::new(KeyaProtocol::from_config(config), timing, scale, now);
+            let (node, enc) = (config.node_id, config.keya.speed_encoding);
+            let port: Box<dyn CanPort + Send> = if config.dry_run {
+                Box::new(DryRunPort::new(io::stderr()))
+            } else {
+                match config.transport {
+                    Transport::Slcan => Box::new(slcan_port(config).map_err(err("serial port", &config.port))?),
+                    Transport::Socketcan => Box::new(
+                        super::socketcan::SocketCanPort::open(&config.can_interface)
+                            .map_err(err("CAN interface", &config.can_interface))?,
+                    ),
+                }
+            };
+            let mut link = KeyaLink::new(port, node, enc);
+            if !config.dry_run {
+                let c = config.clone();
+                link = link.reopen_with(Box::new(move || -> io::Result<Box<dyn CanPort + Send>> {
+                    Ok(match c.transport {
+                        Transport::Slcan => Box::new(slcan_port(&c)?),
+                        Transport::Socketcan => Box::new(super::socketcan::SocketCanPort::open(&c.can_interface)?),
+                    })
+                }));
+            }
+            Box::new(Driver::new(machine, link, clock, shutdown))
+        }
+        DriverKind::Zlac8015d => {
+            let machine = DriveMachine::new(ZlacProtocol::from_config(config), timing, scale, now);
+            let stream: Box<dyn ByteStream + Send> = if config.dry_run {
+                Box::new(DryRunStream::new(io::stderr()))
+            } else {
+                Box::new(port::open_serial(&config.port, config.serial_baud).map_err(err("serial port", &config.port))?)
+            };
+            let mut link = ZlacLink::new(stream);
+            if !config.dry_run {
+                let (path, baud) = (config.port.clone(), config.serial_baud);
+                link = link.reopen_with(Box::new(move || -> io::Result<Box<dyn ByteStream + Send>> {
+                    Ok(Box::new(port::open_serial(&path, baud)?))
+                }));
+            }
+            Box::new(Driver::new(machine, link, clock, shutdown))
+        }
+    })
+}

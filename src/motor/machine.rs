@@ -1,0 +1,601 @@
+//! The motor driver's decisions, as a pure state machine: time, the latest track-speed command and the
+//! driver's answers in; the requests to send and a [`Status`] out. No I/O, no clock: `driver.rs`
+//! executes what this decides, and the tests drive it on a manual clock against the twin.
+//!
+//! ```text
+//!            start / re-enable                 both channels confirmed
+//!   ┌──────────────► Enabling ─────────────────────────────► Running ──┐ driver reports "disabled"
+//!   │                 │   ▲ (zero speed)                       │  ▲     │ without a fault
+//!   │        fault    │   └────────────────────────────────────┼──┼─────┘
+//!   │    ┌────────────┴──────────────┬─────────────────────────┘  │ latest command if fresh, else 0
+//!   │    ▼                           │ fault reported             │
+//!   └─ Faulted ◄─────────────────────┘                            │
+//!  clean for fault_clear_ms   ▲ heard again                       │
+//!  (zero, disabled, polling)  └──────── CommLost ◄────────────────┘ nothing heard for comm_loss_timeout
+//!                                       (zero + disable sent blindly, then status probes)
+//!   shutdown() from any phase ─► Stopping (zero, disable) ─► Stopped
+//! ```
+//!
+//! Fail safe by construction: the only way a non-zero speed reaches the wire is `Running` with a
+//! command younger than `command_timeout_ms`; every other phase, every transition into `Faulted`,
+//! `CommLost` and `Stopping`, and [`DriveMachine::stop_sequence`] (for `Drop`) sends zero.
+//!
+//! Requests go out one at a time: the next leaves when the previous is answered or after
+//! `reply_timeout_ms` (KEYA answers writes with subindex 0, so only serialised requests can be matched
+//! to their answers; Modbus is request–response anyway). Each send period starts a cycle: both
+//! speeds and one query. A cycle's speeds and queries that are still queued when the next cycle starts
+//! are dropped (counted as `superseded`): the wire never carries a backlog of old commands. Enables,
+//! disables and fault clears are never dropped.
+//!
+//! The protocol specifics sit behind [`Protocol`]: how a [`Step`] becomes requests, and what an answer
+//! means as [`Event`]s. `protocol.rs` implements it for the KEYA and the ZLAC8015D.
+
+use serde::Serialize;
+use std::collections::VecDeque;
+use std::fmt;
+use std::time::Duration;
+
+use super::{DecodeError, MotorConfig, Side, SpeedScale};
+use crate::control::kinematics::TrackSpeeds;
+use crate::time::Stamp;
+
+/// Bound on queued requests (a cycle plans at most six); beyond it the oldest is dropped.
+const MAX_QUEUE: usize = 32;
+
+/// What the machine asks the protocol to put on the wire.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Step {
+    /// Enable the channels of the sides marked true.
+    Enable { left: bool, right: bool },
+    /// Disable both channels.
+    Disable,
+    /// Motor speeds (rpm as the motor turns, already bounded to the rated speed).
+    Speeds { left_rpm: f64, right_rpm: f64 },
+    /// The next query of the protocol's rotation (status, speed, current, voltage, temperature).
+    Poll,
+    /// The status (fault) query.
+    PollStatus,
+    /// Clear latched faults, where the driver needs it (ZLAC8015D "clear alarm").
+    ClearFaults,
+}
+
+/// What the driver said about one channel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct ChannelReport {
+    /// Whether the channel is enabled, when the protocol tells.
+    pub enabled: Option<bool>,
+    /// Whether any fault bit is set.
+    pub fault: bool,
+    /// The raw fault/status word.
+    pub word: u16,
+}
+
+/// The meaning of an answer, protocol-neutral.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Event {
+    Enabled(Side),
+    Disabled(Side),
+    Report(Side, ChannelReport),
+    MeasuredRpm(Side, f64),
+    CurrentRaw(Side, u16),
+    BusVoltageRaw(u16),
+    TemperatureRaw(u32),
+    /// The driver refused a request (SDO abort, Modbus exception) with this code.
+    Rejected(u32),
+}
+
+/// How an incoming message relates to the conversation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Heard {
+    /// The answer to the request in flight.
+    Answer,
+    /// An answer of the driver, but not to the request in flight (late, or unasked).
+    Unsolicited,
+    Heartbeat,
+    /// Not ours (another node or protocol on the bus): ignored.
+    Foreign,
+    /// Ours, but malformed.
+    Invalid(DecodeError),
+}
+
+/// A protocol: how steps become requests and answers become events.
+pub trait Protocol {
+    /// One request (one wire transaction).
+    type Tx: Clone + fmt::Debug;
+    /// One received message.
+    type Rx;
+    /// Appends the requests that carry out `step`, in order.
+    fn plan(&mut self, step: Step, out: &mut VecDeque<Self::Tx>);
+    /// Appends the events `rx` means and tells how it relates to `inflight`.
+    fn interpret(&self, rx: &Self::Rx, inflight: Option<&Self::Tx>, events: &mut Vec<Event>) -> Heard;
+    /// Whether a queued request may be dropped when the next cycle supersedes it (speeds, queries).
+    fn supersedable(&self, tx: &Self::Tx) -> bool;
+}
+
+/// Where the machine is; see the module docs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum Phase {
+    Enabling,
+    Running,
+    Faulted,
+    CommLost,
+    Stopping,
+    Stopped,
+}
+
+/// Everything the machine counted since it started.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+pub struct Counters {
+    /// Requests released to the wire.
+    pub frames_sent: u64,
+    /// Answers of the driver (to the request in flight or not).
+    pub replies: u64,
+    pub heartbeats: u64,
+    /// Requests that got no answer within `reply_timeout_ms`.
+    pub reply_timeouts: u64,
+    /// SDO aborts / Modbus exceptions.
+    pub rejected: u64,
+    /// Messages not addressed to us.
+    pub ignored: u64,
+    /// Messages (or bytes) that did not decode.
+    pub decode_errors: u64,
+    /// Transitions into `Faulted` on a reported fault.
+    pub faults_seen: u64,
+    pub comm_losses: u64,
+    /// Returns to `Enabling` after having run, faulted or lost the link.
+    pub reenables: u64,
+    /// Times the command went stale (older than `command_timeout_ms`) and zero was sent instead.
+    pub stale_commands: u64,
+    /// Commands with a non-finite speed (sent as zero).
+    pub invalid_commands: u64,
+    /// Cycles whose speed had to be bounded to the rated speed.
+    pub saturated_commands: u64,
+    /// Queued speeds and queries dropped because a newer cycle superseded them.
+    pub superseded: u64,
+    /// I/O errors of the adapter (counted by `driver.rs`).
+    pub io_errors: u64,
+}
+
+/// The latest measurements, as far as the protocol reports them.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct Telemetry {
+    pub motor_rpm: [Option<f64>; 2],
+    /// The measured speeds as track speeds (m/s, forward positive).
+    pub track_mps: [Option<f64>; 2],
+    pub current_raw: [Option<u16>; 2],
+    pub bus_voltage_raw: Option<u16>,
+    pub temperature_raw: Option<u32>,
+}
+
+/// A snapshot for logs, `orchard-nav` status output and tests.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Status {
+    pub phase: Phase,
+    /// The track speeds the last cycle put on the wire (zero unless running on a fresh command).
+    pub commanded: TrackSpeeds,
+    pub command_fresh: bool,
+    /// Whether each side's channel is confirmed enabled (left, right).
+    pub enabled: [bool; 2],
+    /// The driver's latest report per side (left, right).
+    pub reports: [Option<ChannelReport>; 2],
+    pub telemetry: Telemetry,
+    pub counters: Counters,
+    pub last_decode_error: Option<String>,
+}
+
+/// The timing of the machine, from `[motor]`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Timing {
+    pub send_period: Duration,
+    pub reply_timeout: Duration,
+    pub command_timeout: Duration,
+    pub comm_loss_timeout: Duration,
+    pub fault_clear: Duration,
+}
+
+impl Timing {
+    pub fn from_config(c: &MotorConfig) -> Timing {
+        Timing {
+            send_period: Duration::from_millis(c.send_period_ms),
+            reply_timeout: Duration::from_millis(c.reply_timeout_ms),
+            command_timeout: Duration::from_millis(c.safety.command_timeout_ms),
+            comm_loss_timeout: Duration::from_millis(c.safety.comm_loss_timeout_ms),
+            fault_clear: Duration::from_millis(c.safety.fault_clear_ms),
+        }
+    }
+}
+
+/// The state machine; see the module docs.
+#[derive(Debug)]
+pub struct DriveMachine<P: Protocol> {
+    protocol: P,
+    timing: Timing,
+    scale: SpeedScale,
+    phase: Phase,
+    command: Option<(TrackSpeeds, Stamp)>,
+    command_fresh: bool,
+    queue: VecDeque<P::Tx>,
+    inflight: Option<(P::Tx, Stamp)>,
+    next_cycle: Stamp,
+    last_heard: Stamp,
+    enabled: [bool; 2],
+    reports: [Option<ChannelReport>; 2],
+    fault_active: [bool; 2],
+    clean_since: Option<Stamp>,
+    last_clear: Stamp,
+    commanded: TrackSpeeds,
+    telemetry: Telemetry,
+    counters: Counters,
+    last_decode_error: Option<DecodeError>,
+    events: Vec<Event>,
+}
+
+impl<P: Protocol> DriveMachine<P> {
+    /// A machine that starts enabling the driver at `now`.
+    pub fn new(protocol: P, timing: Timing, scale: SpeedScale, now: Stamp) -> DriveMachine<P> {
+        DriveMachine {
+            protocol,
+            timing,
+            scale,
+            phase: Phase::Enabling,
+            command: None,
+            command_fresh: false,
+            queue: VecDeque::new(),
+            inflight: None,
+            next_cycle: now,
+            last_heard: now,
+            enabled: [false; 2],
+            reports: [None; 2],
+            fault_active: [false; 2],
+            clean_since: None,
+            last_clear: now,
+            commanded: TrackSpeeds::ZERO,
+            telemetry: Telemetry::default(),
+            counters: Counters::default(),
+            last_decode_error: None,
+            events: Vec::with_capacity(8),
+        }
+    }
+
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    pub fn is_stopped(&self) -> bool {
+        self.phase == Phase::Stopped
+    }
+
+    /// The latest command of the path tracker, stamped when it was computed.
+    pub fn set_command(&mut self, speeds: TrackSpeeds, stamp: Stamp) {
+        self.command = Some((speeds, stamp));
+    }
+
+    /// Counts an adapter I/O error (the adapter carries on).
+    pub fn io_error(&mut self) {
+        self.counters.io_errors += 1;
+    }
+
+    /// Counts bytes or a frame the transport could not decode.
+    pub fn garbage(&mut self, error: DecodeError) {
+        self.counters.decode_errors += 1;
+        self.last_decode_error = Some(error);
+    }
+
+    /// The next request to send at `now`, if one is due. Call until `None` after every event, then
+    /// wait for an answer until [`Self::next_deadline`].
+    pub fn poll(&mut self, now: Stamp) -> Option<P::Tx> {
+        if let Some((_, sent)) = &self.inflight
+            && now.saturating_since(*sent) >= self.timing.reply_timeout
+        {
+            self.counters.reply_timeouts += 1;
+            self.inflight = None;
+        }
+        let watching = matches!(self.phase, Phase::Enabling | Phase::Running | Phase::Faulted);
+        if watching && now.saturating_since(self.last_heard) >= self.timing.comm_loss_timeout {
+            self.enter_comm_lost();
+        }
+        if now >= self.next_cycle && !matches!(self.phase, Phase::Stopping | Phase::Stopped) {
+            self.cycle(now);
+            self.next_cycle = self.next_cycle.add(self.timing.send_period);
+            if self.next_cycle <= now {
+                // the caller was late by more than a period: do not replay the missed cycles
+                self.next_cycle = now.add(self.timing.send_period);
+            }
+        }
+        if self.phase == Phase::Stopping && self.inflight.is_none() && self.queue.is_empty() {
+            self.phase = Phase::Stopped;
+        }
+        if self.inflight.is_some() {
+            return None;
+        }
+        let tx = self.queue.pop_front()?;
+        self.inflight = Some((tx.clone(), now));
+        self.counters.frames_sent += 1;
+        Some(tx)
+    }
+
+    /// When the machine next needs [`Self::poll`] without an incoming message.
+    pub fn next_deadline(&self) -> Stamp {
+        let mut t = match self.phase {
+            Phase::Stopping | Phase::Stopped => Stamp(u64::MAX),
+            _ => self.next_cycle,
+        };
+        match &self.inflight {
+            Some((_, sent)) => t = t.min(sent.add(self.timing.reply_timeout)),
+            None if !self.queue.is_empty() => t = Stamp::ZERO,
+            None => {}
+        }
+        if matches!(self.phase, Phase::Enabling | Phase::Running | Phase::Faulted) {
+            t = t.min(self.last_heard.add(self.timing.comm_loss_timeout));
+        }
+        t
+    }
+
+    /// An incoming message at `now`.
+    pub fn handle(&mut self, now: Stamp, rx: &P::Rx) {
+        let mut events = std::mem::take(&mut self.events);
+        events.clear();
+        let heard = self.protocol.interpret(rx, self.inflight.as_ref().map(|(tx, _)| tx), &mut events);
+        match heard {
+            Heard::Answer => {
+                self.inflight = None;
+                self.counters.replies += 1;
+            }
+            Heard::Unsolicited => self.counters.replies += 1,
+            Heard::Heartbeat => self.counters.heartbeats += 1,
+            Heard::Foreign => self.counters.ignored += 1,
+            Heard::Invalid(e) => self.garbage(e),
+        }
+        if matches!(heard, Heard::Answer | Heard::Unsolicited | Heard::Heartbeat) {
+            self.last_heard = now;
+            if self.phase == Phase::CommLost {
+                tracing::info!("motor driver answers again; waiting for a clean status before re-enabling");
+                self.phase = Phase::Faulted;
+                self.clean_since = None;
+                self.fault_active = [false; 2];
+            }
+            for &event in &events {
+                self.apply(now, event);
+            }
+        }
+        self.events = events;
+    }
+
+    /// Starts the stop sequence (zero, disable); [`Self::poll`] releases it and the machine ends in
+    /// `Stopped` once it is answered or timed out.
+    pub fn shutdown(&mut self) {
+        if matches!(self.phase, Phase::Stopping | Phase::Stopped) {
+            return;
+        }
+        self.phase = Phase::Stopping;
+        self.queue.clear();
+        self.commanded = TrackSpeeds::ZERO;
+        self.plan(Step::Speeds { left_rpm: 0.0, right_rpm: 0.0 });
+        self.plan(Step::Disable);
+    }
+
+    /// The requests that stop the drive — zero speed, then disable — to be sent without waiting for
+    /// answers (by `Drop`, when there is no time for the conversation).
+    pub fn stop_sequence(&mut self) -> Vec<P::Tx> {
+        let mut out = VecDeque::new();
+        self.protocol.plan(Step::Speeds { left_rpm: 0.0, right_rpm: 0.0 }, &mut out);
+        self.protocol.plan(Step::Disable, &mut out);
+        self.commanded = TrackSpeeds::ZERO;
+        out.into()
+    }
+
+    pub fn status(&self) -> Status {
+        Status {
+            phase: self.phase,
+            commanded: self.commanded,
+            command_fresh: self.command_fresh,
+            enabled: self.enabled,
+            reports: self.reports,
+            telemetry: self.telemetry,
+            counters: self.counters,
+            last_decode_error: self.last_decode_error.map(|e| e.to_string()),
+        }
+    }
+
+    fn plan(&mut self, step: Step) {
+        self.protocol.plan(step, &mut self.queue);
+        while self.queue.len() > MAX_QUEUE {
+            self.queue.pop_front();
+            self.counters.superseded += 1;
+        }
+    }
+
+    /// One send period.
+    fn cycle(&mut self, now: Stamp) {
+        let before = self.queue.len();
+        let protocol = &self.protocol;
+        self.queue.retain(|tx| !protocol.supersedable(tx));
+        self.counters.superseded += (before - self.queue.len()) as u64;
+
+        let speeds = self.safe_command(now);
+        match self.phase {
+            Phase::Enabling => {
+                let critical_pending = self
+                    .queue
+                    .iter()
+                    .chain(self.inflight.as_ref().map(|(tx, _)| tx))
+                    .any(|tx| !self.protocol.supersedable(tx));
+                if !critical_pending {
+                    let [left, right] = self.enabled.map(|e| !e);
+                    self.plan(Step::Enable { left, right });
+                }
+                self.send_speeds(TrackSpeeds::ZERO);
+                self.plan(Step::PollStatus);
+            }
+            Phase::Running => {
+                self.send_speeds(speeds);
+                self.plan(Step::Poll);
+            }
+            Phase::Faulted => {
+                if let Some(since) = self.clean_since
+                    && now.saturating_since(since) >= self.timing.fault_clear
+                {
+                    tracing::info!("motor driver clean for {:?}: re-enabling", self.timing.fault_clear);
+                    self.counters.reenables += 1;
+                    self.phase = Phase::Enabling;
+                    self.enabled = [false; 2];
+                    return self.cycle(now);
+                }
+                if now.saturating_since(self.last_clear) >= self.timing.fault_clear.max(self.timing.send_period) {
+                    self.last_clear = now;
+                    self.plan(Step::ClearFaults);
+                }
+                self.send_speeds(TrackSpeeds::ZERO);
+                self.plan(Step::PollStatus);
+            }
+            Phase::CommLost => {
+                self.commanded = TrackSpeeds::ZERO;
+                self.plan(Step::PollStatus);
+            }
+            Phase::Stopping | Phase::Stopped => {}
+        }
+    }
+
+    /// The command if it is fresh, valid and the machine is running; zero otherwise.
+    fn safe_command(&mut self, now: Stamp) -> TrackSpeeds {
+        let fresh = self.command.is_some_and(|(_, t)| {
+            t <= now.add(self.timing.send_period) && now.saturating_since(t) <= self.timing.command_timeout
+        });
+        if self.command_fresh && !fresh {
+            self.counters.stale_commands += 1;
+            tracing::warn!(
+                "track-speed command is stale (older than {:?}): commanding zero",
+                self.timing.command_timeout
+            );
+        }
+        self.command_fresh = fresh;
+        match self.command {
+            Some((speeds, _)) if fresh && self.phase == Phase::Running => {
+                if speeds.left_mps.is_finite() && speeds.right_mps.is_finite() {
+                    speeds
+                } else {
+                    self.counters.invalid_commands += 1;
+                    TrackSpeeds::ZERO
+                }
+            }
+            _ => TrackSpeeds::ZERO,
+        }
+    }
+
+    fn send_speeds(&mut self, speeds: TrackSpeeds) {
+        let (left_rpm, l_sat) = self.scale.motor_rpm(Side::Left, speeds.left_mps);
+        let (right_rpm, r_sat) = self.scale.motor_rpm(Side::Right, speeds.right_mps);
+        if l_sat || r_sat {
+            self.counters.saturated_commands += 1;
+        }
+        self.commanded = TrackSpeeds {
+            left_mps: self.scale.track_mps(Side::Left, left_rpm),
+            right_mps: self.scale.track_mps(Side::Right, right_rpm),
+        };
+        self.plan(Step::Speeds { left_rpm, right_rpm });
+    }
+
+    fn enter_fault(&mut self, now: Stamp, side: Side, report: ChannelReport) {
+        tracing::error!(?side, word = report.word, "motor driver reports a fault: zero and disable");
+        self.counters.faults_seen += 1;
+        self.phase = Phase::Faulted;
+        self.enabled = [false; 2];
+        self.clean_since = None;
+        self.last_clear = now;
+        self.queue.clear();
+        self.commanded = TrackSpeeds::ZERO;
+        self.plan(Step::Speeds { left_rpm: 0.0, right_rpm: 0.0 });
+        self.plan(Step::Disable);
+        self.plan(Step::ClearFaults);
+    }
+
+    fn enter_comm_lost(&mut self) {
+        tracing::error!("no answer from the motor driver for {:?}: zero and disable", self.timing.comm_loss_timeout);
+        self.counters.comm_losses += 1;
+        self.phase = Phase::CommLost;
+        self.enabled = [false; 2];
+        self.queue.clear();
+        self.commanded = TrackSpeeds::ZERO;
+        self.plan(Step::Speeds { left_rpm: 0.0, right_rpm: 0.0 });
+        self.plan(Step::Disable);
+    }
+
+    fn apply(&mut self, now: Stamp, event: Event) {
+        match event {
+            Event::Enabled(side) => {
+                if let Some(e) = self.enabled.get_mut(side.index())
+                    && self.phase == Phase::Enabling
+                {
+                    *e = true;
+                }
+            }
+            Event::Disabled(side) => {
+                if let Some(e) = self.enabled.get_mut(side.index()) {
+                    *e = false;
+                }
+            }
+            Event::Report(side, report) => {
+                if let Some(slot) = self.reports.get_mut(side.index()) {
+                    *slot = Some(report);
+                }
+                match self.phase {
+                    Phase::Enabling | Phase::Running if report.fault => self.enter_fault(now, side, report),
+                    Phase::Enabling => {
+                        if report.enabled == Some(true)
+                            && let Some(e) = self.enabled.get_mut(side.index())
+                        {
+                            *e = true;
+                        }
+                    }
+                    Phase::Running if report.enabled == Some(false) => {
+                        tracing::warn!(?side, "motor channel reports disabled without a fault: re-enabling");
+                        self.counters.reenables += 1;
+                        self.phase = Phase::Enabling;
+                        if let Some(e) = self.enabled.get_mut(side.index()) {
+                            *e = false;
+                        }
+                    }
+                    Phase::Faulted => {
+                        if let Some(f) = self.fault_active.get_mut(side.index()) {
+                            *f = report.fault;
+                        }
+                        if self.fault_active.iter().any(|&f| f) {
+                            self.clean_since = None;
+                        } else {
+                            self.clean_since.get_or_insert(now);
+                        }
+                    }
+                    _ => {}
+                }
+                if self.phase == Phase::Faulted
+                    && report.fault
+                    && let Some(f) = self.fault_active.get_mut(side.index())
+                {
+                    *f = true;
+                }
+            }
+            Event::MeasuredRpm(side, rpm) => {
+                let i = side.index();
+                if let (Some(m), Some(t)) = (self.telemetry.motor_rpm.get_mut(i), self.telemetry.track_mps.get_mut(i)) {
+                    *m = Some(rpm);
+                    *t = Some(self.scale.track_mps(side, rpm));
+                }
+            }
+            Event::CurrentRaw(side, raw) => {
+                if let Some(c) = self.telemetry.current_raw.get_mut(side.index()) {
+                    *c = Some(raw);
+                }
+            }
+            Event::BusVoltageRaw(raw) => self.telemetry.bus_voltage_raw = Some(raw),
+            Event::TemperatureRaw(raw) => self.telemetry.temperature_raw = Some(raw),
+            Event::Rejected(code) => {
+                tracing::warn!(code, "motor driver refused a request");
+                self.counters.rejected += 1;
+            }
+        }
+        if self.phase == Phase::Enabling && self.enabled == [true, true] {
+            tracing::info!("motor channels enabled");
+            self.phase = Phase::Running;
+        }
+    }
+}
