@@ -98,8 +98,13 @@ impl KeyaProtocol {
         command.to_frame(self.node, self.encoding)
     }
 
-    fn dual_report(word: keya::DualFaults) -> ChannelReport {
-        ChannelReport { enabled: Some(!word.disabled()), fault: word.faults() != 0, word: word.0 }
+    /// A channel's status word, read the way the configured unit family defines its bits.
+    fn report(&self, word: u16) -> ChannelReport {
+        let (disabled, faults) = match self.layout {
+            HeartbeatLayout::Dual => (keya::DualFaults(word).disabled(), keya::DualFaults(word).faults()),
+            HeartbeatLayout::Single => (keya::SingleFaults(word).disabled(), keya::SingleFaults(word).faults()),
+        };
+        ChannelReport { enabled: Some(!disabled), fault: faults != 0, word }
     }
 }
 
@@ -176,8 +181,8 @@ impl Protocol for KeyaProtocol {
             Reply::WriteAck { .. } => {}
             Reply::Value { .. } => match reply.telemetry(self.encoding) {
                 Some(keya::Telemetry::Faults { a, b }) => {
-                    events.push(Event::Report(side(Channel::A), Self::dual_report(a)));
-                    events.push(Event::Report(side(Channel::B), Self::dual_report(b)));
+                    events.push(Event::Report(side(Channel::A), self.report(a.0)));
+                    events.push(Event::Report(side(Channel::B), self.report(b.0)));
                 }
                 Some(keya::Telemetry::Speeds { a_rpm, b_rpm }) => {
                     events.push(Event::MeasuredRpm(side(Channel::A), a_rpm.into()));
