@@ -380,7 +380,7 @@ impl ZlacBench {
     fn drive(&mut self, speeds: TrackSpeeds, d: Duration) {
         let end = self.t.add(d);
         while self.t < end {
-            if self.t.as_nanos() % 250_000_000 == 0 {
+            if self.t.as_nanos().is_multiple_of(250_000_000) {
                 self.m.set_command(speeds, self.t);
             }
             self.step();
