@@ -300,7 +300,11 @@ fn requests_are_serialised_and_a_dead_bus_gets_no_backlog() {
     assert!(gaps.iter().all(|&g| g >= 10), "{:?}", &gaps[..20.min(gaps.len())]);
     let n = b.sent.len() as u64;
     assert!((n - 1..=n).contains(&s.counters.reply_timeouts), "every request but the one in flight timed out");
-    assert!(s.counters.superseded > 0);
+    // lost: one status probe per period, nothing piled up behind it
+    assert_eq!(s.phase, Phase::CommLost);
+    let last_second: Vec<Command> =
+        b.sent.iter().filter(|(t, _)| *t >= Stamp::from_millis(1000)).map(|(_, c)| *c).collect();
+    assert_eq!(last_second, vec![Command::Query(orchard_nav::motor::keya::Query::Faults); 20]);
     assert!(b.sent.iter().all(|(_, c)| !matches!(c, Command::SetSpeed(_, v) if *v != 0)), "never moved");
 }
 
@@ -446,4 +450,27 @@ fn the_zlac_offline_time_is_written_when_configured() {
     assert!(b.t.saturating_since(t) > Duration::from_millis(500));
     assert_eq!(b.twin.report().tracks, TrackSpeeds::ZERO);
     assert_eq!(b.twin.report().counters.watchdog_trips, 1);
+}
+
+#[test]
+fn regression_the_zero_speeds_of_a_comm_loss_survive_a_cycle_starting_at_the_same_instant() {
+    // replies arrive on cycle boundaries on this ideal bus, so last_heard + 300 ms is a cycle start
+    let mut b = KeyaBench::new(MotorConfig::default());
+    b.drive(FORWARD, Duration::from_millis(500));
+    b.cut = true;
+    let cut_at = b.sent.len();
+    b.drive(FORWARD, Duration::from_millis(400));
+    assert_eq!(b.m.phase(), Phase::CommLost);
+    let after: Vec<Command> = b.sent[cut_at..].iter().map(|(_, c)| *c).collect();
+    let disable = after.iter().position(|c| matches!(c, Command::Disable(_))).unwrap();
+    assert_eq!(
+        after[disable - 2..disable + 2],
+        [
+            Command::SetSpeed(Channel::A, 0),
+            Command::SetSpeed(Channel::B, 0),
+            Command::Disable(Channel::A),
+            Command::Disable(Channel::B)
+        ],
+        "{after:?}"
+    );
 }

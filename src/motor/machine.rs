@@ -23,9 +23,10 @@
 //! Requests go out one at a time: the next leaves when the previous is answered or after
 //! `reply_timeout_ms` (KEYA answers writes with subindex 0, so only serialised requests can be matched
 //! to their answers; Modbus is request–response anyway). Each send period starts a cycle: both
-//! speeds and one query. A cycle's speeds and queries that are still queued when the next cycle starts
-//! are dropped (counted as `superseded`): the wire never carries a backlog of old commands. Enables,
-//! disables and fault clears are never dropped.
+//! speeds and one query. While enabling or running, a cycle's speeds and queries that are still queued
+//! when the next cycle starts are dropped (counted as `superseded`): the wire never carries a backlog
+//! of old commands. Enables, disables and fault clears are never superseded, nor is the zero that a
+//! fault or a communication loss queues before its disable.
 //!
 //! The protocol specifics sit behind [`Protocol`]: how a [`Step`] becomes requests, and what an answer
 //! means as [`Event`]s. `protocol.rs` implements it for the KEYA and the ZLAC8015D.
@@ -400,17 +401,24 @@ impl<P: Protocol> DriveMachine<P> {
     fn plan(&mut self, step: Step) {
         self.protocol.plan(step, &mut self.queue);
         while self.queue.len() > MAX_QUEUE {
-            self.queue.pop_front();
+            // the oldest speed or query goes first; an enable or disable only if nothing else is left
+            let protocol = &self.protocol;
+            let oldest = self.queue.iter().position(|tx| protocol.supersedable(tx)).unwrap_or(0);
+            self.queue.remove(oldest);
             self.counters.superseded += 1;
         }
     }
 
     /// One send period.
     fn cycle(&mut self, now: Stamp) {
-        let before = self.queue.len();
-        let protocol = &self.protocol;
-        self.queue.retain(|tx| !protocol.supersedable(tx));
-        self.counters.superseded += (before - self.queue.len()) as u64;
+        // a running cycle's speeds replace the last cycle's; in Faulted and CommLost the queue holds
+        // the zero-and-disable of the transition, which must go out in order
+        if matches!(self.phase, Phase::Enabling | Phase::Running) {
+            let before = self.queue.len();
+            let protocol = &self.protocol;
+            self.queue.retain(|tx| !protocol.supersedable(tx));
+            self.counters.superseded += (before - self.queue.len()) as u64;
+        }
 
         let speeds = self.safe_command(now);
         match self.phase {

@@ -409,6 +409,29 @@ mod tests {
     }
 
     #[test]
+    fn regression_a_single_channel_units_fault_query_reads_can_disconnected_as_a_state() {
+        // found by the watchdog test: read with the dual bits, 0x4001 looked like a fault and the
+        // drive stayed faulted after every watchdog trip
+        let config = MotorConfig {
+            keya: crate::motor::KeyaConfig { heartbeat_layout: HeartbeatLayout::Single, ..Default::default() },
+            ..MotorConfig::default()
+        };
+        let p = KeyaProtocol::from_config(&config);
+        let reply =
+            keya::Telemetry::Faults { a: DualFaults(0x4001), b: DualFaults(0x4041) }.to_reply(SpeedEncoding::Be32);
+        let mut ev = Vec::new();
+        p.interpret(&reply.to_frame(1), None, &mut ev);
+        assert_eq!(
+            ev[0],
+            Event::Report(Side::Left, ChannelReport { enabled: Some(false), fault: false, word: 0x4001 })
+        );
+        assert_eq!(
+            ev[1],
+            Event::Report(Side::Right, ChannelReport { enabled: Some(false), fault: true, word: 0x4041 })
+        );
+    }
+
+    #[test]
     fn zlac_speeds_are_one_write_of_both_registers() {
         let mut p = ZlacProtocol::from_config(&MotorConfig {
             driver: crate::motor::DriverKind::Zlac8015d,
