@@ -297,7 +297,8 @@ fn requests_are_serialised_and_a_dead_bus_gets_no_backlog() {
     let s = b.m.status();
     // one request per reply timeout at most
     let gaps: Vec<u128> = b.sent.windows(2).map(|w| w[1].0.saturating_since(w[0].0).as_millis()).collect();
-    assert!(gaps.iter().all(|&g| g >= 10), "{:?}", &gaps[..20.min(gaps.len())]);
+    let timeout = b.config.reply_timeout_ms as u128;
+    assert!(gaps.iter().all(|&g| g >= timeout), "{:?}", &gaps[..20.min(gaps.len())]);
     let n = b.sent.len() as u64;
     assert!((n - 1..=n).contains(&s.counters.reply_timeouts), "every request but the one in flight timed out");
     // lost: one status probe per period, nothing piled up behind it

@@ -46,8 +46,11 @@ fn command() -> impl Strategy<Value = Command> {
 fn reply() -> impl Strategy<Value = Reply> {
     prop_oneof![
         any::<u8>().prop_map(|lo| Reply::WriteAck { index: 0x2000 | u16::from(lo) }),
-        (any::<u16>().prop_filter("not a 0x20xx write", |i| i >> 8 != 0x20), any::<u8>(), any::<[u8; 4]>())
-            .prop_map(|(index, subindex, data)| Reply::Value { index, subindex, data }),
+        (any::<u16>(), any::<u8>(), any::<[u8; 4]>()).prop_map(|(index, subindex, data)| Reply::Value {
+            index,
+            subindex,
+            data
+        }),
         (any::<u16>(), any::<u8>(), any::<u32>()).prop_map(|(index, subindex, code)| Reply::Abort {
             index,
             subindex,

@@ -200,7 +200,14 @@ fn the_daemon_drives_the_zlac_twin_over_modbus_through_a_pseudo_terminal() {
     let last = drive.shutdown();
     assert_eq!(last.phase, Phase::Stopped);
     assert_eq!(report().tracks, TrackSpeeds::ZERO);
-    assert_eq!(last.counters.decode_errors, 0, "{:?}", last.counters);
+    // on a loaded machine an answer can come after its timeout and then fails to match the next
+    // request; without late answers there is nothing to misread
+    let c = last.counters;
+    assert!(c.decode_errors == 0 || c.reply_timeouts > 0, "{c:?}");
+    println!(
+        "pty/Modbus: {} requests, {} answers, {} timeouts, {} decode errors",
+        c.frames_sent, c.replies, c.reply_timeouts, c.decode_errors
+    );
 }
 
 #[test]

@@ -90,7 +90,7 @@ impl Default for MotorConfig {
             gear_ratio: 30.0,
             rated_rpm: 3000.0,
             send_period_ms: 50,
-            reply_timeout_ms: 10,
+            reply_timeout_ms: 15,
             keya: KeyaConfig::default(),
             zlac8015d: ZlacConfig::default(),
             safety: SafetyConfig::default(),
@@ -219,14 +219,14 @@ impl MotorConfig {
                 KEYA_WATCHDOG_MS / 4
             ),
         );
-        // a cycle sends up to three requests (two speeds and a query); all must fit in one period
-        let most = self.send_period_ms / 4;
+        // a cycle sends three requests (two speeds and a query); unanswered, they must fit in one period
+        let most = self.send_period_ms / 3;
         check_with(
             e,
             (1..=most.max(1)).contains(&self.reply_timeout_ms),
             ("motor.reply_timeout_ms", "motor.send_period_ms"),
             self.reply_timeout_ms,
-            format!("an integer in 1..={} (a quarter of motor.send_period_ms = {})", most.max(1), self.send_period_ms),
+            format!("an integer in 1..={} (a third of motor.send_period_ms = {})", most.max(1), self.send_period_ms),
         );
 
         let k = &self.keya;
@@ -308,7 +308,7 @@ mod tests {
 
     #[test]
     fn replies_must_fit_in_the_send_period() {
-        let c = MotorConfig { reply_timeout_ms: 20, ..MotorConfig::default() };
+        let c = MotorConfig { reply_timeout_ms: 17, ..MotorConfig::default() };
         assert_eq!(errors(&c), vec!["motor.reply_timeout_ms"]);
     }
 

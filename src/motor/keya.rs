@@ -49,6 +49,8 @@ const WRITE: u8 = 0x23;
 const READ: u8 = 0x40;
 const ANSWER: u8 = 0x60;
 const ABORT: u8 = 0x80;
+/// Standard CANopen expedited upload answer of 4 bytes (KEYA uses [`ANSWER`] instead).
+const UPLOAD_4: u8 = 0x43;
 
 const SET_SPEED: u16 = 0x2000;
 const SET_TORQUE: u16 = 0x2001;
@@ -292,7 +294,9 @@ impl fmt::Display for Command {
 pub enum Reply {
     /// `60 ii 20 00 …`: the write to object `0x20ii` was done.
     WriteAck { index: u16 },
-    /// `60 ii ii ss d0 d1 d2 d3`: the value of a read object (any object outside `0x20xx`).
+    /// `60 ii ii ss d0 d1 d2 d3`: the value of a read object (KEYA's form; also read from the standard
+    /// CANopen `43`/`47`/`4B`/`4F` answers, and written as `43` for a `0x20xx` object, where `60` would
+    /// mean a write acknowledgement).
     Value { index: u16, subindex: u8, data: [u8; 4] },
     /// `80 ii ii ss c0 c1 c2 c3`: CANopen SDO abort with its little-endian abort code.
     Abort { index: u16, subindex: u8, code: u32 },
@@ -308,6 +312,9 @@ impl Reply {
     pub fn to_frame(self, node: u8) -> CanFrame {
         let data = match self {
             Reply::WriteAck { index } => sdo(ANSWER, index, 0, [0; 4]),
+            // KEYA's 0x60 would read as a write acknowledgement for a 0x20xx object: such a value is
+            // written as the standard CANopen 4-byte upload answer
+            Reply::Value { index, subindex, data } if index >> 8 == 0x20 => sdo(UPLOAD_4, index, subindex, data),
             Reply::Value { index, subindex, data } => sdo(ANSWER, index, subindex, data),
             Reply::Abort { index, subindex, code } => sdo(ABORT, index, subindex, code.to_le_bytes()),
         };
@@ -320,7 +327,7 @@ impl Reply {
         match spec {
             ANSWER if hi == 0x20 => Ok(Reply::WriteAck { index }),
             // KEYA answers reads with 0x60; standard CANopen expedited-upload answers are accepted too
-            ANSWER | 0x43 | 0x47 | 0x4B | 0x4F => Ok(Reply::Value { index, subindex: sub, data: [d0, d1, d2, d3] }),
+            ANSWER | UPLOAD_4 | 0x47 | 0x4B | 0x4F => Ok(Reply::Value { index, subindex: sub, data: [d0, d1, d2, d3] }),
             ABORT => Ok(Reply::Abort { index, subindex: sub, code: u32::from_le_bytes([d0, d1, d2, d3]) }),
             other => Err(KeyaError::UnknownSpecifier(other)),
         }
@@ -649,6 +656,17 @@ mod tests {
         assert_eq!(ack, Reply::WriteAck { index: 0x200D });
         let abort = Reply::from_frame(&frame(0x0580_0001, [0x80, 0x00, 0x20, 1, 0x11, 0x00, 0x09, 0x06]), 1).unwrap();
         assert_eq!(abort, Reply::Abort { index: 0x2000, subindex: 1, code: 0x0609_0011 });
+    }
+
+    #[test]
+    fn regression_a_standard_upload_answer_of_a_0x20xx_object_re_encodes_as_a_value() {
+        // found by fuzzing: `4F 00 20 00 …` decoded as a value, was re-encoded with 0x60 and read back
+        // as the acknowledgement of a write
+        let answer = frame(0x0580_0001, [0x4F, 0x00, 0x20, 0x00, 0, 0, 0, 0]);
+        let value = Reply::from_frame(&answer, 1).unwrap();
+        assert_eq!(value, Reply::Value { index: 0x2000, subindex: 0, data: [0; 4] });
+        assert_eq!(Reply::from_frame(&value.to_frame(1), 1), Ok(value));
+        assert_eq!(value.to_frame(1).data()[0], 0x43);
     }
 
     #[test]
