@@ -310,7 +310,8 @@ fn slcan_port(config: &MotorConfig) -> io::Result<SlcanPort<Box<dyn serialport::
 }
 
 /// Builds the driver `[motor]` describes: KEYA over SLCAN (default) or SocketCAN, or the ZLAC8015D
-/// on a serial port; with `dry_run`, a logger (cansend lines or Modbus hex on stderr) instead.
+/// on a serial port; with `dry_run`, a logger instead: every frame it would send goes to the `tracing`
+/// log at info level (cansend notation, or Modbus hex), and nothing answers.
 pub fn open(config: &MotorConfig, clock: Arc<dyn Clock>) -> Result<Box<dyn MotorDrive>, OpenError> {
     let timing = Timing::from_config(config);
     let scale = SpeedScale::from_config(config);
@@ -324,7 +325,7 @@ pub fn open(config: &MotorConfig, clock: Arc<dyn Clock>) -> Result<Box<dyn Motor
             let machine = DriveMachine::new(KeyaProtocol::from_config(config), timing, scale, now);
             let (node, enc) = (config.node_id, config.keya.speed_encoding);
             let port: Box<dyn CanPort + Send> = if config.dry_run {
-                Box::new(DryRunPort::new(io::stderr()))
+                Box::new(DryRunPort::new(io::sink()))
             } else {
                 match config.transport {
                     Transport::Slcan => Box::new(slcan_port(config).map_err(err("serial port", &config.port))?),
@@ -349,7 +350,7 @@ pub fn open(config: &MotorConfig, clock: Arc<dyn Clock>) -> Result<Box<dyn Motor
         DriverKind::Zlac8015d => {
             let machine = DriveMachine::new(ZlacProtocol::from_config(config), timing, scale, now);
             let stream: Box<dyn ByteStream + Send> = if config.dry_run {
-                Box::new(DryRunStream::new(io::stderr()))
+                Box::new(DryRunStream::new(io::sink()))
             } else {
                 Box::new(port::open_serial(&config.port, config.serial_baud).map_err(err("serial port", &config.port))?)
             };

@@ -497,6 +497,51 @@ impl Message {
     }
 }
 
+impl fmt::Display for Reply {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            Reply::WriteAck { index } => write!(f, "ack of write to {index:#06x}"),
+            Reply::Value { index, subindex, data } => {
+                match self.telemetry(SpeedEncoding::Be32) {
+                    Some(Telemetry::Faults { a, b }) => write!(f, "faults A: {a}; B: {b}"),
+                    Some(Telemetry::Speeds { a_rpm, b_rpm }) => write!(f, "speed A {a_rpm} rpm, B {b_rpm} rpm"),
+                    Some(Telemetry::Currents { a, b }) => write!(f, "current A {a}, B {b}"),
+                    Some(Telemetry::BusVoltage { raw }) => write!(f, "bus voltage {raw}"),
+                    Some(Telemetry::Version(v)) => write!(f, "software version {v}"),
+                    // temperature layout and position byte order are not documented: show the bytes
+                    _ => write!(f, "value of {index:#06x}:{subindex:#04x} = {data:02X?}"),
+                }
+            }
+            Reply::Abort { index, subindex, code } => {
+                write!(f, "abort of {index:#06x}:{subindex:#04x}, code {code:#010x}")
+            }
+        }
+    }
+}
+
+impl fmt::Display for Heartbeat {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            Heartbeat::Dual { a_speed_rpm, b_speed_rpm, a_angle, b_angle } => {
+                write!(f, "heartbeat: A {a_speed_rpm} rpm (angle {a_angle}), B {b_speed_rpm} rpm (angle {b_angle})")
+            }
+            Heartbeat::Single { angle, speed, current, faults } => {
+                write!(f, "heartbeat: angle {angle}, speed {speed}, current {current}, faults: {faults}")
+            }
+        }
+    }
+}
+
+impl fmt::Display for Message {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Message::Command(c) => c.fmt(f),
+            Message::Reply(r) => r.fmt(f),
+            Message::Heartbeat(h) => h.fmt(f),
+        }
+    }
+}
+
 /// Writes the names of the set bits of `word`, a hex value for a bit without a name.
 fn write_bits(f: &mut fmt::Formatter<'_>, word: u16, names: &[(u16, &str)]) -> fmt::Result {
     if word == 0 {
@@ -703,6 +748,22 @@ mod tests {
         );
         let spec = frame(0x0580_0001, [0x00; 8]);
         assert_eq!(Reply::from_frame(&spec, 1), Err(KeyaError::UnknownSpecifier(0)));
+    }
+
+    #[test]
+    fn messages_read_as_text_for_logs_and_inspect() {
+        let fault =
+            Reply::from_frame(&frame(0x0580_0001, [0x60, 0x12, 0x21, 0x01, 0x00, 0x11, 0x08, 0x11]), 1).unwrap();
+        assert_eq!(
+            Message::Reply(fault).to_string(),
+            "faults A: disabled, under-voltage; B: disabled, under-voltage, rotor-position sensor"
+        );
+        assert_eq!(Message::Command(Command::SetSpeed(Channel::B, -1000)).to_string(), "speed B = -1000");
+        assert_eq!(Reply::WriteAck { index: 0x200D }.to_string(), "ack of write to 0x200d");
+        let temp = Telemetry::Temperatures { raw: [30, 31, 32, 0] }.to_reply(SpeedEncoding::Be32);
+        assert_eq!(temp.to_string(), "value of 0x210f:0x01 = [1E, 1F, 20, 00]");
+        let hb = Heartbeat::Single { angle: 1, speed: -60, current: 2, faults: SingleFaults(0x4001) };
+        assert_eq!(hb.to_string(), "heartbeat: angle 1, speed -60, current 2, faults: disabled, CAN disconnected");
     }
 
     #[test]

@@ -169,7 +169,7 @@ impl<S: ByteStream> CanPort for SlcanPort<S> {
     }
 }
 
-/// The dry run: logs every frame it would send, in cansend notation, to `tracing` and to `log`;
+/// The dry run: logs every frame it would send, in cansend notation, to `tracing` (info) and to `log`;
 /// receives nothing (so the driver soon reports a communication loss, as it would on a dead bus).
 pub struct DryRunPort<W> {
     log: W,
