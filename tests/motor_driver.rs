@@ -62,7 +62,7 @@ fn the_driver_reopens_its_adapter_after_it_is_unplugged_and_plugged_back() {
     let config = MotorConfig { port: link.to_str().unwrap().to_owned(), ..MotorConfig::default() };
     let mut drive = driver::open(&config, clock.clone()).unwrap();
     let forward = TrackSpeeds { left_mps: 0.2, right_mps: 0.2 };
-    let mut turn_until = |drive: &mut Box<dyn MotorDrive>, limit: Duration, done: &dyn Fn(&dyn MotorDrive) -> bool| {
+    let turn_until = |drive: &mut Box<dyn MotorDrive>, limit: Duration, done: &dyn Fn(&dyn MotorDrive) -> bool| {
         let start = Instant::now();
         while start.elapsed() < limit {
             drive.set_command(forward, clock.now());

@@ -6,8 +6,9 @@
 
 use orchard_nav::control::kinematics::TrackSpeeds;
 use orchard_nav::motor::can::{CanPort, Incoming};
-use orchard_nav::motor::driver::{self, Driver, KeyaLink, MotorDrive};
+use orchard_nav::motor::driver::{self, Driver, MotorDrive};
 use orchard_nav::motor::keya::DualFaults;
+use orchard_nav::motor::link::KeyaLink;
 use orchard_nav::motor::machine::{DriveMachine, Phase, Timing};
 use orchard_nav::motor::port::{DryRunPort, SlcanPort};
 use orchard_nav::motor::protocol::KeyaProtocol;

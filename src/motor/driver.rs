@@ -1,165 +1,28 @@
 //! The motor driver adapter: executes what [`DriveMachine`] decides over a [`Link`] (KEYA frames on a
-//! [`CanPort`], Modbus frames on a serial stream), with the system clock. Thin on purpose: every
+//! [`CanPort`], Modbus frames on a serial stream, `link.rs`), with the system clock. Thin on purpose: every
 //! decision is in the machine; this file only moves bytes, counts I/O errors, reopens a lost port, and
 //! stops the drive on [`Driver::shutdown`] and on `Drop`.
 //!
 //! The application builds one with [`open`] from `[motor]` and calls [`run`] on its own thread (or
 //! [`MotorDrive::turn`] from its loop), feeding the latest [`TrackSpeeds`] of the path tracker.
 
-use std::collections::VecDeque;
 use std::io;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use super::can::{CanPort, Incoming};
-use super::keya::{Command, SpeedEncoding};
+use super::link::{KeyaLink, Link, ZlacLink};
 use super::machine::{DriveMachine, Protocol, Status, Timing};
 use super::port::{self, ByteStream, DryRunPort, DryRunStream, SlcanPort};
-use super::protocol::{Exchange, KeyaProtocol, ZlacProtocol};
+use super::protocol::{KeyaProtocol, ZlacProtocol};
 use super::slcan::Bitrate;
-use super::zlac8015d::{Direction, Request, Response, RtuFramer};
 use super::{DriverKind, MotorConfig, SpeedScale, Transport};
 use crate::control::kinematics::TrackSpeeds;
 use crate::time::{Clock, Stamp};
 
 /// How often a lost port is reopened.
 const REOPEN_PERIOD: Duration = Duration::from_secs(1);
-
-/// One protocol's messages over one transport.
-pub trait Link {
-    type Tx;
-    type Rx;
-    fn send(&mut self, tx: &Self::Tx) -> io::Result<()>;
-    fn recv(&mut self, timeout: Duration) -> io::Result<Incoming<Self::Rx>>;
-    /// Reopens the transport after an I/O error, where it can.
-    fn reopen(&mut self) -> io::Result<()> {
-        Ok(())
-    }
-}
-
-type Opener<T> = Box<dyn FnMut() -> io::Result<T> + Send>;
-
-/// KEYA commands as CAN frames on a port.
-pub struct KeyaLink<P> {
-    port: P,
-    node: u8,
-    encoding: SpeedEncoding,
-    opener: Option<Opener<P>>,
-}
-
-impl<P: CanPort> KeyaLink<P> {
-    pub fn new(port: P, node: u8, encoding: SpeedEncoding) -> KeyaLink<P> {
-        KeyaLink { port, node, encoding, opener: None }
-    }
-
-    /// Reopens the port with `opener` after an I/O error.
-    pub fn reopen_with(mut self, opener: Opener<P>) -> KeyaLink<P> {
-        self.opener = Some(opener);
-        self
-    }
-
-    pub fn port(&self) -> &P {
-        &self.port
-    }
-}
-
-impl<P: CanPort> Link for KeyaLink<P> {
-    type Tx = Command;
-    type Rx = super::can::CanFrame;
-
-    fn send(&mut self, tx: &Command) -> io::Result<()> {
-        self.port.send(&tx.to_frame(self.node, self.encoding))
-    }
-
-    fn recv(&mut self, timeout: Duration) -> io::Result<Incoming<Self::Rx>> {
-        self.port.recv(timeout)
-    }
-
-    fn reopen(&mut self) -> io::Result<()> {
-        if let Some(open) = self.opener.as_mut() {
-            self.port = open()?;
-        }
-        Ok(())
-    }
-}
-
-/// Modbus requests and responses on a serial stream; a response is paired with the request it
-/// answers.
-pub struct ZlacLink<S> {
-    stream: S,
-    framer: RtuFramer,
-    expected: Option<Request>,
-    inbox: VecDeque<Incoming<Exchange>>,
-    out: Vec<u8>,
-    opener: Option<Opener<S>>,
-}
-
-impl<S: ByteStream> ZlacLink<S> {
-    pub fn new(stream: S) -> ZlacLink<S> {
-        ZlacLink {
-            stream,
-            framer: RtuFramer::new(Direction::Response),
-            expected: None,
-            inbox: VecDeque::new(),
-            out: Vec::with_capacity(64),
-            opener: None,
-        }
-    }
-
-    pub fn reopen_with(mut self, opener: Opener<S>) -> ZlacLink<S> {
-        self.opener = Some(opener);
-        self
-    }
-}
-
-impl<S: ByteStream> Link for ZlacLink<S> {
-    type Tx = Request;
-    type Rx = Exchange;
-
-    fn send(&mut self, request: &Request) -> io::Result<()> {
-        // whatever is still buffered belongs to an earlier, timed-out request
-        self.framer.reset();
-        self.inbox.clear();
-        self.expected = Some(*request);
-        self.out.clear();
-        request.encode(&mut self.out);
-        self.stream.write_all(&self.out)?;
-        self.stream.flush()
-    }
-
-    fn recv(&mut self, timeout: Duration) -> io::Result<Incoming<Exchange>> {
-        let deadline = Instant::now() + timeout;
-        let mut buf = [0u8; 256];
-        loop {
-            if let Some(item) = self.inbox.pop_front() {
-                return Ok(item);
-            }
-            let n = port::read_until(&mut self.stream, &mut buf, deadline)?;
-            if n == 0 {
-                return Ok(Incoming::Timeout);
-            }
-            let (inbox, expected) = (&mut self.inbox, &mut self.expected);
-            self.framer.push(buf.get(..n).unwrap_or(&[]), |frame| {
-                let item = match frame.and_then(Response::decode) {
-                    Ok(response) => Incoming::Message(Exchange { request: expected.take(), response }),
-                    Err(e) => Incoming::Garbage(e.into()),
-                };
-                if inbox.len() < 64 {
-                    inbox.push_back(item);
-                }
-            });
-        }
-    }
-
-    fn reopen(&mut self) -> io::Result<()> {
-        if let Some(open) = self.opener.as_mut() {
-            self.stream = open()?;
-            self.framer.reset();
-        }
-        Ok(())
-    }
-}
 
 /// The machine and its link; see the module docs.
 pub struct Driver<P: Protocol, L: Link<Tx = P::Tx, Rx = P::Rx>> {

@@ -7,7 +7,7 @@
 //!   (m/s, 4 Hz)        │  P = KeyaProtocol | ZlacProtocol        ▲
 //!                      ▼                                         │
 //!                 driver::Driver (thin: I/O, clock, stop on Drop)
-//!                      │ Link: KeyaLink<CanPort> | ZlacLink<serial>
+//!                      │ link::KeyaLink<CanPort> | link::ZlacLink<serial>
 //!                      ▼
 //!     SlcanPort (serial, default) · SocketCanPort (can0) · dry-run logger · RS-485 serial
 //!                      │
@@ -26,6 +26,7 @@ pub mod can;
 mod config;
 pub mod driver;
 pub mod keya;
+pub mod link;
 pub mod machine;
 pub mod port;
 pub mod protocol;
