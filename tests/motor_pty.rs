@@ -282,3 +282,34 @@ fn the_dry_run_logs_what_it_would_send_and_stops_on_drop() {
         "Drop sends zero then disable"
     );
 }
+
+#[test]
+fn the_twin_also_serves_a_can_port_as_it_would_on_socketcan() {
+    // two SLCAN hosts on the two ends of a pty are a two-node bus: each one's `T…` lines are the
+    // other's received frames (and each ignores the other's adapter commands)
+    let clock = clock();
+    let config = MotorConfig::default();
+    let (master, slave) = serialport::TTYPort::pair().unwrap();
+    let twin = Arc::new(Mutex::new(sim::KeyaTwin::new(&config)));
+    let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let server = {
+        let (twin, stop, clock) = (twin.clone(), stop.clone(), clock.clone());
+        std::thread::spawn(move || sim::serve_keya_can(SlcanPort::new(master), &twin, clock.as_ref(), &stop))
+    };
+    let machine = DriveMachine::new(
+        KeyaProtocol::from_config(&config),
+        Timing::from_config(&config),
+        SpeedScale::from_config(&config),
+        clock.now(),
+    );
+    let link = KeyaLink::new(SlcanPort::new(slave), config.node_id, config.keya.speed_encoding);
+    let mut drive = Driver::new(machine, link, clock.clone(), Duration::from_millis(200));
+    let moving = turn_until(&mut drive, clock.as_ref(), Some(FORWARD), Duration::from_secs(5), |_| {
+        close(twin.lock().unwrap().report().tracks, FORWARD, 2e-4)
+    });
+    assert!(moving.is_some(), "{:?}", drive.status());
+    assert_eq!(drive.shutdown().phase, Phase::Stopped);
+    assert_eq!(twin.lock().unwrap().report().enabled, [false, false]);
+    stop.store(true, std::sync::atomic::Ordering::Release);
+    server.join().unwrap().unwrap();
+}
