@@ -475,3 +475,42 @@ fn regression_the_zero_speeds_of_a_comm_loss_survive_a_cycle_starting_at_the_sam
         "{after:?}"
     );
 }
+
+#[test]
+fn a_late_enable_ack_is_not_taken_for_the_other_channels() {
+    // KEYA acks name no channel: A's ack, late past its timeout, arrives while B's enable is in flight
+    let config = MotorConfig::default();
+    let mut m = machine(KeyaProtocol::from_config(&config), &config);
+    let mut t = Stamp::ZERO;
+    assert_eq!(m.poll(t), Some(Command::Enable(Channel::A)));
+    t = t.add(Duration::from_millis(15));
+    assert_eq!(m.poll(t), Some(Command::Enable(Channel::B)), "A timed out");
+    let ack = orchard_nav::motor::keya::Reply::WriteAck { index: 0x200D }.to_frame(1);
+    m.handle(t, &ack);
+    // the rest of the cycle: zero speeds, then the status, which says B is still disabled
+    let mut sent = Vec::new();
+    let speed_ack = orchard_nav::motor::keya::Reply::WriteAck { index: 0x2000 }.to_frame(1);
+    while let Some(c) = m.poll(t) {
+        sent.push(c);
+        if let Command::Query(_) = c {
+            let status =
+                orchard_nav::motor::keya::Telemetry::Faults { a: DualFaults(0), b: DualFaults(DualFaults::DISABLED) }
+                    .to_reply(config.keya.speed_encoding);
+            m.handle(t, &status.to_frame(1));
+        } else {
+            m.handle(t, &speed_ack);
+        }
+    }
+    assert_eq!(
+        sent,
+        vec![
+            Command::SetSpeed(Channel::A, 0),
+            Command::SetSpeed(Channel::B, 0),
+            Command::Query(orchard_nav::motor::keya::Query::Faults)
+        ]
+    );
+    assert_eq!(m.phase(), Phase::Enabling, "B is not enabled, whatever the ack seemed to say");
+    assert_eq!(m.status().enabled, [true, false]);
+    // the next cycle enables B again
+    assert_eq!(m.poll(Stamp::from_millis(50)), Some(Command::Enable(Channel::B)));
+}

@@ -16,6 +16,10 @@
 //!   shutdown() from any phase ─► Stopping (zero, disable) ─► Stopped
 //! ```
 //!
+//! An enable is confirmed by the driver's status where it tells (KEYA: the "disabled" bit of each
+//! channel's fault word, as KEYA's write acknowledgements do not name the channel, and a late one
+//! would be taken for the other channel's), else by the acknowledgement (ZLAC8015D).
+//!
 //! Fail safe by construction: the only way a non-zero speed reaches the wire is `Running` with a
 //! command younger than `command_timeout_ms`; every other phase, every transition into `Faulted`,
 //! `CommLost` and `Stopping`, and [`DriveMachine::stop_sequence`] (for `Drop`) sends zero.
@@ -111,6 +115,11 @@ pub trait Protocol {
     fn interpret(&self, rx: &Self::Rx, inflight: Option<&Self::Tx>, events: &mut Vec<Event>) -> Heard;
     /// Whether a queued request may be dropped when the next cycle supersedes it (speeds, queries).
     fn supersedable(&self, tx: &Self::Tx) -> bool;
+    /// Whether the driver's status reports tell if a channel is enabled, so that they, not write
+    /// acknowledgements, confirm an enable (KEYA: its acknowledgements do not name the channel).
+    fn status_confirms_enable(&self) -> bool {
+        false
+    }
 }
 
 /// Where the machine is; see the module docs.
@@ -533,6 +542,7 @@ impl<P: Protocol> DriveMachine<P> {
             Event::Enabled(side) => {
                 if let Some(e) = self.enabled.get_mut(side.index())
                     && self.phase == Phase::Enabling
+                    && !self.protocol.status_confirms_enable()
                 {
                     *e = true;
                 }
@@ -549,10 +559,9 @@ impl<P: Protocol> DriveMachine<P> {
                 match self.phase {
                     Phase::Enabling | Phase::Running if report.fault => self.enter_fault(now, side, report),
                     Phase::Enabling => {
-                        if report.enabled == Some(true)
-                            && let Some(e) = self.enabled.get_mut(side.index())
-                        {
-                            *e = true;
+                        if let (Some(flag), Some(e)) = (report.enabled, self.enabled.get_mut(side.index())) {
+                            // where the status tells, it decides; otherwise it can only confirm
+                            *e = if self.protocol.status_confirms_enable() { flag } else { *e || flag };
                         }
                     }
                     Phase::Running if report.enabled == Some(false) => {

@@ -206,6 +206,10 @@ impl Protocol for KeyaProtocol {
     fn supersedable(&self, tx: &Command) -> bool {
         matches!(tx, Command::SetSpeed(..) | Command::Query(_))
     }
+
+    fn status_confirms_enable(&self) -> bool {
+        true
+    }
 }
 
 /// A Modbus response with the request it answers (the one in flight when it was framed), as the
