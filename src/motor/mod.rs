@@ -41,6 +41,24 @@ pub use config::{
 
 use serde::Serialize;
 
+/// One CAN log line (candump, cansend or SLCAN notation) as text: the frame and what it means in the
+/// KEYA protocol of `config` (node, speed encoding, heartbeat layout), for `orchard-nav inspect`.
+/// `Ok(None)` for blank and comment lines; a frame that is not KEYA is shown with the reason.
+pub fn describe_log_line(line: &str, config: &MotorConfig) -> Result<Option<String>, can::LogLineError> {
+    let Some(record) = can::parse_log_line(line)? else { return Ok(None) };
+    let meaning = match keya::Message::from_frame(
+        &record.frame,
+        config.node_id,
+        config.keya.speed_encoding,
+        config.keya.heartbeat_layout,
+    ) {
+        Ok(m) => m.to_string(),
+        Err(e) => format!("not KEYA: {e}"),
+    };
+    let time = record.time_s.map(|t| format!("{t:.6} ")).unwrap_or_default();
+    Ok(Some(format!("{time}{}  {meaning}", record.frame)))
+}
+
 /// A track of the chassis.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
 pub enum Side {
@@ -124,6 +142,20 @@ impl SpeedScale {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_candump_line_is_described_in_keya_terms() {
+        let c = MotorConfig::default();
+        let d = |l| describe_log_line(l, &c).unwrap().unwrap();
+        assert_eq!(d("(1.5) can0 06000001#2300200100000000"), "1.500000 06000001#2300200100000000  speed A = 0");
+        assert_eq!(
+            d("T0580000186012210100110811"),
+            "05800001#6012210100110811  faults A: disabled, under-voltage; B: disabled, under-voltage, rotor-position sensor"
+        );
+        assert_eq!(d("123#00"), "123#00  not KEYA: 11-bit identifier 0x123; KEYA frames use 29-bit identifiers");
+        assert_eq!(describe_log_line("# comment", &c), Ok(None));
+        assert!(describe_log_line("garbage", &c).is_err());
+    }
 
     #[test]
     fn the_mirrored_side_turns_the_other_way_for_forward() {
