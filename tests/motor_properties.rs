@@ -10,7 +10,7 @@ use orchard_nav::motor::keya::{
     Channel, Command, DualFaults, FromDriver, Heartbeat, HeartbeatLayout, Message as KeyaMessage, Query, Reply,
     SingleFaults, SpeedEncoding, Telemetry,
 };
-use orchard_nav::motor::machine::{DriveMachine, Phase, Timing};
+use orchard_nav::motor::machine::{COMMAND_FUTURE_TOLERANCE, DriveMachine, Phase, Timing};
 use orchard_nav::motor::protocol::{CommandScale, KeyaProtocol};
 use orchard_nav::motor::sim::KeyaTwin;
 use orchard_nav::motor::slcan::{self, Bitrate, Framer, Message};
@@ -393,7 +393,10 @@ proptest! {
             }
             for _ in 0..=wait_ms {
                 let fresh = command.is_some_and(|(s, st)| {
-                    st <= t && t.saturating_since(st) <= timing.command_timeout && s.left_mps.is_finite() && s.right_mps.is_finite()
+                    st <= t.add(COMMAND_FUTURE_TOLERANCE)
+                        && t.saturating_since(st) <= timing.command_timeout
+                        && s.left_mps.is_finite()
+                        && s.right_mps.is_finite()
                 });
                 if m.phase() == Phase::Running && fresh {
                     last_ok = Some(t);

@@ -47,6 +47,11 @@ use crate::time::Stamp;
 /// Bound on queued requests (a cycle plans at most six); beyond it the oldest is dropped.
 const MAX_QUEUE: usize = 32;
 
+/// How far in the future a command's stamp may lie and still count: the tracker's thread may read the
+/// same monotonic clock a moment after the driver's. A stamp further ahead is a clock fault, and not
+/// trusted.
+pub const COMMAND_FUTURE_TOLERANCE: Duration = Duration::from_millis(1);
+
 /// What the machine asks the protocol to put on the wire.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Step {
@@ -476,7 +481,7 @@ impl<P: Protocol> DriveMachine<P> {
     /// The command if it is fresh, valid and the machine is running; zero otherwise.
     fn safe_command(&mut self, now: Stamp) -> TrackSpeeds {
         let fresh = self.command.is_some_and(|(_, t)| {
-            t <= now.add(self.timing.send_period) && now.saturating_since(t) <= self.timing.command_timeout
+            t <= now.add(COMMAND_FUTURE_TOLERANCE) && now.saturating_since(t) <= self.timing.command_timeout
         });
         if self.command_fresh && !fresh {
             self.counters.stale_commands += 1;
