@@ -3,17 +3,20 @@
 //! executes what this decides, and the tests drive it on a manual clock against the twin.
 //!
 //! ```text
-//!            start / re-enable                 both channels confirmed
-//!   ┌──────────────► Enabling ─────────────────────────────► Running ──┐ driver reports "disabled"
-//!   │                 │   ▲ (zero speed)                       │  ▲     │ without a fault
-//!   │        fault    │   └────────────────────────────────────┼──┼─────┘
-//!   │    ┌────────────┴──────────────┬─────────────────────────┘  │ latest command if fresh, else 0
-//!   │    ▼                           │ fault reported             │
-//!   └─ Faulted ◄─────────────────────┘                            │
-//!  clean for fault_clear_ms   ▲ heard again                       │
-//!  (zero, disabled, polling)  └──────── CommLost ◄────────────────┘ nothing heard for comm_loss_timeout
-//!                                       (zero + disable sent blindly, then status probes)
-//!   shutdown() from any phase ─► Stopping (zero, disable) ─► Stopped
+//!            ┌─────────── a channel reports "disabled" without a fault ───────────┐
+//!            ▼                                                                     │
+//!   new ─► Enabling ── both channels confirmed enabled ──► Running ────────────────┘
+//!   (zero speeds, enables,     ▲                            (the latest command if fresh, else zero)
+//!    status polls)             │ clean for fault_clear_ms       │
+//!                              │                                │ a fault reported (from Enabling too)
+//!                           Faulted ◄────────────────────────────┘
+//!             (zero, disabled, status polls,   ▲
+//!              latched alarms cleared)         │ heard again
+//!                                           CommLost ◄── nothing heard for comm_loss_timeout
+//!                                (zero + disable sent blindly,      (from Enabling, Running, Faulted)
+//!                                 then one status probe a period)
+//!
+//!   shutdown(), from any phase ─► Stopping (zero, then disable) ─► Stopped (answered or timed out)
 //! ```
 //!
 //! An enable is confirmed by the driver's status where it tells (KEYA: the "disabled" bit of each
