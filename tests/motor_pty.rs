@@ -313,3 +313,30 @@ fn the_twin_also_serves_a_can_port_as_it_would_on_socketcan() {
     stop.store(true, std::sync::atomic::Ordering::Release);
     server.join().unwrap().unwrap();
 }
+
+#[test]
+fn run_drives_on_its_own_thread_until_stopped_then_shuts_down() {
+    let clock = clock();
+    let twin = sim::spawn_keya_pty(&MotorConfig::default(), clock.clone()).unwrap();
+    let config = keya_config(twin.path());
+    let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    // the latest-value slot the control tick would write into
+    let slot: Arc<Mutex<Option<(TrackSpeeds, orchard_nav::time::Stamp)>>> = Arc::new(Mutex::new(None));
+    let worker = {
+        let (stop, slot, clock) = (stop.clone(), slot.clone(), clock.clone());
+        std::thread::spawn(move || {
+            let mut drive = driver::open(&config, clock).unwrap();
+            driver::run(drive.as_mut(), &mut || *slot.lock().unwrap(), &stop)
+        })
+    };
+    let start = Instant::now();
+    while start.elapsed() < Duration::from_secs(5) && !close(twin.with(|t| t.report()).tracks, FORWARD, 2e-4) {
+        *slot.lock().unwrap() = Some((FORWARD, clock.now()));
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(close(twin.with(|t| t.report()).tracks, FORWARD, 2e-4));
+    stop.store(true, std::sync::atomic::Ordering::Release);
+    let last = worker.join().unwrap();
+    assert_eq!(last.phase, Phase::Stopped);
+    assert_eq!(twin.with(|t| t.report()).enabled, [false, false]);
+}
