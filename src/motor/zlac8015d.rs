@@ -412,36 +412,48 @@ pub fn frame_len(buf: &[u8], direction: Direction) -> Result<Option<usize>, Modb
 }
 
 /// Cuts a byte stream into CRC-checked frames; see the module docs.
+///
+/// The buffer holds two frames' worth: dropping a byte to resynchronise only moves a start offset,
+/// and the held bytes (less than one frame) are moved to the front at most once per frame's worth of
+/// input, so a noisy line costs constant time per byte.
 #[derive(Debug, Clone)]
 pub struct RtuFramer {
-    buf: [u8; MAX_FRAME],
-    len: usize,
+    buf: [u8; 2 * MAX_FRAME],
+    start: usize,
+    end: usize,
     direction: Direction,
 }
 
 impl RtuFramer {
     pub fn new(direction: Direction) -> RtuFramer {
-        RtuFramer { buf: [0; MAX_FRAME], len: 0, direction }
+        RtuFramer { buf: [0; 2 * MAX_FRAME], start: 0, end: 0, direction }
     }
 
     /// Forgets buffered bytes (the master does before each request, dropping a late answer).
     pub fn reset(&mut self) {
-        self.len = 0;
+        self.start = 0;
+        self.end = 0;
     }
 
+    /// Bytes held back, waiting for the rest of a frame (always fewer than [`MAX_FRAME`]).
     pub fn pending(&self) -> usize {
-        self.len
+        self.end - self.start
     }
 
     /// Feeds bytes; `sink` receives each whole frame (CRC checked) or error, in order.
     pub fn push(&mut self, mut bytes: &[u8], mut sink: impl FnMut(Result<&[u8], ModbusError>)) {
         while !bytes.is_empty() {
-            let room = MAX_FRAME - self.len;
+            if self.end == self.buf.len() {
+                self.buf.copy_within(self.start..self.end, 0);
+                self.end -= self.start;
+                self.start = 0;
+            }
+            let room = self.buf.len() - self.end;
             let (now, later) = bytes.split_at(room.min(bytes.len()));
-            if let Some(dst) = self.buf.get_mut(self.len..self.len + now.len()) {
+            if let Some(dst) = self.buf.get_mut(self.end..self.end + now.len()) {
                 dst.copy_from_slice(now);
             }
-            self.len += now.len();
+            self.end += now.len();
             bytes = later;
             self.drain(&mut sink);
         }
@@ -449,10 +461,10 @@ impl RtuFramer {
 
     fn drain(&mut self, sink: &mut impl FnMut(Result<&[u8], ModbusError>)) {
         loop {
-            let held = self.buf.get(..self.len).unwrap_or(&[]);
+            let held = self.buf.get(self.start..self.end).unwrap_or(&[]);
             let consumed = match frame_len(held, self.direction) {
-                Ok(None) => return,
-                Ok(Some(n)) if n > held.len() => return,
+                Ok(None) => break,
+                Ok(Some(n)) if n > held.len() => break,
                 Ok(Some(n)) => {
                     let frame = held.get(..n).unwrap_or(&[]);
                     match open(frame, n) {
@@ -471,8 +483,10 @@ impl RtuFramer {
                     1
                 }
             };
-            self.buf.copy_within(consumed..self.len, 0);
-            self.len -= consumed;
+            self.start += consumed;
+        }
+        if self.start == self.end {
+            self.reset();
         }
     }
 }
@@ -631,6 +645,24 @@ mod tests {
         assert_eq!(good, vec![resp, resp]);
         assert!(errors >= 1, "the garbage is reported");
         assert_eq!(framer.pending(), 0);
+    }
+
+    #[test]
+    fn a_long_burst_of_line_noise_is_skipped_and_the_next_frame_found() {
+        let resp = Response::ReadHolding { slave: 1, values: Registers::new(&[0x1234, 0x5678]).unwrap() };
+        let mut stream: Vec<u8> = (0..5000u32).map(|i| (i.wrapping_mul(2_654_435_761) >> 24) as u8 | 0x80).collect();
+        resp.encode(&mut stream);
+        let mut framer = RtuFramer::new(Direction::Response);
+        let (mut good, mut bad) = (Vec::new(), 0);
+        for chunk in stream.chunks(64) {
+            framer.push(chunk, |r| match r {
+                Ok(f) => good.push(Response::decode(f).unwrap()),
+                Err(_) => bad += 1,
+            });
+            assert!(framer.pending() < MAX_FRAME);
+        }
+        assert_eq!(good, vec![resp]);
+        assert!(bad >= 4000, "{bad}");
     }
 
     #[test]
