@@ -66,11 +66,11 @@ impl KeyaBench {
                 self.m.handle(self.t, &h);
             }
         }
-        self.t = self.t.add(MS);
+        self.t = self.t.saturating_add(MS);
     }
 
     fn run(&mut self, d: Duration) {
-        let end = self.t.add(d);
+        let end = self.t.saturating_add(d);
         while self.t < end {
             self.step();
         }
@@ -78,7 +78,7 @@ impl KeyaBench {
 
     /// Drives like the 4 Hz path tracker: a fresh command every 250 ms.
     fn drive(&mut self, speeds: TrackSpeeds, d: Duration) {
-        let end = self.t.add(d);
+        let end = self.t.saturating_add(d);
         while self.t < end {
             self.m.set_command(speeds, self.t);
             self.run(Duration::from_millis(250).min(end.saturating_since(self.t)));
@@ -155,7 +155,7 @@ fn a_stale_command_is_replaced_by_zero_with_the_channels_held() {
 fn a_command_stamped_in_the_future_is_not_trusted() {
     let mut b = KeyaBench::new(MotorConfig::default());
     b.run(Duration::from_millis(200));
-    b.m.set_command(FORWARD, b.t.add(Duration::from_secs(60)));
+    b.m.set_command(FORWARD, b.t.saturating_add(Duration::from_secs(60)));
     b.run(Duration::from_millis(200));
     assert_eq!(b.tracks(), TrackSpeeds::ZERO);
 }
@@ -379,11 +379,11 @@ impl ZlacBench {
             }
         }
         self.twin.tick(self.t);
-        self.t = self.t.add(MS);
+        self.t = self.t.saturating_add(MS);
     }
 
     fn drive(&mut self, speeds: TrackSpeeds, d: Duration) {
-        let end = self.t.add(d);
+        let end = self.t.saturating_add(d);
         while self.t < end {
             if self.t.as_nanos().is_multiple_of(250_000_000) {
                 self.m.set_command(speeds, self.t);
@@ -446,7 +446,7 @@ fn the_zlac_offline_time_is_written_when_configured() {
     let t = b.t;
     for _ in 0..600 {
         b.twin.tick(b.t);
-        b.t = b.t.add(MS);
+        b.t = b.t.saturating_add(MS);
     }
     assert!(b.t.saturating_since(t) > Duration::from_millis(500));
     assert_eq!(b.twin.report().tracks, TrackSpeeds::ZERO);
@@ -483,7 +483,7 @@ fn a_late_enable_ack_is_not_taken_for_the_other_channels() {
     let mut m = machine(KeyaProtocol::from_config(&config), &config);
     let mut t = Stamp::ZERO;
     assert_eq!(m.poll(t), Some(Command::Enable(Channel::A)));
-    t = t.add(Duration::from_millis(15));
+    t = t.saturating_add(Duration::from_millis(15));
     assert_eq!(m.poll(t), Some(Command::Enable(Channel::B)), "A timed out");
     let ack = orchard_nav::motor::keya::Reply::WriteAck { index: 0x200D }.to_frame(1);
     m.handle(t, &ack);

@@ -393,7 +393,7 @@ proptest! {
             }
             for _ in 0..=wait_ms {
                 let fresh = command.is_some_and(|(s, st)| {
-                    st <= t.add(COMMAND_FUTURE_TOLERANCE)
+                    st <= t.saturating_add(COMMAND_FUTURE_TOLERANCE)
                         && t.saturating_since(st) <= timing.command_timeout
                         && s.left_mps.is_finite()
                         && s.right_mps.is_finite()
@@ -425,7 +425,7 @@ proptest! {
                 // a faulted channel never moves
                 let r = twin.report();
                 prop_assert!(r.tracks.left_mps.is_finite() && r.tracks.right_mps.is_finite());
-                t = t.add(Duration::from_millis(1));
+                t = t.saturating_add(Duration::from_millis(1));
             }
         }
     }

@@ -314,10 +314,10 @@ impl<P: Protocol> DriveMachine<P> {
         }
         if now >= self.next_cycle && !matches!(self.phase, Phase::Stopping | Phase::Stopped) {
             self.cycle(now);
-            self.next_cycle = self.next_cycle.add(self.timing.send_period);
+            self.next_cycle = self.next_cycle.saturating_add(self.timing.send_period);
             if self.next_cycle <= now {
                 // the caller was late by more than a period: do not replay the missed cycles
-                self.next_cycle = now.add(self.timing.send_period);
+                self.next_cycle = now.saturating_add(self.timing.send_period);
             }
         }
         if self.phase == Phase::Stopping && self.inflight.is_none() && self.queue.is_empty() {
@@ -339,12 +339,12 @@ impl<P: Protocol> DriveMachine<P> {
             _ => self.next_cycle,
         };
         match &self.inflight {
-            Some((_, sent)) => t = t.min(sent.add(self.timing.reply_timeout)),
+            Some((_, sent)) => t = t.min(sent.saturating_add(self.timing.reply_timeout)),
             None if !self.queue.is_empty() => t = Stamp::ZERO,
             None => {}
         }
         if matches!(self.phase, Phase::Enabling | Phase::Running | Phase::Faulted) {
-            t = t.min(self.last_heard.add(self.timing.comm_loss_timeout));
+            t = t.min(self.last_heard.saturating_add(self.timing.comm_loss_timeout));
         }
         t
     }
@@ -484,7 +484,7 @@ impl<P: Protocol> DriveMachine<P> {
     /// The command if it is fresh, valid and the machine is running; zero otherwise.
     fn safe_command(&mut self, now: Stamp) -> TrackSpeeds {
         let fresh = self.command.is_some_and(|(_, t)| {
-            t <= now.add(COMMAND_FUTURE_TOLERANCE) && now.saturating_since(t) <= self.timing.command_timeout
+            t <= now.saturating_add(COMMAND_FUTURE_TOLERANCE) && now.saturating_since(t) <= self.timing.command_timeout
         });
         if self.command_fresh && !fresh {
             self.counters.stale_commands += 1;

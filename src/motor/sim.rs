@@ -268,7 +268,7 @@ impl KeyaTwin {
             self.counters.watchdog_trips += 1;
         }
         if now >= self.next_heartbeat {
-            self.next_heartbeat = now.add(self.heartbeat_period);
+            self.next_heartbeat = now.saturating_add(self.heartbeat_period);
             let hb = match self.protocol.layout {
                 HeartbeatLayout::Dual => Heartbeat::Dual {
                     a_speed_rpm: Self::rpm16(self.actual_rpm(Channel::A)),
