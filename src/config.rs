@@ -369,6 +369,17 @@ impl Config {
         self.gnss.validate(&mut e);
         self.lidar.validate(&mut e);
         self.motor.validate(&mut e);
+        let timeout_ms = self.motor.safety.command_timeout_ms;
+        check_with(
+            &mut e,
+            timeout_ms >= 2 * c.period_ms,
+            ("motor.safety.command_timeout_ms", "control.period_ms"),
+            timeout_ms,
+            format!(
+                "at least twice control.period_ms = {} ms, so that one late control tick does not stop the vehicle",
+                c.period_ms
+            ),
+        );
         e
     }
 

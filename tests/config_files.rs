@@ -90,6 +90,11 @@ fn bad_configs_name_file_line_column_key_found_and_expected() {
         ),
         ("4B", "4B = \"rtk\"", "`gnss.fpd_status.4B`: unknown variant `rtk`, expected one of `no_fix`"),
         (
+            "command_timeout_ms",
+            "command_timeout_ms = 400",
+            "`motor.safety.command_timeout_ms`: found 400, expected at least twice control.period_ms = 250 ms",
+        ),
+        (
             "curvature_feedforward",
             "curvature_feedforward = 1",
             "`control.curvature_feedforward`: invalid type: integer `1`, expected a boolean",

@@ -1,4 +1,4 @@
-//! RS-LiDAR-16 against its spec (`shared/specs/rslidar16.md`) and its own encoder: we have no
+//! RS-LiDAR-16 against its spec (`docs/specs/rslidar16.md`) and its own encoder: we have no
 //! real RS-LiDAR-16 capture, so the decoder is checked on packets built byte by byte from the spec,
 //! recomputed independently here in f64, and by encode → decode round trips over random packets.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]

@@ -1,4 +1,4 @@
-//! The KEYA frames of `fixtures/motor/keya_can_frames.txt` (the documented examples of `motor.md`):
+//! The KEYA frames of `fixtures/motor/keya_can_frames.txt` (the documented examples of `docs/specs/motor.md`):
 //! each decodes to the message its comment names, and re-encodes to the same bytes.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 

@@ -93,7 +93,7 @@ def exception(slave, function, code):
 
 def main():
     print(f"# Modbus RTU frames built and re-decoded by pymodbus {pymodbus.__version__} (tools/motor_modbus_reference.py, seed {SEED})")
-    # the ZLAC8015D conversation of motor.md §1.7
+    # the ZLAC8015D conversation of docs/specs/motor.md §1.7
     write_single_request(1, 0x200D, 3)  # velocity mode
     write_single_request(1, 0x200E, 0x08)  # enable
     write_single_request(1, 0x200E, 0x07)  # stop

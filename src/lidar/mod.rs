@@ -8,7 +8,7 @@
 //! take the clock and the sleep as parameters.
 //!
 //! - [`rs16`]: RS-LiDAR-16 MSOP and DIFOP, decoders *and* encoders (the simulator's device twin
-//!   emits exactly the bytes the sensor sends). Checked against `shared/specs/rslidar16.md` and
+//!   emits exactly the bytes the sensor sends). Checked against `docs/specs/rslidar16.md` and
 //!   by encode → decode round trips; we have no real RS-LiDAR-16 capture.
 //! - [`helios16p`], [`vlp16`]: decoders checked point by point against tier4/nebula's decoded
 //!   reference clouds of real captures (`fixtures/lidar/`, `tests/lidar_nebula.rs`).

@@ -1,5 +1,5 @@
 //! RoboSense RS-LiDAR-16: MSOP (points) and DIFOP (device information), both 1248-byte UDP
-//! payloads, every multi-byte field big-endian (`shared/specs/rslidar16.md`, "the spec" below).
+//! payloads, every multi-byte field big-endian (`docs/specs/rslidar16.md`, "the spec" below).
 //!
 //! ```text
 //! MSOP  0 magic 55 AA 05 0A 5A A5 50 A0 | 8 reserved(12) | 20 time YMD hms ms(u16) µs(u16)

@@ -98,7 +98,7 @@ impl Default for MotorConfig {
     }
 }
 
-/// `[motor.keya]`: what is not yet confirmed about the KEYA protocol (`motor.md` §1.4–1.5).
+/// `[motor.keya]`: what is not yet confirmed about the KEYA protocol (`docs/specs/motor.md` §1.4–1.5).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct KeyaConfig {

@@ -1,6 +1,6 @@
 //! The KEYA CAN protocol of the KYDBL4875-2E dual-channel driver (and its single-channel KY170
 //! cousin). Pure: [`CanFrame`] in, typed messages out, and back; both directions, so the driver and
-//! the twin share it. Sources and open points: `motor.md` §1.2–1.6.
+//! the twin share it. Sources and open points: `docs/specs/motor.md` §1.2–1.6.
 //!
 //! Three 29-bit identifiers per node `n` (factory default 1): the CANopen SDO and heartbeat COB-IDs
 //! shifted into 29-bit space.
@@ -108,7 +108,7 @@ impl Channel {
     }
 }
 
-/// Byte order of the 32-bit value of a speed (torque, position) command (`motor.md` §1.4).
+/// Byte order of the 32-bit value of a speed (torque, position) command (`docs/specs/motor.md` §1.4).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SpeedEncoding {
@@ -352,7 +352,7 @@ impl Reply {
 }
 
 /// The value of a query reply. Only the layout of faults and (by analogy) speeds and currents is
-/// documented; voltage and temperature stay raw until measured on the bench (`motor.md` §1.5).
+/// documented; voltage and temperature stay raw until measured on the bench (`docs/specs/motor.md` §1.5).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
 pub enum Telemetry {
     /// Motor currents of A and B ("A" per the manual; scale unverified).

@@ -8,7 +8,7 @@
 //! serving loops below move bytes between a stream and a core; [`spawn_keya_pty`] and
 //! [`spawn_zlac_pty`] run one on a thread, on the master side of a fresh pseudo-terminal.
 //!
-//! Behaviour modelled (`motor.md` §1.3–1.7): acknowledgements and query replies, heartbeats (1 Hz
+//! Behaviour modelled (`docs/specs/motor.md` §1.3–1.7): acknowledgements and query replies, heartbeats (1 Hz
 //! dual layout, 20 ms single), the 1000 ms command watchdog that disables the channels until they are
 //! re-enabled, injected faults (the channel stops and reports the bits until cleared), silence (no
 //! answer at all, to simulate a communication loss), and for the ZLAC8015D the latched alarm that
@@ -360,7 +360,7 @@ impl SlcanAdapter {
     }
 }
 
-/// A ZLAC8015D: a Modbus slave with the registers of `motor.md` §1.7; see the module docs.
+/// A ZLAC8015D: a Modbus slave with the registers of `docs/specs/motor.md` §1.7; see the module docs.
 #[derive(Debug, Clone)]
 pub struct ZlacTwin {
     protocol: ZlacProtocol,
@@ -576,13 +576,13 @@ impl ZlacTwin {
     }
 }
 
-/// Serves a KEYA twin behind an SLCAN adapter on `stream` until `stop`.
-pub fn serve_keya_slcan<S: ByteStream>(
+/// Reads `stream` in 5 ms slices until `stop`; each slice's bytes (maybe none) and the time go to
+/// `step`, and what it writes into the buffer goes back on the stream.
+fn serve_byte_stream<S: ByteStream>(
     mut stream: S,
-    twin: &Mutex<KeyaTwin>,
-    adapter: &mut SlcanAdapter,
     clock: &dyn Clock,
     stop: &AtomicBool,
+    mut step: impl FnMut(Stamp, &[u8], &mut Vec<u8>),
 ) -> io::Result<()> {
     let mut buf = [0u8; 512];
     let mut out = Vec::with_capacity(512);
@@ -597,18 +597,28 @@ pub fn serve_keya_slcan<S: ByteStream>(
             Err(e) => return Err(e),
         };
         out.clear();
-        {
-            let mut t = lock(twin);
-            let now = clock.now();
-            adapter.on_bytes(now, buf.get(..n).unwrap_or(&[]), &mut t, &mut out);
-            adapter.tick(now, &mut t, &mut out);
-        }
+        step(clock.now(), buf.get(..n).unwrap_or(&[]), &mut out);
         if !out.is_empty() {
             stream.write_all(&out)?;
             stream.flush()?;
         }
     }
     Ok(())
+}
+
+/// Serves a KEYA twin behind an SLCAN adapter on `stream` until `stop`.
+pub fn serve_keya_slcan<S: ByteStream>(
+    stream: S,
+    twin: &Mutex<KeyaTwin>,
+    adapter: &mut SlcanAdapter,
+    clock: &dyn Clock,
+    stop: &AtomicBool,
+) -> io::Result<()> {
+    serve_byte_stream(stream, clock, stop, |now, bytes, out| {
+        let mut t = lock(twin);
+        adapter.on_bytes(now, bytes, &mut t, out);
+        adapter.tick(now, &mut t, out);
+    })
 }
 
 /// Serves a KEYA twin on a CAN port (SocketCAN) until `stop`.
@@ -639,35 +649,16 @@ pub fn serve_keya_can<P: CanPort>(
 
 /// Serves a ZLAC8015D twin on `stream` until `stop`.
 pub fn serve_zlac<S: ByteStream>(
-    mut stream: S,
+    stream: S,
     twin: &Mutex<ZlacTwin>,
     clock: &dyn Clock,
     stop: &AtomicBool,
 ) -> io::Result<()> {
-    let mut buf = [0u8; 512];
-    let mut out = Vec::with_capacity(256);
-    while !stop.load(Ordering::Acquire) {
-        let n = match read_until(&mut stream, &mut buf, Instant::now() + Duration::from_millis(5)) {
-            Ok(n) => n,
-            Err(e) if e.raw_os_error() == Some(nix::libc::EIO) => {
-                std::thread::sleep(Duration::from_millis(5));
-                0
-            }
-            Err(e) => return Err(e),
-        };
-        out.clear();
-        {
-            let mut t = lock(twin);
-            let now = clock.now();
-            t.on_bytes(now, buf.get(..n).unwrap_or(&[]), &mut out);
-            t.tick(now);
-        }
-        if !out.is_empty() {
-            stream.write_all(&out)?;
-            stream.flush()?;
-        }
-    }
-    Ok(())
+    serve_byte_stream(stream, clock, stop, |now, bytes, out| {
+        let mut t = lock(twin);
+        t.on_bytes(now, bytes, out);
+        t.tick(now);
+    })
 }
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {

@@ -1,5 +1,5 @@
 //! Modbus RTU as the ZLTECH ZLAC8015D dual-channel driver speaks it over RS-485, 115200 8N1 (the
-//! other common driver of agricultural robots, `motor.md` §1.7). Pure: bytes in, typed frames out,
+//! other common driver of agricultural robots, `docs/specs/motor.md` §1.7). Pure: bytes in, typed frames out,
 //! and back, for both the master (driver adapter) and the slave (twin).
 //!
 //! Three function codes, 16-bit big-endian registers, and the CRC-16/MODBUS (reflected polynomial
@@ -39,7 +39,7 @@ pub const READ_HOLDING: u8 = 0x03;
 pub const WRITE_SINGLE: u8 = 0x06;
 pub const WRITE_MULTIPLE: u8 = 0x10;
 
-/// ZLAC8015D holding registers (`motor.md` §1.7; L = left motor, R = right).
+/// ZLAC8015D holding registers (`docs/specs/motor.md` §1.7; L = left motor, R = right).
 pub mod reg {
     /// Communication-offline time, ms (documented for the ZLAC8015 over CANopen; unverified here).
     pub const OFFLINE_TIME: u16 = 0x2000;
