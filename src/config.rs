@@ -397,31 +397,37 @@ impl Config {
 
     /// Parses and validates `text`; `file` names it in errors.
     pub fn from_toml(text: &str, file: &Path) -> Result<Config, ConfigError> {
-        let locate = |span: Option<std::ops::Range<usize>>| span.map_or((0, 0), |s| line_column(text, s.start));
-        let config: Config = toml::from_str(text).map_err(|err| {
-            let (line, column) = locate(err.span());
-            ConfigError {
-                file: file.to_owned(),
-                line,
-                column,
-                key: err.span().and_then(|s| key_path_at(text, s.start)),
-                message: err.message().trim().to_owned(),
-            }
-        })?;
+        let config: Config = toml::from_str(text).map_err(|err| toml_error(text, file, &err))?;
         match config.validate().into_iter().next() {
             None => Ok(config),
-            Some(inv) => {
-                let span = key_span(text, inv.key).or_else(|| inv.related.and_then(|r| key_span(text, r)));
-                let (line, column) = locate(span);
-                Err(ConfigError {
-                    file: file.to_owned(),
-                    line,
-                    column,
-                    key: Some(inv.key.to_owned()),
-                    message: format!("found {}, expected {}", inv.found, inv.expected),
-                })
-            }
+            Some(inv) => Err(locate_error(text, file, inv)),
         }
+    }
+}
+
+/// A TOML or serde error of `text`, located in the file with the key it belongs to.
+pub(crate) fn toml_error(text: &str, file: &Path, err: &toml::de::Error) -> ConfigError {
+    let (line, column) = err.span().map_or((0, 0), |s| line_column(text, s.start));
+    ConfigError {
+        file: file.to_owned(),
+        line,
+        column,
+        key: err.span().and_then(|s| key_path_at(text, s.start)),
+        message: err.message().trim().to_owned(),
+    }
+}
+
+/// A validation error, located at its key in `text` (or at the key it conflicts with, when the file
+/// leaves it to its default).
+pub(crate) fn locate_error(text: &str, file: &Path, inv: Invalid) -> ConfigError {
+    let span = key_span(text, inv.key).or_else(|| inv.related.and_then(|r| key_span(text, r)));
+    let (line, column) = span.map_or((0, 0), |s| line_column(text, s.start));
+    ConfigError {
+        file: file.to_owned(),
+        line,
+        column,
+        key: Some(inv.key.to_owned()),
+        message: format!("found {}, expected {}", inv.found, inv.expected),
     }
 }
 

@@ -19,4 +19,5 @@ pub mod gnss;
 pub mod inspect;
 pub mod lidar;
 pub mod motor;
+pub mod sim;
 pub mod time;
