@@ -4,11 +4,15 @@
 use std::fmt::Write as _;
 
 /// How a series is drawn.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Style {
     Line,
     Dashed,
     Dots,
+    /// A closed polygon, filled translucent.
+    Filled,
+    /// A disc of this radius (in data units) at every point.
+    Discs(f64),
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -168,6 +172,26 @@ impl Panel {
             let pts: Vec<(f64, f64)> =
                 s.points.iter().filter(|(x, y)| x.is_finite() && y.is_finite()).map(|&(x, y)| (px(x), py(y))).collect();
             match s.style {
+                Style::Discs(r) => {
+                    let r_px = r / (x1 - x0) * pw;
+                    for (x, y) in &pts {
+                        let _ = writeln!(
+                            out,
+                            r#"<circle cx="{x:.1}" cy="{y:.1}" r="{r_px:.2}" fill="{}" fill-opacity="0.5"/>"#,
+                            s.color
+                        );
+                    }
+                }
+                Style::Filled => {
+                    let d: Vec<String> = pts.iter().map(|(x, y)| format!("{x:.1},{y:.1}")).collect();
+                    let _ = writeln!(
+                        out,
+                        r#"<polygon points="{}" fill="{}" fill-opacity="0.25" stroke="{}" stroke-width="1"/>"#,
+                        d.join(" "),
+                        s.color,
+                        s.color
+                    );
+                }
                 Style::Dots => {
                     for (x, y) in &pts {
                         let _ = writeln!(out, r#"<circle cx="{x:.1}" cy="{y:.1}" r="1.6" fill="{}"/>"#, s.color);
