@@ -52,7 +52,7 @@ fuzz_target!(|data: &[u8]| {
             };
             assert_eq!(Message::from_frame(&again, node, enc, layout), Ok(m));
         }
-        t = t.add(std::time::Duration::from_millis(7));
+        t = t.saturating_add(std::time::Duration::from_millis(7));
         while machine.poll(t).is_some() {}
         machine.handle(t, &f);
         let mut out = Vec::new();
