@@ -19,5 +19,6 @@ pub mod gnss;
 pub mod inspect;
 pub mod lidar;
 pub mod motor;
+pub mod record;
 pub mod sim;
 pub mod time;
