@@ -13,6 +13,7 @@ pub mod nmea;
 pub mod novatel;
 pub mod reader;
 pub mod sentence;
+pub mod sim;
 
 pub use config::{GnssConfig, Parity, Receiver};
 pub use decoder::{DecoderCounts, FirstSeen, GnssDecoder, Located};
