@@ -2,11 +2,18 @@
 //! packets, anything else as a GNSS receiver log; the report gives counts per message or packet type
 //! as named on the wire, errors by kind with where each kind was first seen, and for GNSS a
 //! fix-quality timeline.
+//!
+//! A GNSS log is either the receiver's bare byte stream (a capture with `cat`, a vendor tool's log)
+//! or a raw-bytes recording ([`crate::record`]) that keeps the receive time of every chunk; the
+//! latter is told by its magic line and decoded chunk by chunk at its stamps, so the timeline gives
+//! receive times and the report the latency from each epoch to the receipt of its last byte.
 
 use serde::Serialize;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
+use std::io::Read;
 
 use crate::gnss::{FirstSeen, FixQuality, GnssConfig, GnssDecoder, GnssFix, Located, Message};
+use crate::record::{RawReader, is_raw};
 use crate::time::Stamp;
 
 /// What kind of file it is, from its first bytes.
@@ -36,6 +43,43 @@ pub struct QualitySpan {
     /// UTC time of day of its first and last fix (s), when the sentences carry time.
     pub first_time_s: Option<f64>,
     pub last_time_s: Option<f64>,
+    /// Receive stamps of its first and last fix (s on the recorder's clock), for a recording.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub first_receive_s: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub last_receive_s: Option<f64>,
+}
+
+/// Smallest, median and largest of a set of values.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Spread {
+    pub min: f64,
+    pub median: f64,
+    pub max: f64,
+}
+
+impl Spread {
+    fn of(mut values: Vec<f64>) -> Option<Spread> {
+        values.sort_by(f64::total_cmp);
+        Some(Spread { min: *values.first()?, median: *values.get(values.len() / 2)?, max: *values.last()? })
+    }
+}
+
+/// What the raw-bytes recording itself says (`record::raw`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RecordingSummary {
+    /// The header's device.
+    pub device: String,
+    /// UTC of stamp 0, from the header.
+    pub start_unix_s: Option<f64>,
+    pub records: u64,
+    /// Receive stamps of the first and last record (s on the recorder's clock).
+    pub first_stamp_s: Option<f64>,
+    pub last_stamp_s: Option<f64>,
+    /// Receive time of each fix minus the epoch time its sentences carry (needs `start_unix_s`).
+    pub latency_ms: Option<Spread>,
+    /// Why reading stopped before the end (a file cut short, a corrupt record).
+    pub error: Option<String>,
 }
 
 /// The report on a GNSS log.
@@ -50,6 +94,9 @@ pub struct GnssReport {
     pub noise_bytes: u64,
     pub fixes: u64,
     pub timeline: Vec<QualitySpan>,
+    /// Present when the file was a raw-bytes recording.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub recording: Option<RecordingSummary>,
 }
 
 fn family(m: &Message) -> &'static str {
@@ -61,46 +108,168 @@ fn family(m: &Message) -> &'static str {
     }
 }
 
-/// Decodes a GNSS log; every fix also goes to `on_fix` (for `--dump`).
-pub fn inspect_gnss(bytes: &[u8], config: &GnssConfig, mut on_fix: impl FnMut(&GnssFix)) -> GnssReport {
-    let mut decoder = GnssDecoder::new(config);
-    let mut timeline: Vec<QualitySpan> = Vec::new();
-    let mut add = |f: GnssFix| {
-        on_fix(&f);
+const DAY_MS: f64 = 86_400_000.0;
+
+/// The decoder and what the report gathers from it, fed chunk by chunk.
+struct Summariser<'a> {
+    decoder: GnssDecoder,
+    timeline: Vec<QualitySpan>,
+    families: BTreeSet<&'static str>,
+    /// UTC of stamp 0 in ms, when the receive stamps mean something.
+    start_unix_ms: Option<f64>,
+    stamped: bool,
+    latencies_ms: Vec<f64>,
+    on_fix: &'a mut dyn FnMut(&GnssFix),
+}
+
+impl<'a> Summariser<'a> {
+    fn new(config: &GnssConfig, stamped: bool, start_unix_s: Option<f64>, on_fix: &'a mut dyn FnMut(&GnssFix)) -> Self {
+        Summariser {
+            decoder: GnssDecoder::new(config),
+            timeline: Vec::new(),
+            families: BTreeSet::new(),
+            start_unix_ms: start_unix_s.map(|s| s * 1000.0),
+            stamped,
+            latencies_ms: Vec::new(),
+            on_fix,
+        }
+    }
+
+    fn add(&mut self, f: GnssFix) {
+        (self.on_fix)(&f);
         let t = f.time_of_day_ms.map(|ms| f64::from(ms) / 1000.0);
-        match timeline.last_mut() {
+        let received = self.stamped.then(|| f.stamp.as_secs_f64());
+        if let (Some(start_ms), Some(tod_ms)) = (self.start_unix_ms, f.time_of_day_ms) {
+            let received_tod_ms = (start_ms + f.stamp.as_nanos() as f64 / 1e6).rem_euclid(DAY_MS);
+            // across midnight: the nearest reading
+            let d = (received_tod_ms - f64::from(tod_ms) + DAY_MS / 2.0).rem_euclid(DAY_MS) - DAY_MS / 2.0;
+            self.latencies_ms.push(d);
+        }
+        match self.timeline.last_mut() {
             Some(span) if span.quality == f.quality => {
                 span.fixes += 1;
                 span.last_time_s = t.or(span.last_time_s);
+                span.last_receive_s = received.or(span.last_receive_s);
             }
-            _ => timeline.push(QualitySpan {
+            _ => self.timeline.push(QualitySpan {
                 quality: f.quality,
                 status: f.status,
                 fixes: 1,
                 first_time_s: t,
                 last_time_s: t,
+                first_receive_s: received,
+                last_receive_s: received,
             }),
         }
-    };
-    let mut families = std::collections::BTreeSet::new();
-    let mut note = |l: &Located| {
-        families.insert(family(&l.sentence.message));
-    };
-    decoder.feed(Stamp::ZERO, bytes, &mut note, &mut add);
-    decoder.flush(Stamp::ZERO, &mut note, &mut add);
-    let c = &decoder.counts;
-    let families: Vec<&str> = families.into_iter().collect();
-    let mut counts = c.sentences.clone();
-    counts.extend(c.binary.iter().map(|(k, v)| (k.clone(), *v)));
-    GnssReport {
-        format: if families.is_empty() { "unknown".into() } else { families.join("+") },
-        counts,
-        errors: c.errors.clone(),
-        bytes: c.bytes,
-        noise_bytes: c.noise_bytes,
-        fixes: c.fixes,
-        timeline,
     }
+
+    fn feed(&mut self, stamp: Stamp, bytes: &[u8]) {
+        let mut fixes = Vec::new();
+        let families = &mut self.families;
+        self.decoder.feed(
+            stamp,
+            bytes,
+            &mut |l: &Located| {
+                families.insert(family(&l.sentence.message));
+            },
+            &mut |f| fixes.push(f),
+        );
+        for f in fixes {
+            self.add(f);
+        }
+    }
+
+    fn finish(mut self, stamp: Stamp, recording: Option<RecordingSummary>) -> GnssReport {
+        let mut fixes = Vec::new();
+        let families = &mut self.families;
+        self.decoder.flush(
+            stamp,
+            &mut |l: &Located| {
+                families.insert(family(&l.sentence.message));
+            },
+            &mut |f| fixes.push(f),
+        );
+        for f in fixes {
+            self.add(f);
+        }
+        let recording =
+            recording.map(|r| RecordingSummary { latency_ms: Spread::of(std::mem::take(&mut self.latencies_ms)), ..r });
+        let c = &self.decoder.counts;
+        let families: Vec<&str> = self.families.iter().copied().collect();
+        let mut counts = c.sentences.clone();
+        counts.extend(c.binary.iter().map(|(k, v)| (k.clone(), *v)));
+        GnssReport {
+            format: if families.is_empty() { "unknown".into() } else { families.join("+") },
+            counts,
+            errors: c.errors.clone(),
+            bytes: c.bytes,
+            noise_bytes: c.noise_bytes,
+            fixes: c.fixes,
+            timeline: self.timeline,
+            recording,
+        }
+    }
+}
+
+/// Decodes a GNSS log; every fix also goes to `on_fix` (for `--dump`). A raw-bytes recording
+/// (`record::raw`) is recognised by its magic and read with its receive stamps
+/// ([`inspect_gnss_recording`]).
+pub fn inspect_gnss(bytes: &[u8], config: &GnssConfig, mut on_fix: impl FnMut(&GnssFix)) -> GnssReport {
+    if is_raw(bytes) {
+        return inspect_gnss_recording(bytes, config, on_fix);
+    }
+    let mut s = Summariser::new(config, false, None, &mut on_fix);
+    s.feed(Stamp::ZERO, bytes);
+    s.finish(Stamp::ZERO, None)
+}
+
+/// Decodes a raw-bytes recording of a GNSS receiver, each record at its receive stamp, as the serial
+/// reader would have. A recording cut short or corrupt is decoded up to its last good record and the
+/// reason is in [`RecordingSummary::error`]; an unreadable header gives an empty report saying why.
+pub fn inspect_gnss_recording(input: impl Read, config: &GnssConfig, mut on_fix: impl FnMut(&GnssFix)) -> GnssReport {
+    let mut reader = match RawReader::new(input) {
+        Ok(r) => r,
+        Err(e) => {
+            let s = Summariser::new(config, true, None, &mut on_fix);
+            let summary = RecordingSummary {
+                device: String::new(),
+                start_unix_s: None,
+                records: 0,
+                first_stamp_s: None,
+                last_stamp_s: None,
+                latency_ms: None,
+                error: Some(e.to_string()),
+            };
+            return s.finish(Stamp::ZERO, Some(summary));
+        }
+    };
+    let header = reader.header().clone();
+    let mut s = Summariser::new(config, true, header.start_unix_s, &mut on_fix);
+    let (mut first, mut last, mut error) = (None, None, None);
+    loop {
+        match reader.next_record() {
+            Ok(Some(r)) => {
+                first = first.or(Some(r.stamp));
+                last = Some(r.stamp);
+                s.feed(r.stamp, &r.bytes);
+            }
+            Ok(None) => break,
+            Err(e) => {
+                error = Some(e.to_string());
+                break;
+            }
+        }
+    }
+    let summary = RecordingSummary {
+        device: header.device,
+        start_unix_s: header.start_unix_s,
+        records: reader.records(),
+        first_stamp_s: first.map(Stamp::as_secs_f64),
+        last_stamp_s: last.map(Stamp::as_secs_f64),
+        latency_ms: None,
+        error,
+    };
+    s.finish(last.unwrap_or(Stamp::ZERO), Some(summary))
 }
 
 fn hms(t: Option<f64>) -> String {
@@ -114,8 +283,31 @@ fn hms(t: Option<f64>) -> String {
 impl GnssReport {
     /// The human-readable summary.
     pub fn render(&self, name: &str) -> String {
-        let mut s =
-            format!("{name}: GNSS receiver log ({}), {} bytes, {} fixes\n", self.format, self.bytes, self.fixes);
+        let mut s = match &self.recording {
+            None => {
+                format!("{name}: GNSS receiver log ({}), {} bytes, {} fixes\n", self.format, self.bytes, self.fixes)
+            }
+            Some(r) => {
+                let span = match (r.first_stamp_s, r.last_stamp_s) {
+                    (Some(a), Some(b)) => format!(", receive stamps {a:.3} – {b:.3} s"),
+                    _ => String::new(),
+                };
+                let mut s = format!(
+                    "{name}: raw-bytes recording of \"{}\" ({}), {} records, {} bytes{span}, {} fixes\n",
+                    r.device, self.format, r.records, self.bytes, self.fixes
+                );
+                if let Some(l) = r.latency_ms {
+                    s.push_str(&format!(
+                        "latency, epoch to receive: min {:.1} ms, median {:.1} ms, max {:.1} ms\n",
+                        l.min, l.median, l.max
+                    ));
+                }
+                if let Some(e) = &r.error {
+                    s.push_str(&format!("recording: {e}\n"));
+                }
+                s
+            }
+        };
         s.push_str("messages:\n");
         for (k, v) in &self.counts {
             s.push_str(&format!("  {k:<16} {v:>8}\n"));
@@ -136,8 +328,12 @@ impl GnssReport {
         }
         s.push_str("fix quality timeline (UTC):\n");
         for span in &self.timeline {
+            let received = match (span.first_receive_s, span.last_receive_s) {
+                (Some(a), Some(b)) => format!("  received {a:.3} – {b:.3} s"),
+                _ => String::new(),
+            };
             s.push_str(&format!(
-                "  {} – {}  {:<15} status {:>2}  {:>6} fixes\n",
+                "  {} – {}  {:<15} status {:>2}  {:>6} fixes{received}\n",
                 hms(span.first_time_s),
                 hms(span.last_time_s),
                 span.quality.as_str(),
