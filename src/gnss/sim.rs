@@ -24,16 +24,18 @@
 //!    are not white at 10 Hz) plus white noise, horizontal σ = `rtk_sigma_m` (√(σ_e² + σ_n²)).
 //!    Otherwise: multipath bias as a Gauss–Markov random walk of correlation time
 //!    `multipath_correlation_s` whose σ grows from `multipath_min_m` towards `multipath_max_m` with
-//!    the time under cover (and relaxes back in the open), jumps (`jump_rate_per_s`, ~`jump_m`) added
-//!    to it so they decay with it, and white noise by solution (float 3 cm, DGPS 15 cm, single 45 cm
-//!    per axis). The bias is gone when fixed returns: the position snaps back, as real ones do.
+//!    the time under cover (in the open, bias and σ also relax at 4 s: the float solution converges
+//!    while it waits for the fix), jumps (`jump_rate_per_s`, ~`jump_m`) added
+//!    to it so they decay with it, and white noise by solution (float 2 cm, DGPS 6 cm, single 15 cm
+//!    per axis: receivers filter their output, so the error is mostly slow). The bias is gone when
+//!    fixed returns: the position snaps back, as real ones do.
 //! 4. **Heading, attitude, velocity.** Heading noise `heading_sigma_deg`; while RTK is out a bias
 //!    drifting at ±(0.5–1.5)·`heading_drift_deg_per_min`, converging back (5 s) once fixed. Pitch
 //!    and roll as an INS reports them (nose up, right side down positive) with 0.05° noise; velocity
 //!    from the true antenna track with 1–5 cm/s noise.
 //! 5. **Reported σ.** What the receiver believes: `rtk_sigma_m` when fixed — wrong fixes included,
 //!    that is the point of them —, the solution's white noise and 70 % of the multipath σ otherwise
-//!    (receivers are optimistic under multipath).
+//!    (receivers are optimistic under multipath); ±10 % jitter epoch to epoch.
 //! 6. **Timing.** The bytes leave after an output latency (`output_latency_ms` + up to
 //!    `latency_jitter_ms`) and take 10 bits a byte at `baud` (8N1); an epoch that is ready while the
 //!    previous one is still being sent waits for the line. The stamp is the last byte's receive
@@ -151,9 +153,9 @@ impl Solution {
     fn white_sigma_m(self, rtk_sigma_m: f64) -> f64 {
         match self {
             Solution::RtkFixed => rtk_sigma_m / std::f64::consts::SQRT_2,
-            Solution::RtkFloat => 0.03,
-            Solution::Dgps => 0.15,
-            Solution::Single => 0.45,
+            Solution::RtkFloat => 0.02,
+            Solution::Dgps => 0.06,
+            Solution::Single => 0.15,
         }
     }
 }
@@ -318,6 +320,8 @@ const FIXED_TAU_S: f64 = 2.0;
 const FIXED_CORRELATED_SHARE: f64 = 0.64;
 /// The heading bias converges back at this time constant once fixed returns.
 const HEADING_RECOVERY_S: f64 = 5.0;
+/// Out of cover, the float solution's bias and σ relax at this time constant.
+const OPEN_CONVERGENCE_S: f64 = 4.0;
 const ATTITUDE_SIGMA_DEG: f64 = 0.05;
 /// Step of the velocity's backward difference.
 const VELOCITY_STEP_S: f64 = 0.05;
@@ -393,6 +397,9 @@ pub struct ReceiverTwin {
     state: QualityState,
     fixed_error: [GaussMarkov; 3],
     multipath: [GaussMarkov; 3],
+    /// σ of the multipath process: follows the target up at once and back down at its correlation
+    /// time (the receiver's covariance converges as slowly as the bias does).
+    multipath_sigma_m: f64,
     heading_bias_deg: f64,
     satellite_offset: f64,
     line_free: Stamp,
@@ -447,6 +454,7 @@ impl ReceiverTwin {
             },
             fixed_error: [GaussMarkov::default(); 3],
             multipath: [GaussMarkov::default(); 3],
+            multipath_sigma_m: spec.multipath_min_m,
             heading_bias_deg: 0.0,
             satellite_offset: 0.0,
             line_free: Stamp::ZERO,
@@ -533,13 +541,26 @@ impl ReceiverTwin {
         }
         let fixed_error: [f64; 3] =
             std::array::from_fn(|i| self.fixed_error[i].value + white * fixed_sigma[i] * d.fixed_white[i]);
-        let mp_sigma_h = self.multipath_sigma_m(sky);
-        let mp_axis = mp_sigma_h / std::f64::consts::SQRT_2;
+        let target = self.multipath_sigma_target_m(sky);
+        // under cover the bias wanders; in the open the float solution converges (bias and σ
+        // relax within a few seconds) while it waits for the fix
+        let converging = sky != Sky::UnderNet;
+        let relax_tau_s = if converging { OPEN_CONVERGENCE_S } else { spec.multipath_correlation_s };
+        let relax = (-dt_s / relax_tau_s.max(dt_s)).exp();
+        self.multipath_sigma_m = if fixed {
+            spec.multipath_min_m
+        } else {
+            target.max(relax * self.multipath_sigma_m + (1.0 - relax) * target)
+        };
+        let mp_axis = self.multipath_sigma_m / std::f64::consts::SQRT_2;
         let mp_sigma = [mp_axis, mp_axis, 1.5 * mp_axis];
         if fixed {
             self.multipath = [GaussMarkov::default(); 3];
         } else {
             for (i, gm) in self.multipath.iter_mut().enumerate() {
+                if converging {
+                    gm.value *= relax;
+                }
                 gm.step(dt_s, spec.multipath_correlation_s, mp_sigma[i], d.mp_gm[i]);
             }
             if d.jump[0] < spec.jump_rate_per_s * dt_s {
@@ -645,8 +666,9 @@ impl ReceiverTwin {
         })
     }
 
-    /// σ (horizontal) the multipath process is driven towards.
-    fn multipath_sigma_m(&self, sky: Sky) -> f64 {
+    /// σ (horizontal) the multipath process is driven towards: growing with the time under cover,
+    /// `multipath_min_m` elsewhere.
+    fn multipath_sigma_target_m(&self, sky: Sky) -> f64 {
         let s = &self.spec;
         if sky != Sky::UnderNet {
             return s.multipath_min_m;
@@ -729,9 +751,13 @@ impl ReceiverTwin {
             } else {
                 Solution::Single
             }
-        } else if canopy || st.clear_since.is_some_and(|s| t.saturating_since(s).as_secs_f64() >= 1.0 - 1e-9) {
+        } else if canopy
+            || st.solution == Solution::RtkFixed
+            || st.clear_since.is_some_and(|s| t.saturating_since(s).as_secs_f64() >= 1.0 - 1e-9)
+        {
             Solution::RtkFloat
         } else {
+            // the first second out of cover keeps what the receiver had under it
             st.solution
         };
         st.solution
