@@ -406,8 +406,9 @@ pub struct ReceiverTwin {
 }
 
 impl ReceiverTwin {
-    /// A receiver whose antenna phase centre sits at `antenna_m` in the vehicle frame, switched on
-    /// at stamp 0 = `start_unix_s` (UTC), with the default wiring ([`ReceiverOptions`]).
+    /// A receiver whose antenna phase centre sits at `antenna_m` in the vehicle frame, with stamp 0
+    /// at `start_unix_s` (UTC) and the default wiring ([`ReceiverOptions`]). It starts RTK fixed, as
+    /// after an initialisation in the open; started under a net it loses the fix after the loss delay.
     pub fn new(spec: &GnssSimSpec, antenna_m: [f64; 3], seed: u64, start_unix_s: f64) -> Result<Self, GnssSimError> {
         Self::with_options(spec, antenna_m, seed, start_unix_s, ReceiverOptions::default())
     }
