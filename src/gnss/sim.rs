@@ -47,6 +47,7 @@
 //! `pose_at` is only asked for times at or before the epoch's, so a [`TruthBuffer`] that holds the
 //! trajectory up to `until` answers every question exactly.
 //!
+//! [`OdomFrame::odom_pose_to_geo`]: crate::geo::OdomFrame::odom_pose_to_geo
 //! [`TruthBuffer`]: crate::sim::truth::TruthBuffer
 //! [`World::sky`]: crate::sim::world::World::sky
 
