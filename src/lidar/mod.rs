@@ -27,11 +27,13 @@ mod config;
 pub mod helios16p;
 pub mod inspect;
 pub mod pcap;
+pub mod pcap_writer;
 pub mod ply;
 pub mod receiver;
 mod robosense;
 pub mod rs16;
 pub mod scan;
+pub mod sim;
 mod trig;
 pub mod vlp16;
 
