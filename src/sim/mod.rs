@@ -3,6 +3,7 @@
 
 pub mod imu;
 pub mod map;
+pub mod raycast;
 pub mod route;
 pub mod scenario;
 pub mod truth;
