@@ -78,6 +78,46 @@ enum Command {
         #[arg(long, value_name = "DIR")]
         scans_out: Option<PathBuf>,
     },
+    /// Simulate an orchard and record what every device sends: lidar.pcap, gnss.raw (the
+    /// receiver's bytes with receive times), imu.csv, truth.tum and truth_lidar.tum (evo reads them),
+    /// gnss_truth.csv, route.geojson, scenario.toml, map.svg, summary.json.
+    ///
+    /// The vehicle follows the scenario's route, steered by the path tracker on its true pose, with
+    /// the scenario's slip. Deterministic: the same scenario and seed give the same bytes. Without
+    /// --scenario it runs the paper's orchard (fixtures/scenarios/paper.toml, built in).
+    Simulate {
+        /// Scenario file (TOML; fixtures/scenarios/*.toml document every key).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Override the scenario's seed.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Override the scenario's duration (s); 0 runs until the route is driven.
+        #[arg(long)]
+        duration: Option<f64>,
+    },
+    /// Run the simulated vehicle live, in real time, with its devices where the daemon looks for
+    /// them: the GNSS receiver on a pseudo-terminal, LiDAR packets to UDP (127.0.0.1:6699/7788 by
+    /// default), the motor driver (KEYA over SLCAN) on a second pseudo-terminal. The vehicle moves
+    /// at the track speeds commanded through it. Prints the terminal paths and ports, then runs
+    /// until stopped (Ctrl-C, SIGTERM).
+    SimVehicle {
+        /// Scenario file; default: the paper's orchard.
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Where the MSOP datagrams go.
+        #[arg(long, default_value = "127.0.0.1:6699")]
+        msop: std::net::SocketAddr,
+        /// Where the DIFOP datagrams go.
+        #[arg(long, default_value = "127.0.0.1:7788")]
+        difop: std::net::SocketAddr,
+        /// Stop after this many seconds (default: run until stopped).
+        #[arg(long)]
+        duration: Option<f64>,
+    },
 }
 
 #[derive(Debug, Subcommand)]
@@ -329,6 +369,11 @@ fn run(cli: Cli) -> Result<(), Failure> {
             geo(cmd, &config)
         }
         Command::Route(cmd) => route(cmd),
+        Command::Simulate { scenario, out, seed, duration } => simulate(scenario.as_deref(), &out, seed, duration),
+        Command::SimVehicle { scenario, msop, difop, duration } => {
+            let config = load_config(cli.config.as_deref())?;
+            sim_vehicle(scenario.as_deref(), &config, msop, difop, duration)
+        }
         Command::Inspect { file, json, dump, scans_out } => {
             let config = load_config(cli.config.as_deref())?;
             inspect(&file, json, dump, scans_out.as_deref(), &config)
@@ -415,6 +460,17 @@ fn inspect(file: &Path, json: bool, dump: bool, scans_out: Option<&Path>, config
             }
             Ok(())
         }
+        FileKind::ImuCsv => {
+            let report = orchard_nav::inspect::inspect_imu(bytes.as_slice())
+                .with_context(|| format!("cannot read {name}"))
+                .status(BAD_INPUT)?;
+            if json {
+                outln!("{}", serde_json::to_string(&report).status(FAILED)?);
+            } else {
+                out!("{}", report.render(&name));
+            }
+            Ok(())
+        }
         FileKind::GnssLog => {
             let mut out = std::io::BufWriter::new(std::io::stdout().lock());
             let mut write_error = None;
@@ -447,6 +503,103 @@ fn inspect(file: &Path, json: bool, dump: bool, scans_out: Option<&Path>, config
             Ok(())
         }
     }
+}
+
+/// The paper's scenario, built into the binary so that `simulate` runs without any file.
+const PAPER_SCENARIO: &str = include_str!("../fixtures/scenarios/paper.toml");
+
+fn load_scenario(path: Option<&Path>) -> Result<orchard_nav::sim::scenario::Scenario, Failure> {
+    use orchard_nav::sim::scenario::Scenario;
+    match path {
+        Some(p) => Scenario::load(p).status(BAD_CONFIG),
+        None => Scenario::from_toml(PAPER_SCENARIO, Path::new("paper.toml (built in)")).status(BAD_CONFIG),
+    }
+}
+
+fn simulate(scenario: Option<&Path>, out: &Path, seed: Option<u64>, duration: Option<f64>) -> Result<(), Failure> {
+    let mut s = load_scenario(scenario)?;
+    if let Some(seed) = seed {
+        s.seed = seed;
+    }
+    if let Some(d) = duration {
+        if !(d.is_finite() && (0.0..=86_400.0).contains(&d)) {
+            return Err(anyhow::anyhow!("--duration: found {d}, expected seconds in [0, 86400]")).status(BAD_CONFIG);
+        }
+        s.duration_s = d;
+    }
+    eprintln!("simulating \"{}\" (seed {}) into {}", s.name, s.seed, out.display());
+    let mut last = std::time::Instant::now();
+    let summary = orchard_nav::sim::run::simulate(&s, out, &mut |p| {
+        if last.elapsed() >= std::time::Duration::from_secs(2) {
+            last = std::time::Instant::now();
+            eprintln!(
+                "  {:6.0} s simulated ({:3.0} %), {:6.1} of {:.1} m driven",
+                p.simulated_s,
+                100.0 * (p.progress_m / p.route_length_m.max(1e-9)),
+                p.progress_m,
+                p.route_length_m
+            );
+        }
+    })
+    .status(FAILED)?;
+    outln!(
+        "{}: {:.1} s simulated in {:.1} s ({:.1}× real time), {:.1} of {:.1} m driven{}; {} LiDAR packets, {} GNSS epochs {:?}, {} IMU samples",
+        s.name,
+        summary.simulated_s,
+        summary.wall_s,
+        summary.simulated_s / summary.wall_s.max(1e-9),
+        summary.progress_m,
+        summary.route_length_m,
+        if summary.arrived { " (arrived)" } else { "" },
+        summary.lidar_packets,
+        summary.gnss_epochs,
+        summary.gnss_quality,
+        summary.imu_samples
+    );
+    for (name, bytes) in &summary.files {
+        outln!("  {:<16} {:>12} bytes", name, bytes);
+    }
+    Ok(())
+}
+
+fn sim_vehicle(
+    scenario: Option<&Path>,
+    config: &Config,
+    msop: std::net::SocketAddr,
+    difop: std::net::SocketAddr,
+    duration: Option<f64>,
+) -> Result<(), Failure> {
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let s = load_scenario(scenario)?;
+    let stop = Arc::new(AtomicBool::new(false));
+    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(signal, stop.clone()).context("cannot watch for Ctrl-C").status(FAILED)?;
+    }
+    if let Some(d) = duration {
+        let stop = stop.clone();
+        std::thread::spawn(move || {
+            std::thread::sleep(std::time::Duration::from_secs_f64(d.max(0.0)));
+            stop.store(true, Ordering::Relaxed);
+        });
+    }
+    let summary = orchard_nav::sim::live::run_live(&s, &config.motor, msop, difop, &stop, &mut |e| {
+        outln!("sim-vehicle: \"{}\" running in real time", s.name);
+        outln!("  GNSS receiver ([gnss] port):  {}", e.gnss_tty);
+        outln!("  motor driver  ([motor] port): {}  (KEYA over SLCAN)", e.motor_tty);
+        outln!("  LiDAR MSOP to {}, DIFOP to {}", e.msop, e.difop);
+        outln!("  stop with Ctrl-C");
+    })
+    .status(FAILED)?;
+    outln!(
+        "sim-vehicle: stopped after {:.1} s: {} LiDAR packets, {} GNSS epochs, {:.2} m driven, {} late steps",
+        summary.seconds,
+        summary.lidar_packets,
+        summary.gnss_epochs,
+        summary.driven_m,
+        summary.late_steps
+    );
+    Ok(())
 }
 
 fn route(cmd: RouteCommand) -> Result<(), Failure> {

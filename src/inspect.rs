@@ -13,7 +13,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::io::Read;
 
 use crate::gnss::{FirstSeen, FixQuality, GnssConfig, GnssDecoder, GnssFix, Located, Message};
-use crate::record::{RawReader, is_raw};
+use crate::record::{IMU_CSV_HEADER, ImuCsvReader, RawReader, RecordError, is_raw};
 use crate::time::Stamp;
 
 /// What kind of file it is, from its first bytes.
@@ -21,6 +21,8 @@ use crate::time::Stamp;
 pub enum FileKind {
     Pcap,
     PcapNg,
+    /// `imu.csv` of a recording ([`crate::record::imu_csv`]).
+    ImuCsv,
     GnssLog,
 }
 
@@ -30,6 +32,7 @@ pub fn detect(head: &[u8]) -> FileKind {
             [0xd4, 0xc3, 0xb2, 0xa1] | [0xa1, 0xb2, 0xc3, 0xd4] | [0x4d, 0x3c, 0xb2, 0xa1] | [0xa1, 0xb2, 0x3c, 0x4d],
         ) => FileKind::Pcap,
         Some([0x0a, 0x0d, 0x0d, 0x0a]) => FileKind::PcapNg,
+        _ if head.starts_with(IMU_CSV_HEADER.as_bytes()) => FileKind::ImuCsv,
         _ => FileKind::GnssLog,
     }
 }
@@ -345,6 +348,90 @@ impl GnssReport {
     }
 }
 
+/// What an `imu.csv` holds.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ImuReport {
+    pub samples: u64,
+    /// Stamps of the first and last sample (s).
+    pub first_s: f64,
+    pub last_s: f64,
+    /// Sample interval (s).
+    pub interval_s: Option<Spread>,
+    /// Samples whose stamp is not after the one before.
+    pub out_of_order: u64,
+    /// Mean and standard deviation of each axis: gyro (rad/s) x y z, then accelerometer (m/s²) x y z.
+    pub mean: [f64; 6],
+    pub std: [f64; 6],
+}
+
+/// Reads a whole `imu.csv`; the first bad row stops it with its line number.
+pub fn inspect_imu(input: impl std::io::BufRead) -> Result<ImuReport, RecordError> {
+    let mut reader = ImuCsvReader::new(input)?;
+    let (mut n, mut out_of_order) = (0u64, 0u64);
+    let (mut first, mut last) = (None::<Stamp>, None::<Stamp>);
+    let mut intervals = Vec::new();
+    let (mut sum, mut sum_sq) = ([0.0f64; 6], [0.0f64; 6]);
+    while let Some(sample) = reader.next_sample()? {
+        if let Some(prev) = last {
+            if sample.stamp <= prev {
+                out_of_order += 1;
+            } else {
+                intervals.push((sample.stamp.as_nanos() - prev.as_nanos()) as f64 * 1e-9);
+            }
+        }
+        first.get_or_insert(sample.stamp);
+        last = Some(sample.stamp);
+        let values = sample.gyro_radps.iter().chain(&sample.accel_mps2);
+        for ((s, q), v) in sum.iter_mut().zip(sum_sq.iter_mut()).zip(values) {
+            *s += v;
+            *q += v * v;
+        }
+        n += 1;
+    }
+    let count = n.max(1) as f64;
+    let mean = sum.map(|s| s / count);
+    let mut std = [0.0; 6];
+    for ((d, q), m) in std.iter_mut().zip(sum_sq).zip(mean) {
+        *d = (q / count - m * m).max(0.0).sqrt();
+    }
+    Ok(ImuReport {
+        samples: n,
+        first_s: first.map_or(0.0, Stamp::as_secs_f64),
+        last_s: last.map_or(0.0, Stamp::as_secs_f64),
+        interval_s: Spread::of(intervals),
+        out_of_order,
+        mean,
+        std,
+    })
+}
+
+impl ImuReport {
+    pub fn render(&self, name: &str) -> String {
+        let mut s = format!("{name}: IMU samples, {} over {:.3} – {:.3} s\n", self.samples, self.first_s, self.last_s);
+        if let Some(i) = self.interval_s {
+            s += &format!(
+                "interval: min {:.2} ms, median {:.2} ms ({:.1} Hz), max {:.2} ms; {} out of order\n",
+                1e3 * i.min,
+                1e3 * i.median,
+                1.0 / i.median.max(1e-9),
+                1e3 * i.max,
+                self.out_of_order
+            );
+        }
+        let m = self.mean;
+        let d = self.std;
+        s += &format!(
+            "gyro  mean {:+.5} {:+.5} {:+.5} rad/s, std {:.5} {:.5} {:.5}\n",
+            m[0], m[1], m[2], d[0], d[1], d[2]
+        );
+        s += &format!(
+            "accel mean {:+.4} {:+.4} {:+.4} m/s², std {:.4} {:.4} {:.4}\n",
+            m[3], m[4], m[5], d[3], d[4], d[5]
+        );
+        s
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -355,6 +442,7 @@ mod tests {
         assert_eq!(detect(&[0x0a, 0x0d, 0x0d, 0x0a]), FileKind::PcapNg);
         assert_eq!(detect(b"$GPGGA"), FileKind::GnssLog);
         assert_eq!(detect(b""), FileKind::GnssLog);
+        assert_eq!(detect(format!("{IMU_CSV_HEADER}\n0,0,0,0,0,0,9.8\n").as_bytes()), FileKind::ImuCsv);
     }
 
     #[test]

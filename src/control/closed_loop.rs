@@ -141,7 +141,10 @@ impl TrackedPlant {
             };
             let twist: BodyTwist = self.diff.twist(ground);
             let mut next = arc_step(self.pose, twist, h);
-            let side_mps = self.noise[2];
+            // soil shears sideways under moving tracks, not under a vehicle standing still
+            let moving =
+                (0.5 * (self.tracks.left_mps.abs() + self.tracks.right_mps.abs()) / SIDE_SLIP_FULL_MPS).min(1.0);
+            let side_mps = self.noise[2] * moving;
             let (s, c) = self.pose.yaw_rad.sin_cos();
             next.x_m -= side_mps * s * h;
             next.y_m += side_mps * c * h;
@@ -149,6 +152,10 @@ impl TrackedPlant {
         }
     }
 }
+
+/// Track speed (mean of both, m/s) from which the side slip has its full standard deviation; below
+/// it the side slip shrinks in proportion, to none at a standstill.
+pub const SIDE_SLIP_FULL_MPS: f64 = 0.3;
 
 /// One control period of a closed-loop run.
 #[derive(Debug, Clone, Copy, PartialEq)]

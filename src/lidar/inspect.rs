@@ -245,7 +245,7 @@ impl LidarReport {
         }
         let c = &self.scan_counts;
         s.push_str(&format!(
-            "points: {} (dropped: {} out of range, {} repeated second returns)\n\
+            "points: {} (dropped: {} without a return or out of range, {} repeated second returns)\n\
              scans: {} ({} incomplete); packets lost {}, reordered {}, late {}, duplicate {}, stream breaks {}\n",
             self.points,
             self.out_of_range,

@@ -2,9 +2,11 @@
 //! the device twins that turn the truth into the exact bytes the real devices send.
 
 pub mod imu;
+pub mod live;
 pub mod map;
 pub mod raycast;
 pub mod route;
+pub mod run;
 pub mod scenario;
 pub mod truth;
 pub mod vehicle;

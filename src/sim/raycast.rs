@@ -656,6 +656,24 @@ impl RayIndex {
         Some(self.height_in(col, self.patch(col), x, y))
     }
 
+    /// Takes the ground samples of every column within `radius_m` of (x, y) now rather than on first
+    /// use, so that a real-time run does not stall while its first turns look around; returns the
+    /// columns sampled.
+    pub fn sample_ground_around(&self, x: f64, y: f64, radius_m: f64) -> usize {
+        let cell = |v: f64, origin: f64, n: usize| ((v - origin) / CELL_M).floor().clamp(0.0, (n - 1) as f64) as usize;
+        let (x0, x1) = (cell(x - radius_m, self.origin_x_m, self.nx), cell(x + radius_m, self.origin_x_m, self.nx));
+        let (y0, y1) = (cell(y - radius_m, self.origin_y_m, self.ny), cell(y + radius_m, self.origin_y_m, self.ny));
+        let mut n = 0;
+        for cy in y0..=y1 {
+            for cx in x0..=x1 {
+                let col = Col { slot: slot_of(self.nx, cx, cy), cx, cy };
+                std::hint::black_box(self.patch(col));
+                n += 1;
+            }
+        }
+        n
+    }
+
     /// Primitives indexed: (spheres, trunks, nets).
     pub fn counts(&self) -> (usize, usize, usize) {
         (self.first_net_id as usize, self.trunks.len(), self.nets.len())

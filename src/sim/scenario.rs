@@ -221,7 +221,8 @@ pub struct VehicleSpec {
     pub slip_right: f64,
     /// Standard deviation of the random slip of each track (fraction), correlation time below.
     pub slip_noise: f64,
-    /// Standard deviation of the sideways slip velocity.
+    /// Standard deviation of the sideways slip velocity with the tracks at 0.3 m/s or faster (in
+    /// proportion below, none at a standstill).
     pub side_slip_mps: f64,
     pub slip_correlation_s: f64,
     /// LiDAR origin in the vehicle frame (x forward, y left, z up from the ground under the centre).

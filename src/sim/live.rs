@@ -1,0 +1,142 @@
+//! `orchard-nav sim-vehicle`: the simulated vehicle in real time, with its devices where the daemon
+//! looks for the real ones. The GNSS receiver writes into a pseudo-terminal, the LiDAR sends MSOP and
+//! DIFOP datagrams to a UDP address, and the motor driver twin answers SLCAN on a second
+//! pseudo-terminal; the vehicle moves at the track speeds the daemon commands through it, and stands
+//! still while nobody does.
+//!
+//! Same world, vehicle and twins as `simulate`, paced by the system clock at 100 Hz.
+
+use std::io::Write;
+use std::net::{SocketAddr, UdpSocket};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use super::route::scenario_route;
+use super::run::{STEP, SimError, sub_seed};
+use super::scenario::Scenario;
+use super::truth::TruthBuffer;
+use super::vehicle::SimVehicle;
+use super::world::World;
+use crate::geo::Pose2;
+use crate::gnss::sim::{EpochOutput, ReceiverTwin};
+use crate::lidar::sim::{LidarPacket, LidarTwin};
+use crate::motor::MotorConfig;
+use crate::motor::sim::spawn_keya_pty;
+use crate::time::{Clock, Stamp, SystemClock};
+
+/// Radius around the start whose ground is sampled before the run starts (m).
+const GROUND_WARM_M: f64 = 40.0;
+
+/// Where the devices are, printed for the user and handed to tests.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Endpoints {
+    /// Open this as `[gnss] port`.
+    pub gnss_tty: String,
+    /// Open this as `[motor] port` (SLCAN).
+    pub motor_tty: String,
+    pub msop: SocketAddr,
+    pub difop: SocketAddr,
+}
+
+/// What a live run did.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LiveSummary {
+    pub seconds: f64,
+    pub lidar_packets: u64,
+    pub gnss_epochs: u64,
+    /// Distance the vehicle moved.
+    pub driven_m: f64,
+    /// Steps that started late (the machine could not keep up).
+    pub late_steps: u64,
+}
+
+/// Runs until `stop` is set. `motor` describes the driver the twin plays (its bit rate, scale and
+/// mirrored side must match the daemon's `[motor]`).
+pub fn run_live(
+    s: &Scenario,
+    motor: &MotorConfig,
+    msop: SocketAddr,
+    difop: SocketAddr,
+    stop: &AtomicBool,
+    on_ready: &mut dyn FnMut(&Endpoints),
+) -> Result<LiveSummary, SimError> {
+    let io = |what: &str| {
+        let path = std::path::PathBuf::from(what);
+        move |source| SimError::Io { path: path.clone(), source }
+    };
+    let world = World::build(s)?;
+    let (route, _) = scenario_route(s, &world)?;
+    let start = route.vertices().first().map_or(Pose2::default(), |p| Pose2::new(p.x, p.y, route.start_yaw_rad()));
+    let clock: Arc<dyn Clock> = Arc::new(SystemClock::new());
+    let mut vehicle = SimVehicle::new(&s.vehicle, &world, start, Stamp::ZERO, sub_seed(s.seed, 1));
+    let mut lidar = LidarTwin::new(s, &world, sub_seed(s.seed, 2), Stamp::ZERO)?;
+    // the ground the sensor sees from the start, sampled before the clock starts
+    lidar.index().sample_ground_around(start.x_m, start.y_m, s.lidar.max_range_m.min(GROUND_WARM_M));
+    let mut gnss = ReceiverTwin::new(&s.gnss, s.vehicle.antenna_position_m, sub_seed(s.seed, 3), s.start_unix_s)?;
+
+    let (mut gnss_master, gnss_slave) = serialport::TTYPort::pair()
+        .map_err(|e| SimError::Io { path: "pseudo-terminal".into(), source: std::io::Error::from(e) })?;
+    let gnss_tty = serialport::SerialPort::name(&gnss_slave).unwrap_or_default();
+    // a receiver talks whether or not anyone listens: when nobody reads the terminal and its buffer
+    // is full, the epoch is lost instead of the loop waiting
+    serialport::SerialPort::set_timeout(&mut gnss_master, Duration::from_millis(1))
+        .map_err(|e| SimError::Io { path: gnss_tty.clone().into(), source: std::io::Error::from(e) })?;
+    let twin = spawn_keya_pty(motor, clock.clone()).map_err(io("motor pseudo-terminal"))?;
+    let socket = UdpSocket::bind(("0.0.0.0", 0)).map_err(io("UDP socket"))?;
+    on_ready(&Endpoints { gnss_tty, motor_tty: twin.path().to_owned(), msop, difop });
+
+    let mut truth = TruthBuffer::new(Duration::from_secs(2));
+    truth.push(vehicle.pose());
+    let mut summary = LiveSummary::default();
+    let mut next = Instant::now() + STEP;
+    let mut k: u64 = 0;
+    while !stop.load(Ordering::Relaxed) {
+        k += 1;
+        let now = Instant::now();
+        match next.checked_duration_since(now) {
+            Some(wait) => std::thread::sleep(wait),
+            None => {
+                summary.late_steps += 1;
+                // more than a step behind: the simulated clock slows down rather than catching up in
+                // a burst, which no real device would do
+                if now.duration_since(next) > STEP {
+                    next = now;
+                }
+            }
+        }
+        next += STEP;
+        let t = Stamp(k * STEP.as_nanos() as u64);
+        let command = twin.with(|tw| tw.report().tracks);
+        let before = vehicle.pose().position;
+        let pose = vehicle.step(&world, command, STEP.as_secs_f64());
+        summary.driven_m += (pose.position - before).xy().norm();
+        truth.push(pose);
+        let pose_at = |q: Stamp| truth.pose_at(q).unwrap_or(pose);
+        let mut send_error = None;
+        lidar.run_until(t, &pose_at, &mut |p: LidarPacket| {
+            summary.lidar_packets += 1;
+            let to = if p.dst_port == crate::lidar::sim::DIFOP_PORT { difop } else { msop };
+            // nobody listening is not an error: the sensor sends regardless
+            if let Err(e) = socket.send_to(&p.payload, to)
+                && e.kind() != std::io::ErrorKind::ConnectionRefused
+            {
+                send_error.get_or_insert(e);
+            }
+        })?;
+        gnss.run_until(&world, t, &pose_at, &mut |e: &EpochOutput| {
+            summary.gnss_epochs += 1;
+            if let Err(err) = gnss_master.write_all(&e.bytes) {
+                // the daemon's end closed: the receiver keeps talking into the void
+                tracing::debug!("GNSS pseudo-terminal: {err}");
+            }
+        })?;
+        if let Some(e) = send_error {
+            tracing::warn!("LiDAR datagrams: {e}");
+        }
+        summary.seconds = t.as_secs_f64();
+    }
+    drop(gnss_slave);
+    let _ = twin.stop();
+    Ok(summary)
+}
