@@ -19,6 +19,7 @@ pub mod gnss;
 pub mod inspect;
 pub mod lidar;
 pub mod motor;
+pub mod odometry;
 pub mod record;
 pub mod sim;
 pub mod time;
