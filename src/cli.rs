@@ -78,6 +78,8 @@ enum Command {
         #[arg(long, value_name = "DIR")]
         scans_out: Option<PathBuf>,
     },
+    /// Register SOURCE onto TARGET with GICP; print T_target_source and median timings.
+    Align(orchard_nav::odometry::align_cmd::AlignArgs),
 }
 
 #[derive(Debug, Subcommand)]
@@ -336,6 +338,13 @@ fn run(cli: Cli) -> Result<(), Failure> {
         Command::Control(cmd) => {
             let config = load_config(cli.config.as_deref())?;
             control(cmd, config)
+        }
+        Command::Align(args) => {
+            let config = load_config(cli.config.as_deref())?;
+            let text = orchard_nav::odometry::align_cmd::run(&args, &config.odometry)
+                .map_err(|e| Failure { status: e.exit_status(), error: e.into() })?;
+            out!("{text}");
+            Ok(())
         }
     }
 }

@@ -16,6 +16,7 @@ use crate::geo::{Zone, ZoneChoice};
 use crate::gnss::GnssConfig;
 use crate::lidar::LidarConfig;
 use crate::motor::MotorConfig;
+use crate::odometry::OdometryConfig;
 
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -27,6 +28,7 @@ pub struct Config {
     pub gnss: GnssConfig,
     pub lidar: LidarConfig,
     pub motor: MotorConfig,
+    pub odometry: OdometryConfig,
 }
 
 /// The tracked chassis.
@@ -369,6 +371,7 @@ impl Config {
         self.gnss.validate(&mut e);
         self.lidar.validate(&mut e);
         self.motor.validate(&mut e);
+        self.odometry.validate(&mut e);
         let timeout_ms = self.motor.safety.command_timeout_ms;
         check_with(
             &mut e,

@@ -9,6 +9,7 @@
 //!   (eq. 25–28), serpentine orchard routes, and a kinematic closed loop for tuning and demos.
 //! - [`eval`]: the paper's metrics and the plots of the reports.
 //! - [`time`]: monotonic stamps and the clocks (system, manual).
+//! - [`odometry`]: GICP scan registration (eq. 13–19): voxel grid, KD-tree, covariances, cloud readers.
 //! - [`gnss`], [`lidar`], [`motor`]: the devices — a pure codec per protocol and a thin adapter.
 
 pub mod config;
@@ -19,6 +20,7 @@ pub mod gnss;
 pub mod inspect;
 pub mod lidar;
 pub mod motor;
+pub mod odometry;
 pub mod record;
 pub mod sim;
 pub mod time;

@@ -1,0 +1,190 @@
+//! `orchard-nav align TARGET SOURCE`: register two clouds and time it the way the small_gicp peer
+//! script (`gicp_pair.py` of the shared peers) does — the median over `--runs` of "full"
+//! (preprocess both clouds: voxel grid, KD-tree, covariances; then align) and of "align"
+//! (registration alone on the preprocessed clouds) — so that the two print comparable lines.
+//! `--json` prints one JSON line with the script's keys and `"peer": "orchard-nav"`.
+
+use nalgebra::Isometry3;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use super::RegistrationError;
+use super::cloud::PreprocessedCloud;
+use super::cloud_io::{CloudReadError, read_cloud};
+use super::config::OdometryConfig;
+use super::gicp::{Registration, align};
+use crate::config::Invalid;
+
+/// Arguments of `orchard-nav align`; unset options take the `[odometry]` configuration's values.
+#[derive(Debug, Clone, clap::Args)]
+pub struct AlignArgs {
+    /// Target cloud (PLY, PCD or `x y z` text).
+    pub target: PathBuf,
+    /// Source cloud, registered onto the target.
+    pub source: PathBuf,
+    /// Voxel-grid leaf size (m). Default: [odometry] voxel_m.
+    #[arg(long)]
+    pub voxel: Option<f64>,
+    /// Neighbours of each covariance. Default: [odometry] neighbors.
+    #[arg(long)]
+    pub neighbors: Option<usize>,
+    /// Maximum correspondence distance (m). Default: [odometry] max_correspondence_m.
+    #[arg(long)]
+    pub max_corr: Option<f64>,
+    /// Threads. Default: [odometry] threads.
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Timed runs of each kind; the medians are printed.
+    #[arg(long, default_value_t = 7)]
+    pub runs: usize,
+    /// Print one JSON line instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum AlignError {
+    #[error("{0}")]
+    Read(#[from] CloudReadError),
+    #[error("{file}: {error}")]
+    Preprocess { file: String, error: RegistrationError },
+    #[error("registration: {0}")]
+    Register(RegistrationError),
+    #[error("`{}`: found {}, expected {}", .0.key, .0.found, .0.expected)]
+    BadArgument(Invalid),
+}
+
+impl AlignError {
+    /// The command line's exit status: 2 for a bad argument, 3 for bad input data.
+    pub fn exit_status(&self) -> u8 {
+        match self {
+            AlignError::BadArgument(_) => 2,
+            _ => 3,
+        }
+    }
+}
+
+/// What `align` measured.
+#[derive(Debug, Clone)]
+pub struct AlignReport {
+    pub threads: usize,
+    pub points_target: usize,
+    pub points_source: usize,
+    pub full_ms: f64,
+    pub align_ms: f64,
+    pub registration: Registration,
+}
+
+fn median_ms(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied().unwrap_or(0.0) * 1e3
+}
+
+/// Reads, preprocesses and registers, `runs` times each; `config` after the arguments' overrides.
+pub fn measure(target: &Path, source: &Path, config: &OdometryConfig, runs: usize) -> Result<AlignReport, AlignError> {
+    let raw_target = read_cloud(target)?;
+    let raw_source = read_cloud(source)?;
+    let pre = config.preprocess_params();
+    let params = config.gicp_params();
+    let prep = |raw: &[[f64; 3]], file: &Path| {
+        PreprocessedCloud::from_raw(raw, &pre)
+            .map_err(|error| AlignError::Preprocess { file: file.display().to_string(), error })
+    };
+    let runs = runs.max(1);
+    let mut full = Vec::with_capacity(runs);
+    let mut last = None;
+    for _ in 0..runs {
+        let t0 = Instant::now();
+        let tp = prep(&raw_target, target)?;
+        let sp = prep(&raw_source, source)?;
+        let r = align(&tp, &sp, &Isometry3::identity(), &params).map_err(AlignError::Register)?;
+        full.push(t0.elapsed().as_secs_f64());
+        last = Some((tp, sp, r));
+    }
+    let Some((tp, sp, mut registration)) = last else {
+        return Err(AlignError::Register(RegistrationError::EmptyCloud));
+    };
+    let mut times = Vec::with_capacity(runs);
+    for _ in 0..runs {
+        let t0 = Instant::now();
+        registration = align(&tp, &sp, &Isometry3::identity(), &params).map_err(AlignError::Register)?;
+        times.push(t0.elapsed().as_secs_f64());
+    }
+    Ok(AlignReport {
+        threads: config.threads,
+        points_target: tp.len(),
+        points_source: sp.len(),
+        full_ms: median_ms(full),
+        align_ms: median_ms(times),
+        registration,
+    })
+}
+
+/// Runs the command; returns what it prints.
+pub fn run(args: &AlignArgs, config: &OdometryConfig) -> Result<String, AlignError> {
+    let mut c = config.clone();
+    if let Some(v) = args.voxel {
+        c.voxel_m = v;
+    }
+    if let Some(v) = args.neighbors {
+        c.neighbors = v;
+    }
+    if let Some(v) = args.max_corr {
+        c.max_correspondence_m = v;
+    }
+    if let Some(v) = args.threads {
+        c.threads = v;
+    }
+    let mut invalid = Vec::new();
+    c.validate(&mut invalid);
+    if let Some(inv) = invalid.into_iter().next() {
+        return Err(AlignError::BadArgument(inv));
+    }
+    let report = measure(&args.target, &args.source, &c, args.runs)?;
+    Ok(if args.json { format!("{}\n", to_json(&report)) } else { to_text(&report) })
+}
+
+fn matrix_rows(t: &Isometry3<f64>) -> Vec<Vec<f64>> {
+    let m = t.to_homogeneous();
+    (0..4).map(|i| (0..4).map(|j| m[(i, j)]).collect()).collect()
+}
+
+/// One JSON line with gicp_pair.py's keys.
+pub fn to_json(r: &AlignReport) -> serde_json::Value {
+    let round3 = |v: f64| (v * 1e3).round() / 1e3;
+    serde_json::json!({
+        "peer": "orchard-nav",
+        "threads": r.threads,
+        "points_target": r.points_target,
+        "points_source": r.points_source,
+        "full_ms": round3(r.full_ms),
+        "align_ms": round3(r.align_ms),
+        "iterations": r.registration.iterations,
+        "converged": r.registration.converged,
+        "T_target_source": matrix_rows(&r.registration.t_target_source),
+    })
+}
+
+fn to_text(r: &AlignReport) -> String {
+    let reg = &r.registration;
+    let mut s = String::from("T_target_source:\n");
+    for row in matrix_rows(&reg.t_target_source) {
+        s += &format!("  {:12.8} {:12.8} {:12.8} {:12.8}\n", row[0], row[1], row[2], row[3]);
+    }
+    s += &format!(
+        "iterations: {} ({})\ninliers: {} of {} source points, fitness (mean squared Mahalanobis) {:.6}\n\
+         points: target {}, source {} (after the voxel grid)\nthreads: {}\n\
+         full (preprocess both + align), median: {:.3} ms\nalign (registration alone), median: {:.3} ms\n",
+        reg.iterations,
+        if reg.converged { "converged" } else { "not converged" },
+        reg.inliers,
+        r.points_source,
+        reg.fitness,
+        r.points_target,
+        r.points_source,
+        r.threads,
+        r.full_ms,
+        r.align_ms
+    );
+    s
+}

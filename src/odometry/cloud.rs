@@ -1,0 +1,99 @@
+//! [`PreprocessedCloud`]: a cloud ready for GICP — downsampled points, their regularised covariances
+//! and their KD-tree, all in the tree's leaf order so that neighbours in space are neighbours in
+//! memory (a registration reads a target point and its covariance from the same few cache lines the
+//! tree search just touched).
+
+use super::RegistrationError;
+use super::covariance::{Cov3, estimate_covariances};
+use super::kdtree::KdTree;
+use super::voxel::voxel_downsample;
+
+/// How a raw cloud is prepared.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PreprocessParams {
+    /// Voxel-grid leaf size (m); 0 keeps every point.
+    pub voxel_m: f64,
+    /// Neighbours of each point's covariance (the point itself included).
+    pub neighbors: usize,
+    /// Threads of the covariance estimation.
+    pub threads: usize,
+}
+
+impl Default for PreprocessParams {
+    fn default() -> Self {
+        PreprocessParams { voxel_m: 0.25, neighbors: 20, threads: 1 }
+    }
+}
+
+/// Points, covariances and KD-tree of one cloud, in the tree's order. Build one with
+/// [`PreprocessedCloud::from_raw`] (downsample first) or [`PreprocessedCloud::from_points`].
+#[derive(Debug, Clone)]
+pub struct PreprocessedCloud {
+    points: Vec<[f64; 3]>,
+    covariances: Vec<Cov3>,
+    tree: KdTree,
+}
+
+impl PreprocessedCloud {
+    /// Voxel-downsamples `raw` (unless `params.voxel_m` is 0), then builds the tree and covariances.
+    pub fn from_raw(raw: &[[f64; 3]], params: &PreprocessParams) -> Result<PreprocessedCloud, RegistrationError> {
+        if raw.is_empty() {
+            return Err(RegistrationError::EmptyCloud);
+        }
+        let points = if params.voxel_m == 0.0 { raw.to_vec() } else { voxel_downsample(raw, params.voxel_m)? };
+        PreprocessedCloud::from_points(points, params.neighbors, params.threads)
+    }
+
+    /// Builds the tree and covariances (`neighbors` per point) of `points` as they are.
+    pub fn from_points(
+        points: Vec<[f64; 3]>,
+        neighbors: usize,
+        threads: usize,
+    ) -> Result<PreprocessedCloud, RegistrationError> {
+        if !(3..=1000).contains(&neighbors) {
+            return Err(RegistrationError::InvalidParameter {
+                name: "neighbors",
+                found: neighbors as f64,
+                expected: "an integer in 3..=1000",
+            });
+        }
+        if points.is_empty() {
+            return Err(RegistrationError::EmptyCloud);
+        }
+        if let Some(index) = points.iter().position(|p| !p.iter().all(|c| c.is_finite())) {
+            return Err(RegistrationError::NonFinitePoint { index });
+        }
+        if points.len() < neighbors || points.len() > u32::MAX as usize {
+            return Err(RegistrationError::TooFewPoints { found: points.len(), needed: neighbors });
+        }
+        let mut tree = KdTree::build(&points);
+        let points: Vec<[f64; 3]> = tree.order().iter().filter_map(|&i| points.get(i as usize).copied()).collect();
+        tree.renumber_in_leaf_order();
+        let mut covariances = Vec::new();
+        estimate_covariances(&points, &tree, neighbors, threads, &mut covariances);
+        Ok(PreprocessedCloud { points, covariances, tree })
+    }
+
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+
+    /// The points (m), in the tree's order.
+    pub fn points(&self) -> &[[f64; 3]] {
+        &self.points
+    }
+
+    /// The regularised covariance of each point.
+    pub fn covariances(&self) -> &[Cov3] {
+        &self.covariances
+    }
+
+    /// The KD-tree; the indices it returns index [`PreprocessedCloud::points`].
+    pub fn tree(&self) -> &KdTree {
+        &self.tree
+    }
+}

@@ -1,0 +1,399 @@
+//! GICP registration (Segal et al.; the paper's eq. 13–19): find `T_target_source` minimising
+//!
+//! ```text
+//!   Σ_i  ρ( r_iᵀ (C_t,j + R C_s,i Rᵀ)⁻¹ r_i ),   r_i = b_j − T a_i,
+//! ```
+//!
+//! over the source points `a_i` with covariance `C_s,i` and their nearest target point `b_j` (within
+//! `max_correspondence_m`) with covariance `C_t,j`; `ρ` is the identity or a robust kernel.
+//!
+//! Each iteration is one pass over the source: transform, find the correspondence (warm-started
+//! from the previous iteration's, which shrinks the search to a few leaves once the transform
+//! settles), and add the point's Gauss–Newton terms to the 6×6 system in the same pass. The
+//! perturbation is on the left, in the target frame: `T ← exp(δ)·T`, `δ = (ω, v)`, so the Jacobian
+//! of a residual is `[ [q]×, −I ]` with `q = T a` and needs no rotation of its own. The iteration
+//! stops when a step turns the estimate by less than `rotation_eps_rad` and moves its translation
+//! by less than `translation_eps_m` (small_gicp's defaults: 0.1°, 1 mm), or after `max_iterations`.
+//!
+//! With N threads the source is split into N contiguous chunks (in the tree's order, so each thread
+//! works on one region of space); the threads live for the whole registration and meet at a
+//! barrier twice an iteration. Nothing is allocated inside the iteration loop.
+
+use nalgebra::{Isometry3, Matrix3, Matrix6, Rotation3, Translation3, UnitQuaternion, Vector3, Vector6};
+use std::sync::{Barrier, Mutex};
+
+use super::RegistrationError;
+use super::cloud::PreprocessedCloud;
+use super::covariance::Cov3;
+use super::parallel::{MAX_THREADS, chunk_len};
+
+/// A robust kernel ρ on the squared Mahalanobis distance e = rᵀ W r, applied as the IRLS weight.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RobustKernel {
+    /// Plain least squares.
+    None,
+    /// Huber: weight 1 up to a Mahalanobis distance √e of `width`, `width/√e` beyond.
+    Huber { width: f64 },
+    /// Cauchy: weight `1 / (1 + e / width²)`.
+    Cauchy { width: f64 },
+}
+
+impl RobustKernel {
+    #[inline(always)]
+    fn weight(self, e: f64) -> f64 {
+        match self {
+            RobustKernel::None => 1.0,
+            RobustKernel::Huber { width } => {
+                let s = e.sqrt();
+                if s <= width { 1.0 } else { width / s }
+            }
+            RobustKernel::Cauchy { width } => 1.0 / (1.0 + e / (width * width)),
+        }
+    }
+}
+
+/// Parameters of [`align`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GicpParams {
+    /// A source point without a target point this close (m) has no correspondence.
+    pub max_correspondence_m: f64,
+    pub max_iterations: usize,
+    /// Converged when a step rotates by less than this (rad) ...
+    pub rotation_eps_rad: f64,
+    /// ... and moves the translation by less than this (m).
+    pub translation_eps_m: f64,
+    pub kernel: RobustKernel,
+    /// Threads of the linearisation (1..=16).
+    pub threads: usize,
+}
+
+impl Default for GicpParams {
+    fn default() -> Self {
+        GicpParams {
+            max_correspondence_m: 1.0,
+            max_iterations: 20,
+            rotation_eps_rad: 0.1f64.to_radians(),
+            translation_eps_m: 1e-3,
+            kernel: RobustKernel::None,
+            threads: 1,
+        }
+    }
+}
+
+/// What [`align`] found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Registration {
+    /// Maps source points into the target frame.
+    pub t_target_source: Isometry3<f64>,
+    /// Gauss–Newton Hessian `Σ Jᵀ W J` of the last linearisation, for the left perturbation
+    /// `exp(δ)·T` with `δ = (ω, v)` (rotation first) in the target frame: an information matrix.
+    pub hessian: Matrix6<f64>,
+    /// Gauss–Newton steps taken.
+    pub iterations: usize,
+    /// The last step was below both tolerances (otherwise `max_iterations` ended the iteration).
+    pub converged: bool,
+    /// Source points with a correspondence at the last linearisation.
+    pub inliers: usize,
+    /// Mean squared Mahalanobis distance `rᵀ W r` of those inliers (unweighted by the kernel).
+    pub fitness: f64,
+}
+
+/// Per-thread Gauss–Newton sums.
+#[derive(Debug, Clone, Copy)]
+struct Partial {
+    hww: Matrix3<f64>,
+    hwv: Matrix3<f64>,
+    hvv: Matrix3<f64>,
+    gw: Vector3<f64>,
+    gv: Vector3<f64>,
+    error: f64,
+    inliers: usize,
+}
+
+impl Partial {
+    fn zero() -> Partial {
+        Partial {
+            hww: Matrix3::zeros(),
+            hwv: Matrix3::zeros(),
+            hvv: Matrix3::zeros(),
+            gw: Vector3::zeros(),
+            gv: Vector3::zeros(),
+            error: 0.0,
+            inliers: 0,
+        }
+    }
+
+    fn add(&mut self, o: &Partial) {
+        self.hww += o.hww;
+        self.hwv += o.hwv;
+        self.hvv += o.hvv;
+        self.gw += o.gw;
+        self.gv += o.gv;
+        self.error += o.error;
+        self.inliers += o.inliers;
+    }
+
+    fn hessian(&self) -> Matrix6<f64> {
+        let mut h = Matrix6::zeros();
+        h.fixed_view_mut::<3, 3>(0, 0).copy_from(&self.hww);
+        h.fixed_view_mut::<3, 3>(0, 3).copy_from(&self.hwv);
+        h.fixed_view_mut::<3, 3>(3, 0).copy_from(&self.hwv.transpose());
+        h.fixed_view_mut::<3, 3>(3, 3).copy_from(&self.hvv);
+        h
+    }
+
+    fn gradient(&self) -> Vector6<f64> {
+        Vector6::new(self.gw[0], self.gw[1], self.gw[2], self.gv[0], self.gv[1], self.gv[2])
+    }
+}
+
+const NO_MATCH: u32 = u32::MAX;
+
+/// Registers `source` onto `target` from the initial guess `init` (`T_target_source`).
+pub fn align(
+    target: &PreprocessedCloud,
+    source: &PreprocessedCloud,
+    init: &Isometry3<f64>,
+    params: &GicpParams,
+) -> Result<Registration, RegistrationError> {
+    check_params(params)?;
+    if target.is_empty() || source.is_empty() {
+        return Err(RegistrationError::EmptyCloud);
+    }
+    let threads = params.threads.clamp(1, MAX_THREADS).min(source.len());
+    let mut correspondences = vec![NO_MATCH; source.len()];
+    let len = chunk_len(source.len(), threads);
+    let max_d2 = (params.max_correspondence_m * params.max_correspondence_m) as f32;
+    let ctx = Context { target, source, max_d2, kernel: params.kernel };
+    if threads <= 1 {
+        return iterate(init, params, |t| ctx.linearize(0, &mut correspondences, t));
+    }
+    // Worker threads for chunks 1.., alive for the whole registration. Round: the main thread
+    // publishes the transform, everyone meets at `start`, computes its chunk, meets at `done`.
+    let shared: Mutex<(Isometry3<f64>, bool)> = Mutex::new((*init, false));
+    let partials: [Mutex<Partial>; MAX_THREADS] = std::array::from_fn(|_| Mutex::new(Partial::zero()));
+    let start = Barrier::new(threads);
+    let done = Barrier::new(threads);
+    let mut chunks = correspondences.chunks_mut(len);
+    let first = chunks.next().unwrap_or_default();
+    std::thread::scope(|s| {
+        for (i, chunk) in chunks.enumerate() {
+            let (ctx, shared, start, done) = (&ctx, &shared, &start, &done);
+            let slot = partials.get(i + 1);
+            s.spawn(move || {
+                loop {
+                    start.wait();
+                    let (t, stop) = match shared.lock() {
+                        Ok(g) => *g,
+                        Err(_) => return,
+                    };
+                    if stop {
+                        return;
+                    }
+                    let p = ctx.linearize((i + 1) * len, chunk, &t);
+                    if let Some(slot) = slot
+                        && let Ok(mut g) = slot.lock()
+                    {
+                        *g = p;
+                    }
+                    done.wait();
+                }
+            });
+        }
+        let result = iterate(init, params, |t| {
+            if let Ok(mut g) = shared.lock() {
+                *g = (*t, false);
+            }
+            start.wait();
+            let mut total = ctx.linearize(0, first, t);
+            done.wait();
+            for slot in partials.iter().take(threads).skip(1) {
+                if let Ok(g) = slot.lock() {
+                    total.add(&g);
+                }
+            }
+            total
+        });
+        if let Ok(mut g) = shared.lock() {
+            g.1 = true;
+        }
+        start.wait();
+        result
+    })
+}
+
+fn check_params(p: &GicpParams) -> Result<(), RegistrationError> {
+    let positive = |name, v: f64, expected| {
+        if v.is_finite() && v > 0.0 {
+            Ok(())
+        } else {
+            Err(RegistrationError::InvalidParameter { name, found: v, expected })
+        }
+    };
+    positive("max_correspondence_m", p.max_correspondence_m, "a distance > 0 m")?;
+    positive("rotation_eps_rad", p.rotation_eps_rad, "an angle > 0 rad")?;
+    positive("translation_eps_m", p.translation_eps_m, "a distance > 0 m")?;
+    if let RobustKernel::Huber { width } | RobustKernel::Cauchy { width } = p.kernel {
+        positive("robust_kernel_width", width, "a width > 0")?;
+    }
+    if p.max_iterations == 0 {
+        return Err(RegistrationError::InvalidParameter { name: "max_iterations", found: 0.0, expected: "at least 1" });
+    }
+    Ok(())
+}
+
+/// The Gauss–Newton loop around a linearisation `lin(T) → sums`.
+fn iterate(
+    init: &Isometry3<f64>,
+    params: &GicpParams,
+    mut lin: impl FnMut(&Isometry3<f64>) -> Partial,
+) -> Result<Registration, RegistrationError> {
+    let mut t = *init;
+    let mut last = Partial::zero();
+    let mut converged = false;
+    let mut iterations = 0;
+    while iterations < params.max_iterations {
+        last = lin(&t);
+        if last.inliers == 0 {
+            return Err(RegistrationError::NoCorrespondences { iteration: iterations });
+        }
+        let h = last.hessian();
+        let g = last.gradient();
+        let delta =
+            h.cholesky().map(|c| -c.solve(&g)).ok_or(RegistrationError::Degenerate { iteration: iterations })?;
+        if !delta.iter().all(|v| v.is_finite()) {
+            return Err(RegistrationError::Degenerate { iteration: iterations });
+        }
+        let omega = Vector3::new(delta[0], delta[1], delta[2]);
+        let v = Vector3::new(delta[3], delta[4], delta[5]);
+        let step = UnitQuaternion::from_rotation_matrix(&Rotation3::new(omega));
+        let new_t = Isometry3::from_parts(Translation3::from(step * t.translation.vector + v), step * t.rotation);
+        let moved = (new_t.translation.vector - t.translation.vector).norm();
+        t = new_t;
+        iterations += 1;
+        if omega.norm() < params.rotation_eps_rad && moved < params.translation_eps_m {
+            converged = true;
+            break;
+        }
+    }
+    let fitness = if last.inliers > 0 { last.error / last.inliers as f64 } else { 0.0 };
+    Ok(Registration {
+        t_target_source: t,
+        hessian: last.hessian(),
+        iterations,
+        converged,
+        inliers: last.inliers,
+        fitness,
+    })
+}
+
+struct Context<'a> {
+    target: &'a PreprocessedCloud,
+    source: &'a PreprocessedCloud,
+    max_d2: f32,
+    kernel: RobustKernel,
+}
+
+#[inline(always)]
+fn sym(c: &Cov3) -> Matrix3<f64> {
+    Matrix3::new(c[0], c[1], c[2], c[1], c[3], c[4], c[2], c[4], c[5])
+}
+
+#[inline(always)]
+fn skew(q: &Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::new(0.0, -q[2], q[1], q[2], 0.0, -q[0], -q[1], q[0], 0.0)
+}
+
+/// Inverse of a symmetric positive-definite 3×3 matrix by its adjugate.
+#[inline(always)]
+fn inverse_sym(m: &Matrix3<f64>) -> Option<Matrix3<f64>> {
+    let (a, b, c, d, e, f) = (m[(0, 0)], m[(0, 1)], m[(0, 2)], m[(1, 1)], m[(1, 2)], m[(2, 2)]);
+    let c00 = d * f - e * e;
+    let c01 = c * e - b * f;
+    let c02 = b * e - c * d;
+    let det = a * c00 + b * c01 + c * c02;
+    if det.is_nan() || det <= 0.0 {
+        return None;
+    }
+    let inv = 1.0 / det;
+    let c11 = a * f - c * c;
+    let c12 = b * c - a * e;
+    let c22 = a * d - b * b;
+    Some(Matrix3::new(c00, c01, c02, c01, c11, c12, c02, c12, c22) * inv)
+}
+
+impl Context<'_> {
+    /// Finds correspondences for source points `start..start + corr.len()` under `t` and returns
+    /// their Gauss–Newton sums; `corr` holds the previous correspondences and receives the new ones.
+    fn linearize(&self, start: usize, corr: &mut [u32], t: &Isometry3<f64>) -> Partial {
+        let r = t.rotation.to_rotation_matrix().into_inner();
+        let tr = t.translation.vector;
+        let tree = self.target.tree();
+        let tpts = self.target.points();
+        let tcov = self.target.covariances();
+        let spts = self.source.points().get(start..).unwrap_or(&[]);
+        let scov = self.source.covariances().get(start..).unwrap_or(&[]);
+        let mut acc = Partial::zero();
+        for ((c, a), cs) in corr.iter_mut().zip(spts).zip(scov) {
+            let q = r * Vector3::new(a[0], a[1], a[2]) + tr;
+            let q32 = [q[0] as f32, q[1] as f32, q[2] as f32];
+            let candidate = tree.points_f32().get(*c as usize).map(|p| (*c, super::kdtree::dist2(p, &q32)));
+            let Some((j, _)) = tree.nearest_within_from(&q32, self.max_d2, candidate) else {
+                *c = NO_MATCH;
+                continue;
+            };
+            *c = j;
+            let (Some(b), Some(ct)) = (tpts.get(j as usize), tcov.get(j as usize)) else { continue };
+            let res = Vector3::new(b[0] - q[0], b[1] - q[1], b[2] - q[2]);
+            let rcr = sym(ct) + r * sym(cs) * r.transpose();
+            let Some(w) = inverse_sym(&rcr) else { continue };
+            let u = w * res;
+            let e = res.dot(&u);
+            let k = self.kernel.weight(e);
+            let qx = skew(&q);
+            let p = qx * w; // [q]× W
+            acc.hvv += k * w;
+            acc.hwv += k * p;
+            acc.hww -= k * (p * qx); // [q]×ᵀ W [q]× = −[q]× W [q]×
+            acc.gw += k * u.cross(&q); // [q]×ᵀ u
+            acc.gv -= k * u;
+            acc.error += e;
+            acc.inliers += 1;
+        }
+        acc
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_symmetric_inverse_is_the_inverse() {
+        let m = Matrix3::new(2.0, 0.3, -0.1, 0.3, 1.5, 0.2, -0.1, 0.2, 0.5);
+        let inv = inverse_sym(&m).unwrap();
+        assert!((inv * m - Matrix3::identity()).abs().max() < 1e-12);
+        assert_eq!(inverse_sym(&Matrix3::zeros()), None);
+    }
+
+    #[test]
+    fn kernels_weigh_large_residuals_down() {
+        assert_eq!(RobustKernel::None.weight(100.0), 1.0);
+        assert_eq!(RobustKernel::Huber { width: 1.0 }.weight(0.25), 1.0);
+        assert!((RobustKernel::Huber { width: 1.0 }.weight(4.0) - 0.5).abs() < 1e-15);
+        assert!((RobustKernel::Cauchy { width: 1.0 }.weight(1.0) - 0.5).abs() < 1e-15);
+    }
+
+    #[test]
+    fn bad_parameters_are_typed_errors() {
+        let p = GicpParams { max_correspondence_m: -1.0, ..GicpParams::default() };
+        assert!(matches!(
+            check_params(&p),
+            Err(RegistrationError::InvalidParameter { name: "max_correspondence_m", .. })
+        ));
+        let p = GicpParams { max_iterations: 0, ..GicpParams::default() };
+        assert!(matches!(check_params(&p), Err(RegistrationError::InvalidParameter { name: "max_iterations", .. })));
+        let p = GicpParams { kernel: RobustKernel::Cauchy { width: f64::NAN }, ..GicpParams::default() };
+        assert!(check_params(&p).is_err());
+    }
+}

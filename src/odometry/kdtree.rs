@@ -1,0 +1,326 @@
+//! A KD-tree over 3-D points for nearest-neighbour queries: k-NN, and the nearest point within a
+//! bound (the GICP correspondence search), optionally warm-started from a known candidate.
+//!
+//! Layout: one flat `Vec` of nodes in depth-first order (the left child follows its parent), leaves
+//! of at most [`LEAF_SIZE`] points, and the points copied as `f32` in leaf order so that a leaf is
+//! one contiguous run of memory. Inner nodes split at the median of the axis of widest extent.
+//! Queries keep the squared distance from the query to the cell of each node (Arya & Mount's
+//! incremental distance), which prunes more than the plane distance alone.
+//!
+//! Coordinates are `f32`: a LiDAR point 100 m away is held to 4 µm, far below any voxel or
+//! correspondence distance; callers compute residuals from their own `f64` points. On the HDL-32
+//! pair (≈ 15,000 points after a 0.25 m voxel grid) a build takes about 1 ms and a 20-NN query
+//! about 1 µs on the development machine (criterion `kdtree_*`).
+
+/// Most points in one leaf.
+pub const LEAF_SIZE: usize = 12;
+
+const LEAF: u32 = 3;
+
+#[derive(Debug, Clone, Copy)]
+struct Node {
+    /// Split value (inner node) or unused (leaf).
+    split: f32,
+    /// Split axis 0..=2, or [`LEAF`].
+    kind: u32,
+    /// Inner: index of the right child (the left one is the next node). Leaf: first point.
+    a: u32,
+    /// Leaf: one past the last point.
+    b: u32,
+}
+
+/// A KD-tree; see the module documentation.
+#[derive(Debug, Clone)]
+pub struct KdTree {
+    nodes: Vec<Node>,
+    points: Vec<[f32; 3]>,
+    indices: Vec<u32>,
+}
+
+/// Squared distance between two `f32` points.
+#[inline(always)]
+pub fn dist2(a: &[f32; 3], b: &[f32; 3]) -> f32 {
+    let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+    d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+}
+
+impl KdTree {
+    /// Builds the tree over `points` (an empty slice gives an empty tree that finds nothing).
+    pub fn build(points: &[[f64; 3]]) -> KdTree {
+        let n = points.len().min(u32::MAX as usize);
+        let mut indices: Vec<u32> = (0..n as u32).collect();
+        let pts32: Vec<[f32; 3]> = points.iter().take(n).map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]).collect();
+        let mut nodes = Vec::with_capacity(2 * n / LEAF_SIZE + 2);
+        if n > 0 {
+            build_node(&pts32, &mut indices, 0, &mut nodes);
+        }
+        let points = indices.iter().filter_map(|&i| pts32.get(i as usize).copied()).collect();
+        KdTree { nodes, points, indices }
+    }
+
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+
+    /// The points as the tree holds them (`f32`, leaf order): slot `i` is original point `order()[i]`.
+    pub fn points_f32(&self) -> &[[f32; 3]] {
+        &self.points
+    }
+
+    /// The original index of each point in the tree's own (leaf) order.
+    pub fn order(&self) -> &[u32] {
+        &self.indices
+    }
+
+    /// Renumbers the points so that an index returned by a query is the position in leaf order
+    /// ([`KdTree::order`] becomes the identity): for a caller that stores its points in that order.
+    pub fn renumber_in_leaf_order(&mut self) {
+        for (i, idx) in self.indices.iter_mut().enumerate() {
+            *idx = i as u32;
+        }
+    }
+
+    /// The `k` nearest points to `q` within squared distance `max_d2` (use `f32::INFINITY` for no
+    /// bound), nearest first, as `(squared distance, index)` into `out` (cleared first).
+    pub fn knn(&self, q: &[f32; 3], k: usize, max_d2: f32, out: &mut Vec<(f32, u32)>) {
+        out.clear();
+        if k == 0 || self.nodes.is_empty() {
+            return;
+        }
+        // `out` is used as a sorted array of k entries, unfilled ones at infinity; a point must beat
+        // the k-th (ties with the bound count as within it)
+        out.resize(k, (f32::INFINITY, u32::MAX));
+        let worst = if max_d2 < f32::INFINITY { max_d2.next_up() } else { f32::INFINITY };
+        let mut search = Knn { worst, bound: worst, out: out.as_mut_slice() };
+        let mut off = [0.0f32; 3];
+        self.knn_node(0, q, 0.0, &mut off, &mut search);
+        out.retain(|e| e.1 != u32::MAX);
+        for e in out.iter_mut() {
+            e.1 = self.indices.get(e.1 as usize).copied().unwrap_or(u32::MAX);
+        }
+    }
+
+    fn knn_node(&self, node: usize, q: &[f32; 3], rd: f32, off: &mut [f32; 3], s: &mut Knn<'_>) {
+        let Some(n) = self.nodes.get(node) else { return };
+        if n.kind == LEAF {
+            let pts = self.points.get(n.a as usize..n.b as usize).unwrap_or(&[]);
+            for (p, slot) in pts.iter().zip(n.a..) {
+                let d = dist2(p, q);
+                if d < s.worst {
+                    s.insert(d, slot);
+                }
+            }
+            return;
+        }
+        let axis = n.kind as usize;
+        let diff = q[axis] - n.split;
+        let (near, far) = if diff < 0.0 { (node + 1, n.a as usize) } else { (n.a as usize, node + 1) };
+        self.knn_node(near, q, rd, off, s);
+        let old = off[axis];
+        let far_rd = rd - old * old + diff * diff;
+        if far_rd < s.worst {
+            off[axis] = diff;
+            self.knn_node(far, q, far_rd, off, s);
+            off[axis] = old;
+        }
+    }
+
+    /// The nearest point to `q` with squared distance at most `max_d2`, as `(index, squared distance)`.
+    pub fn nearest_within(&self, q: &[f32; 3], max_d2: f32) -> Option<(u32, f32)> {
+        self.nearest_within_from(q, max_d2, None)
+    }
+
+    /// [`KdTree::nearest_within`], starting from a candidate `(index, squared distance)` known to
+    /// be within reach (e.g. the previous correspondence): the search then only visits cells that
+    /// could hold a nearer point. The answer is the same as without the candidate, except between
+    /// points at exactly equal distance.
+    pub fn nearest_within_from(&self, q: &[f32; 3], max_d2: f32, candidate: Option<(u32, f32)>) -> Option<(u32, f32)> {
+        if self.nodes.is_empty() {
+            return None;
+        }
+        let mut best = (u32::MAX, max_d2);
+        let mut found = false;
+        if let Some((i, d)) = candidate
+            && d <= max_d2
+        {
+            best = (i, d);
+            found = true;
+        }
+        // slots are used internally; a candidate arrives as an index
+        let mut slot_best = (u32::MAX, best.1);
+        let mut off = [0.0f32; 3];
+        self.nearest_node(0, q, 0.0, &mut off, &mut slot_best);
+        if slot_best.0 != u32::MAX && (!found || slot_best.1 < best.1) {
+            let idx = self.indices.get(slot_best.0 as usize).copied()?;
+            return Some((idx, slot_best.1));
+        }
+        if found { Some(best) } else { None }
+    }
+
+    fn nearest_node(&self, node: usize, q: &[f32; 3], rd: f32, off: &mut [f32; 3], best: &mut (u32, f32)) {
+        let Some(n) = self.nodes.get(node) else { return };
+        if n.kind == LEAF {
+            let pts = self.points.get(n.a as usize..n.b as usize).unwrap_or(&[]);
+            for (p, slot) in pts.iter().zip(n.a..) {
+                let d = dist2(p, q);
+                if d < best.1 || (d == best.1 && best.0 == u32::MAX) {
+                    *best = (slot, d);
+                }
+            }
+            return;
+        }
+        let axis = n.kind as usize;
+        let diff = q[axis] - n.split;
+        let (near, far) = if diff < 0.0 { (node + 1, n.a as usize) } else { (n.a as usize, node + 1) };
+        self.nearest_node(near, q, rd, off, best);
+        let old = off[axis];
+        let far_rd = rd - old * old + diff * diff;
+        if far_rd <= best.1 {
+            off[axis] = diff;
+            self.nearest_node(far, q, far_rd, off, best);
+            off[axis] = old;
+        }
+    }
+}
+
+struct Knn<'a> {
+    /// Squared distance a point must beat: the k-th best so far, or the bound.
+    worst: f32,
+    bound: f32,
+    /// Sorted, `k` entries; unfilled ones are at infinity.
+    out: &'a mut [(f32, u32)],
+}
+
+impl Knn<'_> {
+    #[inline(always)]
+    fn insert(&mut self, d: f32, slot: u32) {
+        let mut j = self.out.len() - 1;
+        while j > 0 {
+            let prev = self.out[j - 1];
+            if prev.0 <= d {
+                break;
+            }
+            self.out[j] = prev;
+            j -= 1;
+        }
+        self.out[j] = (d, slot);
+        self.worst = self.out[self.out.len() - 1].0.min(self.bound);
+    }
+}
+
+/// Builds the subtree over `idx` (indices into `pts`) and appends its nodes.
+fn build_node(pts: &[[f32; 3]], idx: &mut [u32], start: usize, nodes: &mut Vec<Node>) {
+    let here = nodes.len();
+    if idx.len() <= LEAF_SIZE {
+        nodes.push(Node { split: 0.0, kind: LEAF, a: start as u32, b: (start + idx.len()) as u32 });
+        return;
+    }
+    let mut lo = [f32::INFINITY; 3];
+    let mut hi = [f32::NEG_INFINITY; 3];
+    for &i in idx.iter() {
+        if let Some(p) = pts.get(i as usize) {
+            for a in 0..3 {
+                lo[a] = lo[a].min(p[a]);
+                hi[a] = hi[a].max(p[a]);
+            }
+        }
+    }
+    let ext = [hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]];
+    let axis = if ext[0] >= ext[1] && ext[0] >= ext[2] {
+        0
+    } else if ext[1] >= ext[2] {
+        1
+    } else {
+        2
+    };
+    let mid = idx.len() / 2;
+    let coord = |i: &u32| pts.get(*i as usize).map_or(0.0, |p| p[axis]);
+    idx.select_nth_unstable_by(mid, |a, b| coord(a).total_cmp(&coord(b)));
+    let split = idx.get(mid).map_or(0.0, coord);
+    nodes.push(Node { split, kind: axis as u32, a: 0, b: 0 });
+    let (left, right) = idx.split_at_mut(mid);
+    build_node(pts, left, start, nodes);
+    let right_at = nodes.len() as u32;
+    if let Some(n) = nodes.get_mut(here) {
+        n.a = right_at;
+    }
+    build_node(pts, right, start + mid, nodes);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn brute_knn(pts: &[[f64; 3]], q: &[f32; 3], k: usize, max_d2: f32) -> Vec<f32> {
+        let mut d: Vec<f32> =
+            pts.iter().map(|p| dist2(&[p[0] as f32, p[1] as f32, p[2] as f32], q)).filter(|&d| d <= max_d2).collect();
+        d.sort_by(f32::total_cmp);
+        d.truncate(k);
+        d
+    }
+
+    fn cloud() -> impl Strategy<Value = Vec<[f64; 3]>> {
+        prop::collection::vec(prop::array::uniform3(-20.0f64..20.0), 0..400)
+    }
+
+    proptest! {
+        #[test]
+        fn knn_finds_the_same_distances_as_brute_force(
+            pts in cloud(), q in prop::array::uniform3(-25.0f32..25.0), k in 1usize..30, r in 0.5f32..30.0
+        ) {
+            let tree = KdTree::build(&pts);
+            let mut out = Vec::new();
+            for bound in [f32::INFINITY, r * r] {
+                tree.knn(&q, k, bound, &mut out);
+                let got: Vec<f32> = out.iter().map(|e| e.0).collect();
+                prop_assert_eq!(&got, &brute_knn(&pts, &q, k, bound));
+                for &(d, i) in &out {
+                    let p = pts[i as usize];
+                    prop_assert_eq!(d, dist2(&[p[0] as f32, p[1] as f32, p[2] as f32], &q));
+                }
+            }
+        }
+
+        #[test]
+        fn nearest_within_matches_brute_force_with_and_without_a_candidate(
+            pts in cloud(), q in prop::array::uniform3(-25.0f32..25.0), r in 0.5f32..10.0, c in 0usize..400
+        ) {
+            let tree = KdTree::build(&pts);
+            let expected = brute_knn(&pts, &q, 1, r * r).first().copied();
+            let got = tree.nearest_within(&q, r * r);
+            prop_assert_eq!(got.map(|g| g.1), expected);
+            if !pts.is_empty() {
+                let ci = c % pts.len();
+                let p = pts[ci];
+                let cd = dist2(&[p[0] as f32, p[1] as f32, p[2] as f32], &q);
+                let got = tree.nearest_within_from(&q, r * r, Some((ci as u32, cd)));
+                prop_assert_eq!(got.map(|g| g.1), expected);
+            }
+        }
+    }
+
+    #[test]
+    fn renumbering_makes_indices_positions_in_leaf_order() {
+        let pts: Vec<[f64; 3]> = (0..100).map(|i| [(i * 37 % 100) as f64, (i % 7) as f64, 0.0]).collect();
+        let mut tree = KdTree::build(&pts);
+        let reordered: Vec<[f64; 3]> = tree.order().iter().map(|&i| pts[i as usize]).collect();
+        tree.renumber_in_leaf_order();
+        let (i, d) = tree.nearest_within(&[37.0, 1.0, 0.0], 1.0).unwrap();
+        assert_eq!(d, 0.0);
+        assert_eq!(reordered[i as usize], [37.0, 1.0, 0.0]);
+    }
+
+    #[test]
+    fn an_empty_tree_finds_nothing() {
+        let tree = KdTree::build(&[]);
+        let mut out = vec![(1.0, 1)];
+        tree.knn(&[0.0; 3], 5, f32::INFINITY, &mut out);
+        assert!(out.is_empty());
+        assert_eq!(tree.nearest_within(&[0.0; 3], 100.0), None);
+    }
+}
