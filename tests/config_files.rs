@@ -99,6 +99,35 @@ fn bad_configs_name_file_line_column_key_found_and_expected() {
             "curvature_feedforward = 1",
             "`control.curvature_feedforward`: invalid type: integer `1`, expected a boolean",
         ),
+        ("voxel_m", "voxel_m = 0.0", "`odometry.voxel_m`: found 0, expected a number in (0, 10]"),
+        ("neighbors", "neighbors = 2", "`odometry.neighbors`: found 2, expected an integer in 5..=100"),
+        (
+            "max_correspondence_m",
+            "max_correspondence_m = -1.0",
+            "`odometry.max_correspondence_m`: found -1, expected a number in (0, 100]",
+        ),
+        ("max_iterations", "max_iterations = 0", "`odometry.max_iterations`: found 0, expected an integer in 1..=1000"),
+        (
+            "rotation_eps_deg",
+            "rotation_eps_deg = 20.0",
+            "`odometry.rotation_eps_deg`: found 20, expected a number in (0, 10]",
+        ),
+        (
+            "translation_eps_m",
+            "translation_eps_m = 0.0",
+            "`odometry.translation_eps_m`: found 0, expected a number in (0, 1]",
+        ),
+        ("threads", "threads = 0", "`odometry.threads`: found 0, expected an integer in 1..=16"),
+        (
+            "robust_kernel",
+            "robust_kernel = \"tukey\"",
+            "`odometry.robust_kernel`: unknown variant `tukey`, expected one of `none`, `huber`, `cauchy`",
+        ),
+        (
+            "robust_kernel_width",
+            "robust_kernel_width = -2.0",
+            "`odometry.robust_kernel_width`: found -2, expected a number in (0, 1000]",
+        ),
     ];
     for (key, line, expected) in cases {
         let text = with(key, line);

@@ -149,20 +149,22 @@ fn matrix_rows(t: &Isometry3<f64>) -> Vec<Vec<f64>> {
     (0..4).map(|i| (0..4).map(|j| m[(i, j)]).collect()).collect()
 }
 
-/// One JSON line with gicp_pair.py's keys.
-pub fn to_json(r: &AlignReport) -> serde_json::Value {
+/// One JSON line with gicp_pair.py's keys, in its order (serde_json's map would sort them).
+pub fn to_json(r: &AlignReport) -> String {
     let round3 = |v: f64| (v * 1e3).round() / 1e3;
-    serde_json::json!({
-        "peer": "orchard-nav",
-        "threads": r.threads,
-        "points_target": r.points_target,
-        "points_source": r.points_source,
-        "full_ms": round3(r.full_ms),
-        "align_ms": round3(r.align_ms),
-        "iterations": r.registration.iterations,
-        "converged": r.registration.converged,
-        "T_target_source": matrix_rows(&r.registration.t_target_source),
-    })
+    let rows = serde_json::to_string(&matrix_rows(&r.registration.t_target_source)).unwrap_or_default();
+    format!(
+        "{{\"peer\": \"orchard-nav\", \"threads\": {}, \"points_target\": {}, \"points_source\": {}, \
+         \"full_ms\": {}, \"align_ms\": {}, \"iterations\": {}, \"converged\": {}, \"T_target_source\": {}}}",
+        r.threads,
+        r.points_target,
+        r.points_source,
+        round3(r.full_ms),
+        round3(r.align_ms),
+        r.registration.iterations,
+        r.registration.converged,
+        rows
+    )
 }
 
 fn to_text(r: &AlignReport) -> String {

@@ -247,6 +247,10 @@ pub fn parse_ply(bytes: &[u8], name: &str) -> Result<Vec<[f64; 3]>, CloudReadErr
         }
     }
     let Some((format, format_line)) = format else { return Err(ctx.header(1, "no `format` line")) };
+    if format == "binary_big_endian" {
+        let kind = CloudReadErrorKind::Unsupported("binary_big_endian PLY".into());
+        return Err(ctx.err(Some(format_line), None, kind));
+    }
     let Some(vertex_pos) = elements.iter().position(|e| e.name == "vertex") else {
         return Err(ctx.header(lines.len(), "no `element vertex`"));
     };
@@ -274,9 +278,6 @@ pub fn parse_ply(bytes: &[u8], name: &str) -> Result<Vec<[f64; 3]>, CloudReadErr
     match format {
         "ascii" => ply_ascii(data, lines.len(), &elements, vertex_pos, &xyz, &ctx),
         "binary_little_endian" => ply_binary(data, &elements, vertex_pos, &xyz, &ctx),
-        "binary_big_endian" => {
-            Err(ctx.err(Some(format_line), None, CloudReadErrorKind::Unsupported("binary_big_endian PLY".into())))
-        }
         other => Err(ctx.header(format_line, format!("unknown format `{other}`"))),
     }
 }
