@@ -118,6 +118,8 @@ enum Command {
         #[arg(long)]
         duration: Option<f64>,
     },
+    /// Register SOURCE onto TARGET with GICP; print T_target_source and median timings.
+    Align(orchard_nav::odometry::align_cmd::AlignArgs),
 }
 
 #[derive(Debug, Subcommand)]
@@ -381,6 +383,13 @@ fn run(cli: Cli) -> Result<(), Failure> {
         Command::Control(cmd) => {
             let config = load_config(cli.config.as_deref())?;
             control(cmd, config)
+        }
+        Command::Align(args) => {
+            let config = load_config(cli.config.as_deref())?;
+            let text = orchard_nav::odometry::align_cmd::run(&args, &config.odometry)
+                .map_err(|e| Failure { status: e.exit_status(), error: e.into() })?;
+            out!("{text}");
+            Ok(())
         }
     }
 }

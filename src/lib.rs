@@ -9,6 +9,7 @@
 //!   (eq. 25–28), serpentine orchard routes, and a kinematic closed loop for tuning and demos.
 //! - [`eval`]: the paper's metrics and the plots of the reports.
 //! - [`time`]: monotonic stamps and the clocks (system, manual).
+//! - [`odometry`]: GICP scan registration (eq. 13–19): voxel grid, KD-tree, covariances, cloud readers.
 //! - [`gnss`], [`lidar`], [`motor`]: the devices — a pure codec per protocol and a thin adapter.
 
 pub mod config;
