@@ -120,6 +120,24 @@ enum Command {
     },
     /// Register SOURCE onto TARGET with GICP; print T_target_source and median timings.
     Align(orchard_nav::odometry::align_cmd::AlignArgs),
+    /// Run the LiDAR odometer over a recording (a capture, or a folder of scans) and write the
+    /// sensor's poses as TUM (evo reads them); progress on stderr, a summary on stdout.
+    Odometry(orchard_nav::odometry::odometry_cmd::OdometryArgs),
+    /// Compare an estimated trajectory with the truth (both TUM, e.g. `odometry`'s output and a
+    /// recording's truth_lidar.tum): the estimate's first pose is put on the truth's, then position
+    /// errors (APE), drift at the end in % of the distance, and relative error over segments.
+    Evaluate {
+        /// The true trajectory (TUM).
+        truth: PathBuf,
+        /// The estimate (TUM), in its own frame.
+        estimate: PathBuf,
+        /// Segment length of the relative error (m).
+        #[arg(long, default_value_t = 10.0)]
+        segment: f64,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 #[derive(Debug, Subcommand)]
@@ -384,6 +402,26 @@ fn run(cli: Cli) -> Result<(), Failure> {
             let config = load_config(cli.config.as_deref())?;
             control(cmd, config)
         }
+        Command::Odometry(args) => {
+            let config = load_config(cli.config.as_deref())?;
+            let run = orchard_nav::odometry::odometry_cmd::run(&args, &config.odometry, &config.lidar)
+                .map_err(|e| Failure { status: e.exit_status(), error: e.into() })?;
+            outln!(
+                "odometry: {} poses from {} scans ({} skipped), {:.1} m travelled; {} keyframes, {} degenerate, {} failed; {:.1} ms/scan median, {:.1} max; poses in {}",
+                run.poses,
+                run.scans,
+                run.skipped_scans,
+                run.path_length_m,
+                run.counts.keyframes,
+                run.counts.degenerate,
+                run.counts.failed,
+                run.median_ms,
+                run.max_ms,
+                args.out.display()
+            );
+            Ok(())
+        }
+        Command::Evaluate { truth, estimate, segment, json } => evaluate(&truth, &estimate, segment, json),
         Command::Align(args) => {
             let config = load_config(cli.config.as_deref())?;
             let text = orchard_nav::odometry::align_cmd::run(&args, &config.odometry)
@@ -392,6 +430,47 @@ fn run(cli: Cli) -> Result<(), Failure> {
             Ok(())
         }
     }
+}
+
+fn evaluate(truth: &Path, estimate: &Path, segment: f64, json: bool) -> Result<(), Failure> {
+    use orchard_nav::eval::{trajectory, tum};
+    if !(segment.is_finite() && segment > 0.0) {
+        return Err(anyhow::anyhow!("--segment {segment}: expected a length in metres above 0")).status(BAD_CONFIG);
+    }
+    let read = |p: &Path| -> Result<Vec<tum::TumPose>, Failure> {
+        let text =
+            std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display())).status(BAD_INPUT)?;
+        let mut poses = tum::parse(&text, &p.display().to_string()).status(BAD_INPUT)?;
+        poses.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
+        Ok(poses)
+    };
+    let (t, e) = (read(truth)?, read(estimate)?);
+    let f = trajectory::compare(&t, &e, segment)
+        .ok_or_else(|| {
+            anyhow::anyhow!(
+                "fewer than two poses of {} fall within the time span of {}",
+                estimate.display(),
+                truth.display()
+            )
+        })
+        .status(BAD_INPUT)?;
+    if json {
+        outln!("{}", serde_json::to_string(&f).status(FAILED)?);
+    } else {
+        outln!("{} poses over {:.1} s, {:.2} m travelled", f.poses, f.duration_s, f.distance_m);
+        outln!(
+            "position error: mean {:.3} m, RMSE {:.3} m, max {:.3} m; at the end {:.3} m = {:.2} % of the distance",
+            f.ape_m.mean_abs,
+            f.ape_m.rmse,
+            f.ape_m.max_abs,
+            f.final_error_m,
+            f.drift_percent
+        );
+        if let (Some(m), Some(x)) = (f.rpe_mean_percent, f.rpe_max_percent) {
+            outln!("relative error over {} m segments: mean {:.2} %, max {:.2} %", f.segment_m, m, x);
+        }
+    }
+    Ok(())
 }
 
 fn geo(cmd: GeoCommand, config: &Config) -> Result<(), Failure> {

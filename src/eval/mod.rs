@@ -4,4 +4,5 @@
 pub mod metrics;
 pub mod report;
 pub mod svg;
+pub mod trajectory;
 pub mod tum;

@@ -17,6 +17,8 @@ pub mod deskew;
 pub mod gicp;
 pub mod ground;
 pub mod kdtree;
+pub mod odometer;
+pub mod odometry_cmd;
 pub mod parallel;
 pub mod voxel;
 pub mod worker;

@@ -1,0 +1,475 @@
+//! The LiDAR odometer: scans in, the sensor's pose in the odometer frame out.
+//!
+//! Per scan:
+//! 1. **Prediction** from a constant-velocity model: the motion of the last scan interval, scaled to
+//!    this one's length.
+//! 2. **Deskew** ([`super::deskew`]): each point moved into the sensor frame at the scan's end with
+//!    the predicted motion over the scan.
+//! 3. **Selection**: points within `[min_range_m, max_range_m]`; the ground found by
+//!    [`super::ground`] is handled as [`GroundHandling`] says — on flat lanes the ground rings move
+//!    with the sensor and pull toward "no motion", so by default the ground is kept only sparsely
+//!    (one point per `ground_voxel_m` cell: enough for roll, pitch and height, too few to hold the
+//!    translation back).
+//! 4. **Registration** ([`super::gicp::align`]) of the scan against a local map: the points of the
+//!    last `local_map_keyframes` keyframes in the odometer frame, voxel-downsampled together, from
+//!    the predicted pose.
+//! 5. **Degeneracy**: the translation block of the registration's Hessian is decomposed; when its
+//!    smallest eigenvalue is below `degeneracy_ratio` times its largest, the scan is flagged (a row
+//!    is a corridor: along it, the trees repeat) and, when `degeneracy_hold` is set, the update along
+//!    the weak direction is replaced by the prediction.
+//! 6. **Keyframes**: a scan becomes one when the sensor has moved `keyframe_distance_m`, turned
+//!    `keyframe_angle_deg` or spent `keyframe_interval_s` since the last; the local map is rebuilt
+//!    then.
+//!
+//! [`Odometer::reset`] clears the keyframes and restarts from a given pose: the paper's re-anchoring
+//! to GNSS at every row end. The pose's covariance is the inverse Hessian scaled by the fitness (the
+//! covariances GICP weighs with are shape, not metric noise), a quality figure the share of points
+//! with a correspondence.
+
+use nalgebra::{Isometry3, Matrix3, Matrix6, SymmetricEigen, Translation3, UnitQuaternion, Vector3};
+use std::collections::VecDeque;
+
+use super::deskew::deskew_to_end;
+use super::ground::{GroundParams, segment_ground};
+use super::voxel::voxel_downsample;
+use super::{GicpParams, PreprocessParams, PreprocessedCloud, RegistrationError, align};
+use crate::lidar::scan::{Scan, ScanPoint};
+use crate::time::Stamp;
+
+/// What the odometer does with the ground.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GroundHandling {
+    /// Register every point.
+    Keep,
+    /// Drop the ground.
+    Remove,
+    /// Keep one ground point per `ground_voxel_m` cell.
+    Sparse,
+    /// Two registrations from the same prediction: without the ground for x, y and yaw, with every
+    /// point for z, roll and pitch.
+    Split,
+}
+
+/// The odometer's parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OdometerParams {
+    pub preprocess: PreprocessParams,
+    pub gicp: GicpParams,
+    pub min_range_m: f64,
+    pub max_range_m: f64,
+    pub deskew: bool,
+    pub ground: GroundHandling,
+    pub ground_params: GroundParams,
+    pub ground_voxel_m: f64,
+    pub keyframe_distance_m: f64,
+    pub keyframe_angle_deg: f64,
+    pub keyframe_interval_s: f64,
+    pub local_map_keyframes: usize,
+    pub degeneracy_ratio: f64,
+    pub degeneracy_hold: bool,
+}
+
+impl Default for OdometerParams {
+    fn default() -> Self {
+        OdometerParams {
+            preprocess: PreprocessParams::default(),
+            gicp: GicpParams::default(),
+            min_range_m: 1.0,
+            max_range_m: 60.0,
+            deskew: true,
+            ground: GroundHandling::Sparse,
+            ground_params: GroundParams::default(),
+            ground_voxel_m: 1.0,
+            keyframe_distance_m: 1.0,
+            keyframe_angle_deg: 10.0,
+            keyframe_interval_s: 5.0,
+            local_map_keyframes: 10,
+            degeneracy_ratio: 0.01,
+            degeneracy_hold: false,
+        }
+    }
+}
+
+/// One pose of the odometer.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct OdomPose {
+    /// Time of the scan's last point, where the pose applies.
+    pub stamp: Stamp,
+    /// Odometer frame ← sensor at `stamp`.
+    #[serde(skip)]
+    pub pose: Isometry3<f64>,
+    /// 6 × 6 covariance of the pose, rotation (rad) first, then translation (m), odometer frame.
+    #[serde(skip)]
+    pub covariance: Matrix6<f64>,
+    /// Along a direction the scan hardly constrains.
+    pub degenerate: bool,
+    /// That direction (odometer frame), when degenerate.
+    pub weak_direction: Option<[f64; 3]>,
+    /// Smallest over largest eigenvalue of the translation information.
+    pub conditioning: f64,
+    /// Share of the scan's points with a correspondence in the map, 0..1; 0 when registration failed.
+    pub quality: f64,
+    pub fitness: f64,
+    pub iterations: usize,
+    pub points: usize,
+    /// This scan started a keyframe.
+    pub keyframe: bool,
+    /// Registration failed and the pose is the prediction.
+    pub predicted_only: bool,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum OdometryError {
+    #[error("the scan has {found} usable points, at least {needed} are needed")]
+    TooFewPoints { found: usize, needed: usize },
+    #[error(transparent)]
+    Registration(#[from] RegistrationError),
+}
+
+#[derive(Debug, Clone)]
+struct Keyframe {
+    pose: Isometry3<f64>,
+    stamp: Stamp,
+    /// Downsampled points in the odometer frame.
+    points: Vec<[f64; 3]>,
+    /// With [`GroundHandling::Split`]: every point, ground included, downsampled.
+    all_points: Vec<[f64; 3]>,
+}
+
+/// Counters over a run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+pub struct OdometerCounts {
+    pub scans: u64,
+    pub keyframes: u64,
+    pub degenerate: u64,
+    pub failed: u64,
+    pub resets: u64,
+}
+
+/// Scans failing registration in a row before the map is dropped and restarted at the prediction.
+const LOST_LIMIT: u32 = 3;
+
+/// The odometer.
+#[derive(Debug)]
+pub struct Odometer {
+    params: OdometerParams,
+    pose: Isometry3<f64>,
+    /// Motion over the last scan interval (previous ← current) and that interval (ns).
+    velocity: Option<(Isometry3<f64>, u64)>,
+    last_stamp: Option<Stamp>,
+    keyframes: VecDeque<Keyframe>,
+    map: Option<PreprocessedCloud>,
+    /// With [`GroundHandling::Split`]: the map of every point.
+    map_all: Option<PreprocessedCloud>,
+    lost: u32,
+    counts: OdometerCounts,
+    // scratch
+    points: Vec<ScanPoint>,
+    xyz: Vec<[f32; 3]>,
+    is_ground: Vec<bool>,
+}
+
+impl Odometer {
+    /// An odometer whose first scan is at `pose`.
+    pub fn new(params: OdometerParams, pose: Isometry3<f64>) -> Odometer {
+        Odometer {
+            params,
+            pose,
+            velocity: None,
+            last_stamp: None,
+            keyframes: VecDeque::new(),
+            map: None,
+            map_all: None,
+            lost: 0,
+            counts: OdometerCounts::default(),
+            points: Vec::new(),
+            xyz: Vec::new(),
+            is_ground: Vec::new(),
+        }
+    }
+
+    /// Clears the keyframes and the motion model; the next scan is at `pose`.
+    pub fn reset(&mut self, pose: Isometry3<f64>) {
+        self.pose = pose;
+        self.velocity = None;
+        self.last_stamp = None;
+        self.keyframes.clear();
+        self.map = None;
+        self.map_all = None;
+        self.lost = 0;
+        self.counts.resets += 1;
+    }
+
+    pub fn pose(&self) -> Isometry3<f64> {
+        self.pose
+    }
+
+    pub fn keyframes(&self) -> usize {
+        self.keyframes.len()
+    }
+
+    pub fn counts(&self) -> OdometerCounts {
+        self.counts
+    }
+
+    /// The predicted motion from the last scan's end to `end`.
+    fn predicted(&self, end: Stamp) -> Isometry3<f64> {
+        match (self.velocity, self.last_stamp) {
+            (Some((v, dt_ns)), Some(last)) if dt_ns > 0 && end > last => {
+                let s = (end.as_nanos() - last.as_nanos()) as f64 / dt_ns as f64;
+                scale(&v, s.min(5.0))
+            }
+            _ => Isometry3::identity(),
+        }
+    }
+
+    /// Processes one scan.
+    pub fn process(&mut self, scan: &Scan) -> Result<OdomPose, OdometryError> {
+        self.counts.scans += 1;
+        let motion = self.predicted(scan.end);
+        let duration_ns = scan.end.as_nanos().saturating_sub(scan.start.as_nanos());
+        let (source_points, all_points) = self.select(scan, &motion, duration_ns);
+        let needed = self.params.preprocess.neighbors.max(10);
+        if source_points.len() < needed {
+            return Err(OdometryError::TooFewPoints { found: source_points.len(), needed });
+        }
+        let (k, threads) = (self.params.preprocess.neighbors, self.params.preprocess.threads);
+        let source = PreprocessedCloud::from_points(source_points, k, threads)?;
+        let source_all = match all_points {
+            Some(points) if points.len() >= needed => Some(PreprocessedCloud::from_points(points, k, threads)?),
+            _ => None,
+        };
+        let all_of = |c: &Option<PreprocessedCloud>| c.as_ref().map(|c| c.points().to_vec()).unwrap_or_default();
+        let init = self.pose * motion;
+        let Some(map) = &self.map else {
+            // the first scan (after a reset) is the first keyframe
+            self.pose = init;
+            self.add_keyframe(scan.end, source.points(), all_of(&source_all))?;
+            self.last_stamp = Some(scan.end);
+            return Ok(self.output(scan.end, Matrix6::zeros(), None, 1.0, 0.0, 0, source.len(), true, false, 1.0));
+        };
+        let reg = match align(map, &source, &init, &self.params.gicp) {
+            Ok(r) if r.inliers >= needed => Some(r),
+            Ok(_) | Err(RegistrationError::NoCorrespondences { .. } | RegistrationError::Degenerate { .. }) => None,
+            Err(e) => return Err(e.into()),
+        };
+        let Some(reg) = reg else {
+            self.counts.failed += 1;
+            self.lost += 1;
+            self.advance(init, scan.end);
+            if self.lost >= LOST_LIMIT {
+                // lost: start a new map where the prediction says the sensor is
+                self.keyframes.clear();
+                self.add_keyframe(scan.end, source.points(), all_of(&source_all))?;
+            }
+            return Ok(self.output(scan.end, Matrix6::zeros(), None, 0.0, 0.0, 0, source.len(), false, true, 0.0));
+        };
+        self.lost = 0;
+        let (conditioning, weak) = translation_conditioning(&reg.hessian);
+        let degenerate = conditioning < self.params.degeneracy_ratio;
+        let mut pose = reg.t_target_source;
+        if let (Some(map_all), Some(src_all)) = (&self.map_all, &source_all)
+            && let Ok(with_ground) = align(map_all, src_all, &init, &self.params.gicp)
+        {
+            pose = combine(&pose, &with_ground.t_target_source);
+        }
+        if degenerate {
+            self.counts.degenerate += 1;
+            if self.params.degeneracy_hold {
+                // along the weak direction, keep the prediction
+                let d = weak;
+                let delta = pose.translation.vector - init.translation.vector;
+                pose.translation = Translation3::from(pose.translation.vector - d * d.dot(&delta));
+            }
+        }
+        self.advance(pose, scan.end);
+        let covariance = reg.hessian.try_inverse().map_or(Matrix6::zeros(), |c| c * reg.fitness.max(1e-12));
+        let keyframe = self.needs_keyframe(scan.end);
+        if keyframe {
+            self.add_keyframe(scan.end, source.points(), all_of(&source_all))?;
+        }
+        let quality = reg.inliers as f64 / source.len().max(1) as f64;
+        Ok(self.output(
+            scan.end,
+            covariance,
+            degenerate.then(|| [weak.x, weak.y, weak.z]),
+            quality,
+            reg.fitness,
+            reg.iterations,
+            source.len(),
+            keyframe,
+            false,
+            conditioning,
+        ))
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn output(
+        &self,
+        stamp: Stamp,
+        covariance: Matrix6<f64>,
+        weak_direction: Option<[f64; 3]>,
+        quality: f64,
+        fitness: f64,
+        iterations: usize,
+        points: usize,
+        keyframe: bool,
+        predicted_only: bool,
+        conditioning: f64,
+    ) -> OdomPose {
+        OdomPose {
+            stamp,
+            pose: self.pose,
+            covariance,
+            degenerate: weak_direction.is_some(),
+            weak_direction,
+            conditioning,
+            quality,
+            fitness,
+            iterations,
+            points,
+            keyframe,
+            predicted_only,
+        }
+    }
+
+    /// Moves to `pose` at `stamp`, updating the motion model.
+    fn advance(&mut self, pose: Isometry3<f64>, stamp: Stamp) {
+        if let Some(last) = self.last_stamp
+            && stamp > last
+        {
+            self.velocity = Some((self.pose.inverse() * pose, stamp.as_nanos() - last.as_nanos()));
+        }
+        self.pose = pose;
+        self.last_stamp = Some(stamp);
+    }
+
+    fn needs_keyframe(&self, stamp: Stamp) -> bool {
+        let Some(last) = self.keyframes.back() else { return true };
+        let rel = last.pose.inverse() * self.pose;
+        rel.translation.vector.norm() >= self.params.keyframe_distance_m
+            || rel.rotation.angle().to_degrees() >= self.params.keyframe_angle_deg
+            || stamp.as_nanos().saturating_sub(last.stamp.as_nanos()) as f64 * 1e-9 >= self.params.keyframe_interval_s
+    }
+
+    fn add_keyframe(
+        &mut self,
+        stamp: Stamp,
+        points_sensor: &[[f64; 3]],
+        all_sensor: Vec<[f64; 3]>,
+    ) -> Result<(), OdometryError> {
+        let pose = self.pose;
+        let to_map = |p: &[f64; 3]| {
+            let q = pose * nalgebra::Point3::new(p[0], p[1], p[2]);
+            [q.x, q.y, q.z]
+        };
+        let points = points_sensor.iter().map(to_map).collect();
+        let all_points = all_sensor.iter().map(to_map).collect();
+        self.keyframes.push_back(Keyframe { pose, stamp, points, all_points });
+        while self.keyframes.len() > self.params.local_map_keyframes.max(1) {
+            self.keyframes.pop_front();
+        }
+        self.counts.keyframes += 1;
+        let (k, threads, voxel) =
+            (self.params.preprocess.neighbors, self.params.preprocess.threads, self.params.preprocess.voxel_m);
+        let merge = |all: Vec<[f64; 3]>| -> Result<Option<PreprocessedCloud>, OdometryError> {
+            if all.is_empty() {
+                return Ok(None);
+            }
+            let merged = voxel_downsample(&all, voxel)?;
+            Ok(Some(PreprocessedCloud::from_points(merged, k, threads)?))
+        };
+        self.map = merge(self.keyframes.iter().flat_map(|k| k.points.iter().copied()).collect())?;
+        self.map_all = merge(self.keyframes.iter().flat_map(|k| k.all_points.iter().copied()).collect())?;
+        Ok(())
+    }
+
+    /// The scan's points to register, deskewed, range-filtered, ground handled, downsampled.
+    /// The second set is every point, for [`GroundHandling::Split`].
+    fn select(
+        &mut self,
+        scan: &Scan,
+        motion: &Isometry3<f64>,
+        duration_ns: u64,
+    ) -> (Vec<[f64; 3]>, Option<Vec<[f64; 3]>>) {
+        let p = &self.params;
+        let (r0, r1) = (p.min_range_m * p.min_range_m, p.max_range_m * p.max_range_m);
+        self.points.clear();
+        self.points.extend(scan.points.iter().filter(|q| {
+            let d2 = q.xyz_m.iter().map(|c| f64::from(*c) * f64::from(*c)).sum::<f64>();
+            d2 >= r0 && d2 <= r1
+        }));
+        if p.deskew && duration_ns > 0 {
+            // the motion over the scan: the predicted motion is over the interval between scan ends,
+            // which is the scan's own length for a sensor turning continuously
+            let interval = self.velocity.map_or(duration_ns, |(_, dt)| dt).max(1);
+            let over_scan = scale(motion, duration_ns as f64 / interval as f64);
+            let over_scan = if self.velocity.is_some() { over_scan } else { Isometry3::identity() };
+            deskew_to_end(&mut self.points, duration_ns, &over_scan);
+        }
+        self.xyz.clear();
+        self.xyz.extend(self.points.iter().map(|q| q.xyz_m));
+        let to64 = |q: &[f32; 3]| [f64::from(q[0]), f64::from(q[1]), f64::from(q[2])];
+        let (mut kept, ground): (Vec<[f64; 3]>, Vec<[f64; 3]>) = match p.ground {
+            GroundHandling::Keep => (self.xyz.iter().map(to64).collect(), Vec::new()),
+            _ => {
+                segment_ground(&self.xyz, &p.ground_params, &mut self.is_ground);
+                let mut kept = Vec::with_capacity(self.xyz.len());
+                let mut ground = Vec::new();
+                for (q, g) in self.xyz.iter().zip(&self.is_ground) {
+                    if *g { ground.push(to64(q)) } else { kept.push(to64(q)) }
+                }
+                (kept, ground)
+            }
+        };
+        let mut out = voxel_downsample(&kept, p.preprocess.voxel_m).unwrap_or_default();
+        let all = match p.ground {
+            GroundHandling::Split => {
+                kept.extend(ground.iter().copied());
+                Some(voxel_downsample(&kept, p.preprocess.voxel_m).unwrap_or_default())
+            }
+            _ => None,
+        };
+        if p.ground == GroundHandling::Sparse && !ground.is_empty() {
+            out.extend(voxel_downsample(&ground, p.ground_voxel_m).unwrap_or_default());
+        }
+        (out, all)
+    }
+}
+
+/// x, y and yaw of `planar`, z, roll and pitch of `vertical` (odometer frame).
+fn combine(planar: &Isometry3<f64>, vertical: &Isometry3<f64>) -> Isometry3<f64> {
+    let (_, _, yaw) = planar.rotation.euler_angles();
+    let (roll, pitch, _) = vertical.rotation.euler_angles();
+    let t = planar.translation.vector;
+    Isometry3::from_parts(
+        Translation3::new(t.x, t.y, vertical.translation.vector.z),
+        UnitQuaternion::from_euler_angles(roll, pitch, yaw),
+    )
+}
+
+/// The motion `v` scaled by `s` along its twist (rotation vector and translation scaled alike).
+fn scale(v: &Isometry3<f64>, s: f64) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::from(v.translation.vector * s),
+        UnitQuaternion::from_scaled_axis(v.rotation.scaled_axis() * s),
+    )
+}
+
+/// Smallest over largest eigenvalue of the translation block of `h` (rotation first, then
+/// translation) and the eigenvector of the smallest.
+fn translation_conditioning(h: &Matrix6<f64>) -> (f64, Vector3<f64>) {
+    let block: Matrix3<f64> = h.fixed_view::<3, 3>(3, 3).into_owned();
+    let eig = SymmetricEigen::new(block);
+    let (mut lo, mut hi, mut arg) = (f64::INFINITY, 0.0f64, 0usize);
+    for (i, &e) in eig.eigenvalues.iter().enumerate() {
+        if e < lo {
+            lo = e;
+            arg = i;
+        }
+        hi = hi.max(e);
+    }
+    let v = eig.eigenvectors.column(arg).into_owned();
+    if hi <= 0.0 { (0.0, v) } else { (lo.max(0.0) / hi, v) }
+}

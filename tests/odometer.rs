@@ -1,0 +1,105 @@
+//! The odometer: on the simulator's own recording (decoded by the vehicle's decoder) against the
+//! truth; the degeneracy flag in a corridor; `reset`.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
+
+use nalgebra::{Isometry3, Vector3};
+use orchard_nav::config::Config;
+use orchard_nav::eval::{trajectory, tum};
+use orchard_nav::lidar::scan::{Scan, ScanPoint};
+use orchard_nav::odometry::odometer::{GroundHandling, Odometer, OdometerParams};
+use orchard_nav::odometry::odometry_cmd::{GroundArg, OdometryArgs, run};
+use orchard_nav::time::Stamp;
+use rand::{RngExt, SeedableRng};
+use std::process::Command;
+
+/// A corridor: two walls 3.5 m apart along x, 40 m long, and a floor; nothing else.
+fn corridor_scan(end_ns: u64, seed: u64) -> Scan {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut points = Vec::new();
+    for _ in 0..12_000 {
+        let x: f32 = rng.random_range(-20.0..20.0);
+        let z: f32 = rng.random_range(-0.95..2.0);
+        let side = if rng.random_bool(0.5) { 1.75f32 } else { -1.75 };
+        points.push([x, side, z]);
+    }
+    for _ in 0..6_000 {
+        points.push([rng.random_range(-20.0..20.0), rng.random_range(-1.75..1.75), -0.95]);
+    }
+    Scan {
+        start: Stamp(end_ns - 100_000_000),
+        end: Stamp(end_ns),
+        points: points
+            .into_iter()
+            .map(|p| ScanPoint { xyz_m: p, intensity: 10, ring: 0, time_offset_ns: 100_000_000 })
+            .collect(),
+        complete: true,
+        ..Scan::default()
+    }
+}
+
+#[test]
+fn a_corridor_raises_the_degeneracy_flag_along_its_axis() {
+    let params = OdometerParams { ground: GroundHandling::Keep, deskew: false, ..OdometerParams::default() };
+    let mut odometer = Odometer::new(params, Isometry3::identity());
+    let first = odometer.process(&corridor_scan(100_000_000, 1)).unwrap();
+    assert!(first.keyframe && !first.degenerate);
+    let second = odometer.process(&corridor_scan(200_000_000, 2)).unwrap();
+    assert!(second.degenerate, "conditioning {}", second.conditioning);
+    let d = second.weak_direction.unwrap();
+    assert!(d[0].abs() > 0.99, "weak direction {d:?}");
+    // across the corridor and up it is well held
+    let p = second.pose.translation.vector;
+    assert!(p.y.abs() < 0.01 && p.z.abs() < 0.01, "{p:?}");
+}
+
+#[test]
+fn reset_clears_the_keyframes_and_the_next_pose_is_the_one_given() {
+    let params = OdometerParams { ground: GroundHandling::Keep, deskew: false, ..OdometerParams::default() };
+    let mut odometer = Odometer::new(params, Isometry3::identity());
+    for k in 1..=3u64 {
+        odometer.process(&corridor_scan(k * 100_000_000, k)).unwrap();
+    }
+    assert!(odometer.keyframes() >= 1);
+    let anchor = Isometry3::new(Vector3::new(105.0, -7.0, 0.3), Vector3::new(0.0, 0.0, 1.2));
+    odometer.reset(anchor);
+    assert_eq!(odometer.keyframes(), 0);
+    let next = odometer.process(&corridor_scan(400_000_000, 4)).unwrap();
+    assert!(next.keyframe);
+    assert!((next.pose.translation.vector - anchor.translation.vector).norm() < 1e-12);
+    assert!(next.pose.rotation.angle_to(&anchor.rotation) < 1e-12);
+    assert_eq!(odometer.keyframes(), 1);
+    assert_eq!(odometer.counts().resets, 1);
+}
+
+#[test]
+fn the_odometer_follows_the_simulated_vehicle_in_a_lane() {
+    let tmp = tempfile::tempdir().unwrap();
+    let rec = tmp.path().join("rec");
+    let o = Command::new(env!("CARGO_BIN_EXE_orchard-nav"))
+        .args(["simulate", "--duration", "8", "--out"])
+        .arg(&rec)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let config = Config::default();
+    let args = OdometryArgs {
+        pcap: Some(rec.join("lidar.pcap")),
+        scans_dir: None,
+        out: tmp.path().join("poses.tum"),
+        ground: Some(GroundArg::Split),
+        threads: None,
+        max_scans: None,
+        skip: 0,
+        scans_out: None,
+        log: None,
+    };
+    let r = run(&args, &config.odometry, &config.lidar).unwrap();
+    assert!(r.poses >= 75, "{r:?}");
+    assert_eq!(r.counts.failed, 0);
+    let truth = tum::parse(&std::fs::read_to_string(rec.join("truth_lidar.tum")).unwrap(), "truth").unwrap();
+    let est = tum::parse(&std::fs::read_to_string(&args.out).unwrap(), "est").unwrap();
+    let f = trajectory::compare(&truth, &est, 1.0).unwrap();
+    println!("{f:?}");
+    assert!(f.distance_m > 2.0, "{f:?}");
+    assert!(f.ape_m.max_abs < 0.05 && f.final_error_m < 0.05, "{f:?}");
+}
