@@ -11,7 +11,7 @@
 
 use nalgebra::{Matrix3, SymmetricEigen};
 
-use super::kdtree::KdTree;
+use super::kdtree::{KdTree, dist2};
 use super::parallel::for_each_chunk;
 
 /// A symmetric 3×3 matrix as its upper triangle: `[xx, xy, xz, yy, yz, zz]`.
@@ -139,8 +139,21 @@ pub fn estimate_covariances(points: &[[f64; 3]], tree: &KdTree, k: usize, thread
     out.resize(points.len(), [1.0, 0.0, 0.0, 1.0, 0.0, 1.0]);
     for_each_chunk(out, threads, |start, chunk| {
         let mut nn = Vec::with_capacity(k + 1);
+        let f32_of = |i: u32| points.get(i as usize).map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]);
         for (c, p) in chunk.iter_mut().zip(points.iter().skip(start)) {
-            tree.knn(&[p[0] as f32, p[1] as f32, p[2] as f32], k, f32::INFINITY, &mut nn);
+            let q = [p[0] as f32, p[1] as f32, p[2] as f32];
+            // The previous query's k neighbours are k points within the farthest of them: that bounds
+            // this query's k-th distance from the start (consecutive points are near in leaf order),
+            // so the search prunes from its first leaf on. The answer is unchanged.
+            let bound = if nn.len() == k {
+                nn.iter().filter_map(|&(_, i)| f32_of(i)).fold(0.0f32, |m, n| m.max(dist2(&n, &q)))
+            } else {
+                f32::INFINITY
+            };
+            tree.knn(&q, k, bound, &mut nn);
+            if nn.len() < k && bound.is_finite() {
+                tree.knn(&q, k, f32::INFINITY, &mut nn); // not reached: the bound holds k points
+            }
             if nn.len() < 3 {
                 continue;
             }

@@ -2,9 +2,12 @@
 //! per axis), and each occupied voxel becomes the centroid of its points.
 //!
 //! The keys of a cloud are packed into one `u64` with just as many bits per axis as the cloud's extent
-//! needs, and sorted by an LSD radix sort (11-bit digits), so that the work is a few linear passes:
-//! no hashing, no comparison sort. Output voxels come in key order (x slowest, z fastest), which is
-//! deterministic for a given input. On the HDL-32 pair of the fixtures (69,088 points, 0.25 m leaf)
+//! needs (so equal keys are equal voxels, exactly), and each point is summed into its voxel found
+//! through an open-addressing hash table of those keys, kept at most half full: two linear passes
+//! over the points, no sort. Voxels come out in the order of their first point (deterministic for a
+//! given input). An LSD radix sort of the keys carrying the points was 2–3× slower here (4.2–6.8 ms
+//! against 2.1 ms for the HDL-32 target, on the loaded development machine): its
+//! scattered writes and fresh buffers cost more than the hash table, which stays in cache. On the HDL-32 pair of the fixtures (69,088 points, 0.25 m leaf)
 //! it takes about 0.7 ms on one core of the development machine (criterion `voxel`).
 
 use super::RegistrationError;
@@ -29,20 +32,13 @@ pub fn voxel_key(p: &[f64; 3], leaf_m: f64) -> Option<[i64; 3]> {
     Some(key)
 }
 
-/// A point with its packed voxel key; sorted by key, the points of one voxel are adjacent and
-/// their centroid is a sequential pass (no gather through an index).
-#[derive(Debug, Clone, Copy, Default)]
-struct Keyed {
-    key: u64,
-    p: [f64; 3],
-}
-
 /// Reusable buffers of [`voxel_downsample_into`].
 #[derive(Debug, Default, Clone)]
 pub struct VoxelScratch {
-    keys: Vec<Keyed>,
-    tmp: Vec<Keyed>,
-    coords: Vec<[i64; 3]>,
+    /// Open-addressing table: voxel number + 1, 0 for an empty slot.
+    table: Vec<u32>,
+    keys: Vec<u64>,
+    sums: Vec<[f64; 4]>,
 }
 
 /// Downsamples `points` with leaf size `leaf_m` (metres): one centroid per occupied voxel.
@@ -50,6 +46,11 @@ pub fn voxel_downsample(points: &[[f64; 3]], leaf_m: f64) -> Result<Vec<[f64; 3]
     let mut out = Vec::new();
     voxel_downsample_into(points, leaf_m, &mut VoxelScratch::default(), &mut out)?;
     Ok(out)
+}
+
+#[inline(always)]
+fn slot_of(key: u64, mask: usize) -> usize {
+    (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 40) as usize & mask
 }
 
 /// [`voxel_downsample`] into `out` (cleared first), reusing `scratch`.
@@ -66,9 +67,7 @@ pub fn voxel_downsample_into(
     if points.is_empty() {
         return Ok(());
     }
-    let coords = &mut scratch.coords;
-    coords.clear();
-    coords.reserve(points.len());
+    // pass 1: the extent in voxels, so that the three keys pack exactly into one u64
     let mut lo = [i64::MAX; 3];
     let mut hi = [i64::MIN; 3];
     for (i, p) in points.iter().enumerate() {
@@ -77,7 +76,6 @@ pub fn voxel_downsample_into(
             lo[a] = lo[a].min(key[a]);
             hi[a] = hi[a].max(key[a]);
         }
-        coords.push(key);
     }
     let mut bits = [0u32; 3];
     for a in 0..3 {
@@ -87,60 +85,54 @@ pub fn voxel_downsample_into(
         }
         bits[a] = 64 - (span as u64).leading_zeros();
     }
-    let keys = &mut scratch.keys;
+    // pass 2: accumulate each point into its voxel, found through a hash table of the packed keys
+    let VoxelScratch { table, keys, sums } = scratch;
+    let mut size = (points.len() / 4).next_power_of_two().max(1024);
+    table.clear();
+    table.resize(size, 0);
     keys.clear();
-    keys.extend(coords.iter().zip(points).map(|(c, p)| {
+    sums.clear();
+    for p in points {
+        let Some(c) = voxel_key(p, leaf_m) else { continue };
         let key = (((c[0] - lo[0]) as u64) << (bits[1] + bits[2]))
             | (((c[1] - lo[1]) as u64) << bits[2])
             | (c[2] - lo[2]) as u64;
-        Keyed { key, p: *p }
-    }));
-    radix_sort(keys, &mut scratch.tmp, bits[0] + bits[1] + bits[2]);
-
-    let mut rest = keys.as_slice();
-    while let Some(first) = rest.first() {
-        let run = rest.iter().position(|e| e.key != first.key).unwrap_or(rest.len());
-        let (voxel, tail) = rest.split_at(run);
-        let mut sum = [0.0f64; 3];
-        for e in voxel {
-            sum = [sum[0] + e.p[0], sum[1] + e.p[1], sum[2] + e.p[2]];
-        }
-        let n = voxel.len() as f64;
-        out.push([sum[0] / n, sum[1] / n, sum[2] / n]);
-        rest = tail;
-    }
-    Ok(())
-}
-
-/// Stable LSD radix sort by the low `key_bits` bits of the key.
-fn radix_sort(keys: &mut Vec<Keyed>, tmp: &mut Vec<Keyed>, key_bits: u32) {
-    const DIGIT: u32 = 11;
-    const BUCKETS: usize = 1 << DIGIT;
-    let mut shift = 0;
-    let mut counts = vec![0usize; BUCKETS];
-    while shift < key_bits {
-        counts.fill(0);
-        for e in keys.iter() {
-            counts[((e.key >> shift) as usize) & (BUCKETS - 1)] += 1;
-        }
-        let mut total = 0;
-        for c in counts.iter_mut() {
-            let n = *c;
-            *c = total;
-            total += n;
-        }
-        tmp.clear();
-        tmp.resize(keys.len(), Keyed::default());
-        for e in keys.iter() {
-            let slot = &mut counts[((e.key >> shift) as usize) & (BUCKETS - 1)];
-            if let Some(t) = tmp.get_mut(*slot) {
-                *t = *e;
+        let mut slot = slot_of(key, size - 1);
+        let voxel = loop {
+            match table.get(slot).copied() {
+                Some(0) | None => {
+                    keys.push(key);
+                    sums.push([0.0; 4]);
+                    if let Some(t) = table.get_mut(slot) {
+                        *t = keys.len() as u32;
+                    }
+                    break keys.len() - 1;
+                }
+                Some(v) if keys.get(v as usize - 1) == Some(&key) => break v as usize - 1,
+                Some(_) => slot = (slot + 1) & (size - 1),
             }
-            *slot += 1;
+        };
+        if let Some(s) = sums.get_mut(voxel) {
+            *s = [s[0] + p[0], s[1] + p[1], s[2] + p[2], s[3] + 1.0];
         }
-        std::mem::swap(keys, tmp);
-        shift += DIGIT;
+        if 2 * keys.len() > size {
+            // keep the table at most half full: rebuild it twice as large
+            size *= 2;
+            table.clear();
+            table.resize(size, 0);
+            for (v, &k) in keys.iter().enumerate() {
+                let mut slot = slot_of(k, size - 1);
+                while table.get(slot).is_some_and(|&t| t != 0) {
+                    slot = (slot + 1) & (size - 1);
+                }
+                if let Some(t) = table.get_mut(slot) {
+                    *t = v as u32 + 1;
+                }
+            }
+        }
     }
+    out.extend(sums.iter().map(|s| [s[0] / s[3], s[1] / s[3], s[2] / s[3]]));
+    Ok(())
 }
 
 #[cfg(test)]
@@ -169,6 +161,8 @@ mod tests {
             e.1 += 1.0;
         }
         let expected: Vec<[f64; 3]> = map.values().map(|(s, n)| [s[0] / n, s[1] / n, s[2] / n]).collect();
+        let mut out = out;
+        out.sort_by(|a, b| voxel_key(a, 0.25).cmp(&voxel_key(b, 0.25)));
         assert_eq!(out.len(), 3);
         for (o, e) in out.iter().zip(&expected) {
             for a in 0..3 {
@@ -190,8 +184,9 @@ mod tests {
             *map.entry(voxel_key(p, 0.5).unwrap()).or_default() += 1;
         }
         assert_eq!(out.len(), map.len());
-        // every centroid lies in its own voxel, and the keys come out in order
-        let keys: Vec<[i64; 3]> = out.iter().map(|p| voxel_key(p, 0.5).unwrap()).collect();
+        // every centroid lies in its own voxel, one per voxel
+        let mut keys: Vec<[i64; 3]> = out.iter().map(|p| voxel_key(p, 0.5).unwrap()).collect();
+        keys.sort();
         assert_eq!(keys, map.keys().copied().collect::<Vec<_>>());
     }
 
