@@ -162,7 +162,7 @@ mod tests {
         }
         let expected: Vec<[f64; 3]> = map.values().map(|(s, n)| [s[0] / n, s[1] / n, s[2] / n]).collect();
         let mut out = out;
-        out.sort_by(|a, b| voxel_key(a, 0.25).cmp(&voxel_key(b, 0.25)));
+        out.sort_by_key(|p| voxel_key(p, 0.25));
         assert_eq!(out.len(), 3);
         for (o, e) in out.iter().zip(&expected) {
             for a in 0..3 {
