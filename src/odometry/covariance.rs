@@ -6,8 +6,9 @@
 //! `n` of the smallest eigenvalue: `C = I − (1 − 1e-3)·n·nᵀ`. It is found in closed form (the
 //! trigonometric solution for the eigenvalue, cross products of the rows of `A − λI` for the
 //! vector), with nalgebra's iterative solver as the fallback when the two smallest eigenvalues are
-//! too close for the closed form to be accurate. On the HDL-32 target (≈ 15,000 points, k = 20) the
-//! covariances take about 12 ms on one thread, most of it the k-NN queries (criterion `covariance`).
+//! too close for the closed form to be accurate. On the HDL-32 target (6,147 points, k = 20) the
+//! covariances take 11–12.7 ms on one thread, 80 % of it in the k-NN queries (perf), on a 2-core
+//! machine shared with other jobs (criterion `covariance_t1`).
 
 use nalgebra::{Matrix3, SymmetricEigen};
 

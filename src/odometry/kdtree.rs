@@ -8,9 +8,13 @@
 //! incremental distance), which prunes more than the plane distance alone.
 //!
 //! Coordinates are `f32`: a LiDAR point 100 m away is held to 4 µm, far below any voxel or
-//! correspondence distance; callers compute residuals from their own `f64` points. On the HDL-32
-//! pair (≈ 15,000 points after a 0.25 m voxel grid) a build takes about 1 ms and a 20-NN query
-//! about 1 µs on the development machine (criterion `kdtree_*`).
+//! correspondence distance; callers compute residuals from their own `f64` points (the HDL-32 pair
+//! registers within 1 mm of small_gicp's answer, see `tests/odometry_gicp.rs`). On the HDL-32 target
+//! (6,147 points after a 0.25 m voxel grid; a 2-core machine shared with other jobs, load about 3)
+//! a build takes 0.74–0.85 ms, a 20-NN query 1.6–2.0 µs and a nearest point within 1 m 0.2 µs
+//! (criterion `kdtree_*`). Leaves of 24 points were slower for both queries (11.2 ms against
+//! 10.0 ms for the 6,147 20-NN queries; 1.60 ms against 1.21 ms for the nearest points). The
+//! `kiddo` crate was not compared.
 
 /// Most points in one leaf.
 pub const LEAF_SIZE: usize = 12;

@@ -1,6 +1,7 @@
 //! Splitting work over threads with `std::thread::scope`: contiguous chunks, the calling thread
-//! takes the first one. (rayon would do the same; a pool of our own keeps the dependency tree and
-//! the thread count explicit, and GICP keeps its threads alive across iterations, see `gicp`.)
+//! takes the first one. rayon was not measured against it: two call sites (covariances, and GICP,
+//! which keeps its threads alive across iterations) did not justify a dependency, and the thread
+//! count stays explicit.
 
 /// Most threads any call uses.
 pub const MAX_THREADS: usize = 16;

@@ -6,9 +6,9 @@
 //! through an open-addressing hash table of those keys, kept at most half full: two linear passes
 //! over the points, no sort. Voxels come out in the order of their first point (deterministic for a
 //! given input). An LSD radix sort of the keys carrying the points was 2–3× slower here (4.2–6.8 ms
-//! against 2.1 ms for the HDL-32 target, on the loaded development machine): its
-//! scattered writes and fresh buffers cost more than the hash table, which stays in cache. On the HDL-32 pair of the fixtures (69,088 points, 0.25 m leaf)
-//! it takes about 0.7 ms on one core of the development machine (criterion `voxel`).
+//! against 2.1 ms for the HDL-32 target): its scattered writes and fresh buffers cost more than the
+//! hash table, which stays in cache. The HDL-32 target (69,088 points → 6,147 voxels of 0.25 m)
+//! takes 2.1–3.0 ms (criterion `voxel`; a 2-core machine shared with other jobs, load about 3).
 
 use super::RegistrationError;
 
