@@ -166,6 +166,21 @@ fn the_real_hdl32_pair_converges_to_small_gicps_answer_at_one_and_two_threads() 
 }
 
 #[test]
+fn a_small_source_on_many_threads_is_registered() {
+    // 21 source points over 16 threads make 11 chunks of 2: the thread team must match the chunks
+    let scene = orchard_scene();
+    let target = PreprocessedCloud::from_points(scene.clone(), 20, 1).unwrap();
+    let few: Vec<[f64; 3]> = scene.iter().step_by(scene.len() / 21).take(21).copied().collect();
+    let source = PreprocessedCloud::from_points(few, 20, 16).unwrap();
+    for threads in [1, 3, 16] {
+        let r =
+            align(&target, &source, &Isometry3::identity(), &GicpParams { threads, ..GicpParams::default() }).unwrap();
+        let (rot_deg, trans_m) = difference(&r.t_target_source, &Isometry3::identity());
+        assert!(rot_deg < 0.01 && trans_m < 1e-3, "threads {threads}: {rot_deg}° {trans_m} m");
+    }
+}
+
+#[test]
 fn empty_small_and_non_finite_clouds_are_typed_errors() {
     let pre = PreprocessParams::default();
     assert_eq!(PreprocessedCloud::from_raw(&[], &pre).unwrap_err(), RegistrationError::EmptyCloud);

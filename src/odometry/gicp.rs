@@ -160,9 +160,10 @@ pub fn align(
     if target.is_empty() || source.is_empty() {
         return Err(RegistrationError::EmptyCloud);
     }
-    let threads = params.threads.clamp(1, MAX_THREADS).min(source.len());
+    let len = chunk_len(source.len(), params.threads);
+    // the chunks actually made (fewer than asked when the source is small): one thread each
+    let threads = source.len().div_ceil(len);
     let mut correspondences = vec![NO_MATCH; source.len()];
-    let len = chunk_len(source.len(), threads);
     let max_d2 = (params.max_correspondence_m * params.max_correspondence_m) as f32;
     let ctx = Context { target, source, max_d2, kernel: params.kernel };
     if threads <= 1 {
