@@ -15,23 +15,23 @@ use super::config::OdometryConfig;
 use super::gicp::{Registration, align};
 use crate::config::Invalid;
 
-/// Arguments of `orchard-nav align`; unset options take the `[odometry]` configuration's values.
+/// Arguments of `orchard-nav align`; unset options take the values of the configuration's `odometry` section.
 #[derive(Debug, Clone, clap::Args)]
 pub struct AlignArgs {
     /// Target cloud (PLY, PCD or `x y z` text).
     pub target: PathBuf,
     /// Source cloud, registered onto the target.
     pub source: PathBuf,
-    /// Voxel-grid leaf size (m). Default: [odometry] voxel_m.
+    /// Voxel-grid leaf size (m). Default: `odometry.voxel_m` of the configuration.
     #[arg(long)]
     pub voxel: Option<f64>,
-    /// Neighbours of each covariance. Default: [odometry] neighbors.
+    /// Neighbours of each covariance. Default: `odometry.neighbors` of the configuration.
     #[arg(long)]
     pub neighbors: Option<usize>,
-    /// Maximum correspondence distance (m). Default: [odometry] max_correspondence_m.
+    /// Maximum correspondence distance (m). Default: `odometry.max_correspondence_m` of the configuration.
     #[arg(long)]
     pub max_corr: Option<f64>,
-    /// Threads. Default: [odometry] threads.
+    /// Threads. Default: `odometry.threads` of the configuration.
     #[arg(long)]
     pub threads: Option<usize>,
     /// Timed runs of each kind; the medians are printed.
@@ -44,7 +44,7 @@ pub struct AlignArgs {
 
 #[derive(Debug, thiserror::Error)]
 pub enum AlignError {
-    #[error("{0}")]
+    #[error(transparent)]
     Read(#[from] CloudReadError),
     #[error("{file}: {error}")]
     Preprocess { file: String, error: RegistrationError },
