@@ -6,12 +6,13 @@
 //! `n` of the smallest eigenvalue: `C = I − (1 − 1e-3)·n·nᵀ`. It is found in closed form (the
 //! trigonometric solution for the eigenvalue, cross products of the rows of `A − λI` for the
 //! vector), with nalgebra's iterative solver as the fallback when the two smallest eigenvalues are
-//! too close for the closed form to be accurate. On the HDL-32 target (≈ 15,000 points, k = 20) the
-//! covariances take about 12 ms on one thread, most of it the k-NN queries (criterion `covariance`).
+//! too close for the closed form to be accurate. On the HDL-32 target (6,147 points, k = 20) the
+//! covariances take 11–12.7 ms on one thread, 80 % of it in the k-NN queries (perf), on a 2-core
+//! machine shared with other jobs (criterion `covariance_t1`).
 
 use nalgebra::{Matrix3, SymmetricEigen};
 
-use super::kdtree::KdTree;
+use super::kdtree::{KdTree, dist2};
 use super::parallel::for_each_chunk;
 
 /// A symmetric 3×3 matrix as its upper triangle: `[xx, xy, xz, yy, yz, zz]`.
@@ -139,8 +140,21 @@ pub fn estimate_covariances(points: &[[f64; 3]], tree: &KdTree, k: usize, thread
     out.resize(points.len(), [1.0, 0.0, 0.0, 1.0, 0.0, 1.0]);
     for_each_chunk(out, threads, |start, chunk| {
         let mut nn = Vec::with_capacity(k + 1);
+        let f32_of = |i: u32| points.get(i as usize).map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]);
         for (c, p) in chunk.iter_mut().zip(points.iter().skip(start)) {
-            tree.knn(&[p[0] as f32, p[1] as f32, p[2] as f32], k, f32::INFINITY, &mut nn);
+            let q = [p[0] as f32, p[1] as f32, p[2] as f32];
+            // The previous query's k neighbours are k points within the farthest of them: that bounds
+            // this query's k-th distance from the start (consecutive points are near in leaf order),
+            // so the search prunes from its first leaf on. The answer is unchanged.
+            let bound = if nn.len() == k {
+                nn.iter().filter_map(|&(_, i)| f32_of(i)).fold(0.0f32, |m, n| m.max(dist2(&n, &q)))
+            } else {
+                f32::INFINITY
+            };
+            tree.knn(&q, k, bound, &mut nn);
+            if nn.len() < k && bound.is_finite() {
+                tree.knn(&q, k, f32::INFINITY, &mut nn); // not reached: the bound holds k points
+            }
             if nn.len() < 3 {
                 continue;
             }
