@@ -128,6 +128,26 @@ fn bad_configs_name_file_line_column_key_found_and_expected() {
             "robust_kernel_width = -2.0",
             "`odometry.robust_kernel_width`: found -2, expected a number in (0, 1000]",
         ),
+        (
+            "keyframe_angle_deg",
+            "keyframe_angle_deg = 200.0",
+            "`odometry.keyframe_angle_deg`: found 200, expected a number in (0, 180]",
+        ),
+        (
+            "ground",
+            "ground = \"flat\"",
+            "`odometry.ground`: unknown variant `flat`, expected one of `keep`, `remove`, `sparse`, `split`",
+        ),
+        (
+            "local_map_keyframes",
+            "local_map_keyframes = 0",
+            "`odometry.local_map_keyframes`: found 0, expected an integer in 1..=100",
+        ),
+        (
+            "degeneracy_ratio",
+            "degeneracy_ratio = 2.0",
+            "`odometry.degeneracy_ratio`: found 2, expected a number in (0, 1]",
+        ),
     ];
     for (key, line, expected) in cases {
         let text = with(key, line);

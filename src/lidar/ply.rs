@@ -10,21 +10,28 @@ use super::scan::Scan;
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PlyFormat {
     BinaryLittleEndian,
+    /// Binary little-endian with every property a float (intensity, ring, and time in µs), for
+    /// readers that take nothing else (small_gicp's, which the peer scripts use).
+    BinaryFloats,
     Ascii,
 }
 
 /// Writes `scan` to `w`.
 pub fn write_ply<W: Write>(mut w: W, scan: &Scan, format: PlyFormat) -> io::Result<()> {
     let format_line = match format {
-        PlyFormat::BinaryLittleEndian => "binary_little_endian",
+        PlyFormat::BinaryLittleEndian | PlyFormat::BinaryFloats => "binary_little_endian",
         PlyFormat::Ascii => "ascii",
+    };
+    let (small, time) = match format {
+        PlyFormat::BinaryFloats => ("float", "float time_us"),
+        _ => ("uchar", "uint time"),
     };
     write!(
         w,
         "ply\nformat {format_line} 1.0\ncomment orchard-nav LiDAR scan, sensor frame x forward y left z up (m)\n\
          comment start_stamp_ns {} end_stamp_ns {} complete {}\n\
          element vertex {}\nproperty float x\nproperty float y\nproperty float z\n\
-         property uchar intensity\nproperty uchar ring\nproperty uint time\nend_header\n",
+         property {small} intensity\nproperty {small} ring\nproperty {time}\nend_header\n",
         scan.start.as_nanos(),
         scan.end.as_nanos(),
         scan.complete,
@@ -40,6 +47,16 @@ pub fn write_ply<W: Write>(mut w: W, scan: &Scan, format: PlyFormat) -> io::Resu
                 buf.push(p.intensity);
                 buf.push(p.ring);
                 buf.extend_from_slice(&p.time_offset_ns.to_le_bytes());
+            }
+            w.write_all(&buf)?;
+        }
+        PlyFormat::BinaryFloats => {
+            let mut buf = Vec::with_capacity(scan.points.len() * 24);
+            for p in &scan.points {
+                let extra = [f32::from(p.intensity), f32::from(p.ring), p.time_offset_ns as f32 * 1e-3];
+                for c in p.xyz_m.iter().chain(&extra) {
+                    buf.extend_from_slice(&c.to_le_bytes());
+                }
             }
             w.write_all(&buf)?;
         }

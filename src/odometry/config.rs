@@ -4,6 +4,8 @@ use serde::{Deserialize, Serialize};
 
 use super::cloud::PreprocessParams;
 use super::gicp::{GicpParams, RobustKernel};
+use super::ground::GroundParams;
+use super::odometer::{GroundHandling, OdometerParams};
 use crate::config::{Invalid, check, in_range};
 
 /// The robust kernel of the registration.
@@ -38,6 +40,28 @@ pub struct OdometryConfig {
     pub robust_kernel: RobustKernelSetting,
     /// Width of the robust kernel, in Mahalanobis distance (dimensionless).
     pub robust_kernel_width: f64,
+    /// Points nearer than this (the vehicle itself) or farther are not used (m).
+    pub min_range_m: f64,
+    pub max_range_m: f64,
+    /// Motion-compensate each scan with its per-point times.
+    pub deskew: bool,
+    /// "keep", "remove", "sparse" or "split" (see `odometer::GroundHandling`).
+    pub ground: GroundHandling,
+    /// With "sparse": one ground point per cell of this size (m).
+    pub ground_voxel_m: f64,
+    /// A point at most this far above its cell's lowest point, near the ground plane, is ground (m).
+    pub ground_height_m: f64,
+    /// A new keyframe after this distance, rotation or time since the last.
+    pub keyframe_distance_m: f64,
+    pub keyframe_angle_deg: f64,
+    pub keyframe_interval_s: f64,
+    /// Keyframes in the local map a scan is registered against.
+    pub local_map_keyframes: usize,
+    /// Flag a scan degenerate when its translation information's smallest eigenvalue is below this
+    /// share of its largest.
+    pub degeneracy_ratio: f64,
+    /// When degenerate, keep the prediction along the weak direction.
+    pub degeneracy_hold: bool,
 }
 
 impl Default for OdometryConfig {
@@ -52,6 +76,18 @@ impl Default for OdometryConfig {
             threads: 1,
             robust_kernel: RobustKernelSetting::None,
             robust_kernel_width: 1.0,
+            min_range_m: 1.0,
+            max_range_m: 60.0,
+            deskew: true,
+            ground: GroundHandling::Split,
+            ground_voxel_m: 1.0,
+            ground_height_m: 0.12,
+            keyframe_distance_m: 1.0,
+            keyframe_angle_deg: 10.0,
+            keyframe_interval_s: 5.0,
+            local_map_keyframes: 10,
+            degeneracy_ratio: 0.01,
+            degeneracy_hold: false,
         }
     }
 }
@@ -78,6 +114,47 @@ impl OdometryConfig {
         in_range(e, "odometry.translation_eps_m", self.translation_eps_m, 0.0, 1.0);
         check(e, (1..=16).contains(&self.threads), "odometry.threads", self.threads, "an integer in 1..=16".into());
         in_range(e, "odometry.robust_kernel_width", self.robust_kernel_width, 0.0, 1000.0);
+        in_range(e, "odometry.min_range_m", self.min_range_m, 0.0, 10.0);
+        check(
+            e,
+            self.max_range_m.is_finite() && self.max_range_m > self.min_range_m && self.max_range_m <= 300.0,
+            "odometry.max_range_m",
+            self.max_range_m,
+            format!("more than min_range_m ({}) and at most 300", self.min_range_m),
+        );
+        in_range(e, "odometry.ground_voxel_m", self.ground_voxel_m, 0.0, 10.0);
+        in_range(e, "odometry.ground_height_m", self.ground_height_m, 0.0, 1.0);
+        in_range(e, "odometry.keyframe_distance_m", self.keyframe_distance_m, 0.0, 100.0);
+        in_range(e, "odometry.keyframe_angle_deg", self.keyframe_angle_deg, 0.0, 180.0);
+        in_range(e, "odometry.keyframe_interval_s", self.keyframe_interval_s, 0.0, 3600.0);
+        check(
+            e,
+            (1..=100).contains(&self.local_map_keyframes),
+            "odometry.local_map_keyframes",
+            self.local_map_keyframes,
+            "an integer in 1..=100".into(),
+        );
+        in_range(e, "odometry.degeneracy_ratio", self.degeneracy_ratio, 0.0, 1.0);
+    }
+
+    /// The odometer's parameters.
+    pub fn odometer_params(&self) -> OdometerParams {
+        OdometerParams {
+            preprocess: self.preprocess_params(),
+            gicp: self.gicp_params(),
+            min_range_m: self.min_range_m,
+            max_range_m: self.max_range_m,
+            deskew: self.deskew,
+            ground: self.ground,
+            ground_params: GroundParams { height_m: self.ground_height_m, ..GroundParams::default() },
+            ground_voxel_m: self.ground_voxel_m,
+            keyframe_distance_m: self.keyframe_distance_m,
+            keyframe_angle_deg: self.keyframe_angle_deg,
+            keyframe_interval_s: self.keyframe_interval_s,
+            local_map_keyframes: self.local_map_keyframes,
+            degeneracy_ratio: self.degeneracy_ratio,
+            degeneracy_hold: self.degeneracy_hold,
+        }
     }
 
     pub fn preprocess_params(&self) -> PreprocessParams {

@@ -153,7 +153,7 @@ pub fn run(args: &OdometryArgs, config: &OdometryConfig, lidar: &LidarConfig) ->
                 crate::lidar::ply::write_ply(
                     std::io::BufWriter::new(f),
                     scan,
-                    crate::lidar::ply::PlyFormat::BinaryLittleEndian,
+                    crate::lidar::ply::PlyFormat::BinaryFloats,
                 )
             });
             if let Err(e) = written {
