@@ -103,3 +103,26 @@ fn the_odometer_follows_the_simulated_vehicle_in_a_lane() {
     assert!(f.distance_m > 2.0, "{f:?}");
     assert!(f.ape_m.max_abs < 0.05 && f.final_error_m < 0.05, "{f:?}");
 }
+
+#[test]
+fn the_odometer_thread_takes_scans_and_resets_and_reports_latency() {
+    use orchard_nav::odometry::worker::{OdometerOutput, OdometerWorker};
+    use std::time::Duration;
+    let params = OdometerParams { ground: GroundHandling::Keep, deskew: false, ..OdometerParams::default() };
+    let mut w = OdometerWorker::spawn(Odometer::new(params, Isometry3::identity()), 8).unwrap();
+    let pose_of = |o: OdometerOutput| match o {
+        OdometerOutput::Pose(p) => p,
+        OdometerOutput::Failed { error, .. } => panic!("{error}"),
+    };
+    w.submit(corridor_scan(100_000_000, 1));
+    let first = pose_of(w.results().recv_timeout(Duration::from_secs(30)).unwrap());
+    assert!(first.keyframe);
+    let anchor = Isometry3::translation(3.0, 4.0, 0.0);
+    assert!(w.reset(anchor));
+    w.submit(corridor_scan(200_000_000, 2));
+    let second = pose_of(w.results().recv_timeout(Duration::from_secs(30)).unwrap());
+    assert!(second.keyframe && (second.pose.translation.vector - anchor.translation.vector).norm() < 1e-12);
+    let s = w.stop();
+    assert_eq!((s.submitted, s.processed), (2, 2));
+    assert!(s.max_latency_us > 0);
+}

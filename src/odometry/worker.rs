@@ -163,6 +163,60 @@ impl<In: Send + 'static, Out: Send + 'static> Drop for Worker<In, Out> {
     }
 }
 
+/// The odometer on its own thread: scans through the latest-value slot, poses out; re-anchoring
+/// requests (the paper's row-end reset) go through their own channel so that a scan arriving next
+/// can never replace one, and are applied before the next scan is processed.
+pub struct OdometerWorker {
+    worker: Worker<crate::lidar::scan::Scan, OdometerOutput>,
+    resets: Sender<nalgebra::Isometry3<f64>>,
+}
+
+/// What the odometer thread sends: a pose, or why a scan gave none.
+#[derive(Debug)]
+pub enum OdometerOutput {
+    Pose(super::odometer::OdomPose),
+    Failed { stamp: crate::time::Stamp, error: String },
+}
+
+impl OdometerWorker {
+    /// Starts `odometer` on a thread named "odometry" with room for `capacity` results.
+    pub fn spawn(mut odometer: super::odometer::Odometer, capacity: usize) -> std::io::Result<OdometerWorker> {
+        let (resets, reset_rx) = bounded::<nalgebra::Isometry3<f64>>(4);
+        let worker = Worker::spawn("odometry", capacity, move |scan: crate::lidar::scan::Scan| {
+            while let Ok(pose) = reset_rx.try_recv() {
+                odometer.reset(pose);
+            }
+            Some(match odometer.process(&scan) {
+                Ok(p) => OdometerOutput::Pose(p),
+                Err(e) => OdometerOutput::Failed { stamp: scan.end, error: e.to_string() },
+            })
+        })?;
+        Ok(OdometerWorker { worker, resets })
+    }
+
+    /// Hands over the newest scan (replacing one not yet taken).
+    pub fn submit(&mut self, scan: crate::lidar::scan::Scan) {
+        self.worker.submit(scan);
+    }
+
+    /// Re-anchors the odometer at `pose` before its next scan; false if the request queue is full.
+    pub fn reset(&self, pose: nalgebra::Isometry3<f64>) -> bool {
+        self.resets.try_send(pose).is_ok()
+    }
+
+    pub fn results(&self) -> &Receiver<OdometerOutput> {
+        self.worker.results()
+    }
+
+    pub fn stats(&self) -> WorkerCounts {
+        self.worker.stats()
+    }
+
+    pub fn stop(self) -> WorkerCounts {
+        self.worker.stop()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used)]
