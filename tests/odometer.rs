@@ -111,7 +111,7 @@ fn the_odometer_thread_takes_scans_and_resets_and_reports_latency() {
     let params = OdometerParams { ground: GroundHandling::Keep, deskew: false, ..OdometerParams::default() };
     let mut w = OdometerWorker::spawn(Odometer::new(params, Isometry3::identity()), 8).unwrap();
     let pose_of = |o: OdometerOutput| match o {
-        OdometerOutput::Pose(p) => p,
+        OdometerOutput::Pose(p) => *p,
         OdometerOutput::Failed { error, .. } => panic!("{error}"),
     };
     w.submit(corridor_scan(100_000_000, 1));

@@ -174,7 +174,7 @@ pub struct OdometerWorker {
 /// What the odometer thread sends: a pose, or why a scan gave none.
 #[derive(Debug)]
 pub enum OdometerOutput {
-    Pose(super::odometer::OdomPose),
+    Pose(Box<super::odometer::OdomPose>),
     Failed { stamp: crate::time::Stamp, error: String },
 }
 
@@ -187,7 +187,7 @@ impl OdometerWorker {
                 odometer.reset(pose);
             }
             Some(match odometer.process(&scan) {
-                Ok(p) => OdometerOutput::Pose(p),
+                Ok(p) => OdometerOutput::Pose(Box::new(p)),
                 Err(e) => OdometerOutput::Failed { stamp: scan.end, error: e.to_string() },
             })
         })?;
