@@ -1,7 +1,9 @@
 //! GICP on the real HDL-32 pair of `fixtures/hdl32-small-gicp` (69,088 / 69,792 points; 0.25 m voxel
 //! grid, 20 neighbours, 1 m correspondences): voxel grid, KD-tree build and queries, covariances,
 //! and one registration ("align" on preprocessed clouds, "full" with the preprocessing of both) at
-//! 1 and 2 threads. `cargo bench --bench gicp`. The side-by-side comparison with small_gicp is
+//! 1 and 2 threads; and on the simulated paper orchard (scans of the RS-LiDAR-16 twin in a lane,
+//! decoded by the vehicle's decoder): one scan-to-scan registration and one whole odometer step
+//! (deskew, ground split, two registrations against the local map). `cargo bench --bench gicp`. The side-by-side comparison with small_gicp is
 //! `tools/compare_gicp.sh`.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
@@ -12,6 +14,15 @@ use orchard_nav::odometry::covariance::estimate_covariances;
 use orchard_nav::odometry::kdtree::KdTree;
 use orchard_nav::odometry::voxel::voxel_downsample;
 use orchard_nav::odometry::{GicpParams, PreprocessParams, PreprocessedCloud, align};
+use orchard_nav::lidar::LidarConfig;
+use orchard_nav::lidar::inspect::Inspector;
+use orchard_nav::lidar::scan::Scan;
+use orchard_nav::lidar::sim::LidarTwin;
+use orchard_nav::odometry::odometer::{Odometer, OdometerParams};
+use orchard_nav::sim::scenario::Scenario;
+use orchard_nav::sim::vehicle::Pose3;
+use orchard_nav::sim::world::World;
+use orchard_nav::time::Stamp;
 use std::hint::black_box;
 use std::path::Path;
 
@@ -68,9 +79,72 @@ fn benches(c: &mut Criterion) {
     }
 }
 
+/// Scans of the RS-LiDAR-16 twin in lane 1 of the default orchard, the vehicle moving 3 cm a scan.
+fn orchard_scans(n: usize) -> Vec<Scan> {
+    let scenario = Scenario::default();
+    let world = World::build(&scenario).unwrap();
+    let lane = world.lanes_y_m[1];
+    let mut twin = LidarTwin::new(&scenario, &world, 3, Stamp::ZERO).unwrap();
+    let z = world.ground.height_at(40.0, lane);
+    let pose_at = |t: Stamp| Pose3 {
+        stamp: t,
+        position: nalgebra::Vector3::new(40.0 + 0.3 * t.as_secs_f64(), lane, z),
+        roll_rad: 0.0,
+        pitch_rad: 0.0,
+        yaw_rad: 0.0,
+    };
+    let mut packets = Vec::new();
+    twin.run_until(Stamp(((n as u64) + 2) * 100_000_000), &pose_at, &mut |p| packets.push(p)).unwrap();
+    let mut inspector = Inspector::new(&LidarConfig::default(), None).unwrap();
+    let mut scans = Vec::new();
+    for (i, p) in packets.iter().enumerate() {
+        let time = std::time::Duration::from_nanos(p.stamp.as_nanos());
+        if let Some(s) = inspector.push(i as u64, time, p.dst_port, &p.payload)
+            && s.complete
+        {
+            scans.push(s);
+        }
+    }
+    scans
+}
+
+fn orchard(c: &mut Criterion) {
+    let scans = orchard_scans(12);
+    let xyz = |s: &Scan| -> Vec<[f64; 3]> {
+        s.points.iter().map(|p| [f64::from(p.xyz_m[0]), f64::from(p.xyz_m[1]), f64::from(p.xyz_m[2])]).collect()
+    };
+    let pre = PreprocessParams::default();
+    let tp = PreprocessedCloud::from_raw(&xyz(&scans[0]), &pre).unwrap();
+    let sp = PreprocessedCloud::from_raw(&xyz(&scans[1]), &pre).unwrap();
+    c.bench_function("orchard_rs16_align_t1", |b| {
+        b.iter(|| align(&tp, &sp, &Isometry3::identity(), &GicpParams::default()).unwrap())
+    });
+    c.bench_function("orchard_rs16_full_t1", |b| {
+        b.iter(|| {
+            let tp = PreprocessedCloud::from_raw(&xyz(&scans[0]), &pre).unwrap();
+            let sp = PreprocessedCloud::from_raw(&xyz(&scans[1]), &pre).unwrap();
+            align(&tp, &sp, &Isometry3::identity(), &GicpParams::default()).unwrap()
+        })
+    });
+    // the odometer warmed up on the first ten scans, then one step on the next (the map not rebuilt)
+    let params = OdometerParams { keyframe_distance_m: 1e3, keyframe_interval_s: 1e3, ..OdometerParams::default() };
+    let mut odometer = Odometer::new(params, Isometry3::identity());
+    for s in &scans[..10] {
+        odometer.process(s).unwrap();
+    }
+    let next = scans[10].clone();
+    c.bench_function("orchard_odometer_step_split_t1", |b| {
+        b.iter_batched(
+            || (odometer.clone(), next.clone()),
+            |(mut o, s)| o.process(&s).unwrap(),
+            criterion::BatchSize::LargeInput,
+        )
+    });
+}
+
 criterion_group! {
     name = gicp;
     config = Criterion::default().sample_size(20).measurement_time(std::time::Duration::from_secs(2)).warm_up_time(std::time::Duration::from_millis(500));
-    targets = benches
+    targets = benches, orchard
 }
 criterion_main!(gicp);

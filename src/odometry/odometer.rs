@@ -152,7 +152,7 @@ pub struct OdometerCounts {
 const LOST_LIMIT: u32 = 3;
 
 /// The odometer.
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub struct Odometer {
     params: OdometerParams,
     pose: Isometry3<f64>,
