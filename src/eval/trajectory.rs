@@ -7,7 +7,8 @@
 //! - **APE**: position error at every estimated pose (statistics of `metrics::ErrorStats`);
 //! - **drift**: the error at the end over the distance travelled (truth), in %;
 //! - **RPE**: for every pose, the pose `segment_m` further along the true path; the error of the
-//!   estimated relative motion between them, as % of the segment (KITTI's translational error),
+//!   estimated relative motion between them, as % of the true distance between them (KITTI's
+//!   translational error),
 //!   mean and max over all segments.
 
 use nalgebra::{Isometry3, Translation3, Vector3};
@@ -83,11 +84,11 @@ pub fn compare(truth: &[TumPose], estimate: &[TumPose], segment_m: f64) -> Optio
         while along.get(j).is_some_and(|&dj| dj < di + segment_m) {
             j += 1;
         }
-        let (Some(tj), Some(ej)) = (tru.get(j), est.get(j)) else { break };
+        let (Some(tj), Some(ej), Some(&dj)) = (tru.get(j), est.get(j), along.get(j)) else { break };
         let true_rel = ti.inverse() * tj;
         let est_rel = ei.inverse() * ej;
         let err = (true_rel.inverse() * est_rel).translation.vector.norm();
-        rpe.push(100.0 * err / segment_m);
+        rpe.push(100.0 * err / (dj - di).max(1e-9));
     }
     let final_error_m = errors.last().copied().unwrap_or(0.0);
     Some(TrajectoryFigures {
