@@ -9,16 +9,16 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::Isometry3;
-use orchard_nav::odometry::cloud_io::read_cloud;
-use orchard_nav::odometry::covariance::estimate_covariances;
-use orchard_nav::odometry::kdtree::KdTree;
-use orchard_nav::odometry::voxel::voxel_downsample;
-use orchard_nav::odometry::{GicpParams, PreprocessParams, PreprocessedCloud, align};
 use orchard_nav::lidar::LidarConfig;
 use orchard_nav::lidar::inspect::Inspector;
 use orchard_nav::lidar::scan::Scan;
 use orchard_nav::lidar::sim::LidarTwin;
+use orchard_nav::odometry::cloud_io::read_cloud;
+use orchard_nav::odometry::covariance::estimate_covariances;
+use orchard_nav::odometry::kdtree::KdTree;
 use orchard_nav::odometry::odometer::{Odometer, OdometerParams};
+use orchard_nav::odometry::voxel::voxel_downsample;
+use orchard_nav::odometry::{GicpParams, PreprocessParams, PreprocessedCloud, align};
 use orchard_nav::sim::scenario::Scenario;
 use orchard_nav::sim::vehicle::Pose3;
 use orchard_nav::sim::world::World;

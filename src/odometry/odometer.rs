@@ -148,6 +148,15 @@ pub struct OdometerCounts {
     pub resets: u64,
 }
 
+/// (m, rad): how far from the prediction an unconverged registration may land and still be used.
+const UNCONVERGED_JUMP: (f64, f64) = (0.1, 0.035);
+
+/// Whether `b` lies farther than `limit` (translation or rotation) from `a`.
+fn beyond(a: &Isometry3<f64>, b: &Isometry3<f64>, limit: (f64, f64)) -> bool {
+    let d = a.inverse() * b;
+    d.translation.vector.norm() > limit.0 || d.rotation.angle() > limit.1
+}
+
 /// Scans failing registration in a row before the map is dropped and restarted at the prediction.
 const LOST_LIMIT: u32 = 3;
 
@@ -251,6 +260,9 @@ impl Odometer {
             return Ok(self.output(scan.end, Matrix6::zeros(), None, 1.0, 0.0, 0, source.len(), true, false, 1.0));
         };
         let reg = match align(map, &source, &init, &self.params.gicp) {
+            // a registration that ran out of iterations far from the motion model's prediction is
+            // not believed (seen once at the start of a headland turn: 20 iterations, 0.27 m off)
+            Ok(r) if !r.converged && beyond(&init, &r.t_target_source, UNCONVERGED_JUMP) => None,
             Ok(r) if r.inliers >= needed => Some(r),
             Ok(_) | Err(RegistrationError::NoCorrespondences { .. } | RegistrationError::Degenerate { .. }) => None,
             Err(e) => return Err(e.into()),
