@@ -90,7 +90,7 @@ fn the_odometer_follows_the_simulated_vehicle_in_a_lane() {
         threads: None,
         max_scans: None,
         skip: 0,
-        scans_out: None,
+        scans_out: Some(tmp.path().join("scans")),
         log: None,
     };
     let r = run(&args, &config.odometry, &config.lidar).unwrap();
@@ -102,6 +102,21 @@ fn the_odometer_follows_the_simulated_vehicle_in_a_lane() {
     println!("{f:?}");
     assert!(f.distance_m > 2.0, "{f:?}");
     assert!(f.ape_m.max_abs < 0.05 && f.final_error_m < 0.05, "{f:?}");
+
+    // the same scans as PLY files named by their time: the folder input (no per-point times)
+    let from_dir = OdometryArgs {
+        pcap: None,
+        scans_dir: Some(tmp.path().join("scans")),
+        out: tmp.path().join("poses_dir.tum"),
+        scans_out: None,
+        ..args.clone()
+    };
+    let r2 = run(&from_dir, &config.odometry, &config.lidar).unwrap();
+    assert_eq!(r2.poses, r.poses);
+    let est2 = tum::parse(&std::fs::read_to_string(&from_dir.out).unwrap(), "est").unwrap();
+    assert!((est2[0].t_s - est[0].t_s).abs() < 1e-5, "stamped from the file names");
+    let f2 = trajectory::compare(&truth, &est2, 1.0).unwrap();
+    assert!(f2.final_error_m < 0.08, "{f2:?}");
 }
 
 #[test]
