@@ -104,8 +104,7 @@ pub fn params_from(config: &OdometryConfig, ground: Option<GroundArg>, threads: 
     if let Some(t) = threads {
         c.threads = t;
     }
-    let mut p =
-        OdometerParams { preprocess: c.preprocess_params(), gicp: c.gicp_params(), ..OdometerParams::default() };
+    let mut p = c.odometer_params();
     if let Some(g) = ground {
         p.ground = match g {
             GroundArg::Keep => GroundHandling::Keep,
@@ -312,4 +311,26 @@ fn read_scans_dir(dir: &Path, step: &mut dyn FnMut(&Scan) -> bool) -> Result<(),
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_configured_odometer_keys_reach_the_odometer_and_the_flags_override_them() {
+        let c = OdometryConfig {
+            keyframe_distance_m: 0.5,
+            local_map_keyframes: 20,
+            deskew: false,
+            ground: GroundHandling::Keep,
+            threads: 1,
+            ..OdometryConfig::default()
+        };
+        let p = params_from(&c, None, None);
+        assert_eq!((p.keyframe_distance_m, p.local_map_keyframes, p.deskew), (0.5, 20, false));
+        assert_eq!(p.ground, GroundHandling::Keep);
+        let p = params_from(&c, Some(GroundArg::Remove), Some(2));
+        assert_eq!((p.ground, p.gicp.threads, p.preprocess.threads), (GroundHandling::Remove, 2, 2));
+    }
 }
