@@ -177,3 +177,16 @@ impl OdometryConfig {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_default_section_gives_the_cores_own_defaults() {
+        let p = OdometryConfig::default().odometer_params();
+        assert_eq!(p.preprocess, PreprocessParams::default());
+        assert_eq!(p.gicp, GicpParams::default());
+        assert_eq!(p.ground_params, GroundParams::default());
+    }
+}

@@ -71,24 +71,10 @@ pub struct OdometerParams {
     pub degeneracy_hold: bool,
 }
 
+/// The defaults are `[odometry]`'s: one list of default values, in `OdometryConfig`.
 impl Default for OdometerParams {
     fn default() -> Self {
-        OdometerParams {
-            preprocess: PreprocessParams::default(),
-            gicp: GicpParams::default(),
-            min_range_m: 1.0,
-            max_range_m: 60.0,
-            deskew: true,
-            ground: GroundHandling::Split,
-            ground_params: GroundParams::default(),
-            ground_voxel_m: 1.0,
-            keyframe_distance_m: 1.0,
-            keyframe_angle_deg: 10.0,
-            keyframe_interval_s: 5.0,
-            local_map_keyframes: 10,
-            degeneracy_ratio: 0.01,
-            degeneracy_hold: false,
-        }
+        super::OdometryConfig::default().odometer_params()
     }
 }
 
