@@ -388,23 +388,36 @@ impl Config {
 
     /// Reads, parses and validates a configuration file.
     pub fn load(path: &Path) -> Result<Config, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
-            file: path.to_owned(),
-            line: 0,
-            column: 0,
-            key: None,
-            message: format!("cannot read: {e}"),
-        })?;
-        Config::from_toml(&text, path)
+        Config::from_toml(&read_text(path)?, path)
     }
 
     /// Parses and validates `text`; `file` names it in errors.
     pub fn from_toml(text: &str, file: &Path) -> Result<Config, ConfigError> {
-        let config: Config = toml::from_str(text).map_err(|err| toml_error(text, file, &err))?;
-        match config.validate().into_iter().next() {
-            None => Ok(config),
-            Some(inv) => Err(locate_error(text, file, inv)),
-        }
+        parse_validated(text, file, Config::validate)
+    }
+}
+
+/// The text of a TOML file, or an error naming it.
+pub(crate) fn read_text(path: &Path) -> Result<String, ConfigError> {
+    std::fs::read_to_string(path).map_err(|e| ConfigError {
+        file: path.to_owned(),
+        line: 0,
+        column: 0,
+        key: None,
+        message: format!("cannot read: {e}"),
+    })
+}
+
+/// Parses `text` into a `T` and validates it; the first problem becomes an error located in `file`.
+pub(crate) fn parse_validated<T: serde::de::DeserializeOwned>(
+    text: &str,
+    file: &Path,
+    validate: impl FnOnce(&T) -> Vec<Invalid>,
+) -> Result<T, ConfigError> {
+    let value: T = toml::from_str(text).map_err(|err| toml_error(text, file, &err))?;
+    match validate(&value).into_iter().next() {
+        None => Ok(value),
+        Some(inv) => Err(locate_error(text, file, inv)),
     }
 }
 

@@ -10,7 +10,7 @@
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-use crate::config::{ConfigError, Invalid, check, in_range, locate_error, toml_error};
+use crate::config::{ConfigError, Invalid, check, in_range, parse_validated, read_text};
 
 /// The whole scenario.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -594,22 +594,11 @@ impl Scenario {
 
     /// Reads and validates a scenario file.
     pub fn load(path: &Path) -> Result<Scenario, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
-            file: path.to_owned(),
-            line: 0,
-            column: 0,
-            key: None,
-            message: format!("cannot read: {e}"),
-        })?;
-        Scenario::from_toml(&text, path)
+        Scenario::from_toml(&read_text(path)?, path)
     }
 
     pub fn from_toml(text: &str, file: &Path) -> Result<Scenario, ConfigError> {
-        let scenario: Scenario = toml::from_str(text).map_err(|err| toml_error(text, file, &err))?;
-        match scenario.validate().into_iter().next() {
-            None => Ok(scenario),
-            Some(inv) => Err(locate_error(text, file, inv)),
-        }
+        parse_validated(text, file, Scenario::validate)
     }
 }
 
