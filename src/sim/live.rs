@@ -12,15 +12,11 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use super::route::scenario_route;
-use super::run::{STEP, SimError, sub_seed};
+use super::run::{Rig, STEP, SimError};
 use super::scenario::Scenario;
 use super::truth::TruthBuffer;
-use super::vehicle::SimVehicle;
-use super::world::World;
-use crate::geo::Pose2;
-use crate::gnss::sim::{EpochOutput, ReceiverTwin};
-use crate::lidar::sim::{LidarPacket, LidarTwin};
+use crate::gnss::sim::EpochOutput;
+use crate::lidar::sim::LidarPacket;
 use crate::motor::MotorConfig;
 use crate::motor::sim::spawn_keya_pty;
 use crate::time::{Clock, Stamp, SystemClock};
@@ -65,15 +61,11 @@ pub fn run_live(
         let path = std::path::PathBuf::from(what);
         move |source| SimError::Io { path: path.clone(), source }
     };
-    let world = World::build(s)?;
-    let (route, _) = scenario_route(s, &world)?;
-    let start = route.vertices().first().map_or(Pose2::default(), |p| Pose2::new(p.x, p.y, route.start_yaw_rad()));
+    let Rig { world, mut vehicle, mut lidar, mut gnss, .. } = Rig::build(s)?;
     let clock: Arc<dyn Clock> = Arc::new(SystemClock::new());
-    let mut vehicle = SimVehicle::new(&s.vehicle, &world, start, Stamp::ZERO, sub_seed(s.seed, 1));
-    let mut lidar = LidarTwin::new(s, &world, sub_seed(s.seed, 2), Stamp::ZERO)?;
     // the ground the sensor sees from the start, sampled before the clock starts
-    lidar.index().sample_ground_around(start.x_m, start.y_m, s.lidar.max_range_m.min(GROUND_WARM_M));
-    let mut gnss = ReceiverTwin::new(&s.gnss, s.vehicle.antenna_position_m, sub_seed(s.seed, 3), s.start_unix_s)?;
+    let start = vehicle.pose().position;
+    lidar.index().sample_ground_around(start.x, start.y, s.lidar.max_range_m.min(GROUND_WARM_M));
 
     let (mut gnss_master, gnss_slave) = serialport::TTYPort::pair()
         .map_err(|e| SimError::Io { path: "pseudo-terminal".into(), source: std::io::Error::from(e) })?;

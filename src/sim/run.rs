@@ -36,7 +36,9 @@ use super::vehicle::{Pose3, SimVehicle};
 use super::world::{World, WorldError};
 use crate::config::Config;
 use crate::control::kinematics::TrackSpeeds;
+use crate::control::route::Route;
 use crate::control::tracker::{PathTracker, TrackerMode};
+use crate::control::waypoints::GeoRoute;
 use crate::eval::tum::{TumPose, line as tum_line};
 use crate::geo::Pose2;
 use crate::gnss::FixQuality;
@@ -151,19 +153,37 @@ fn tum(pose: &Pose3, start_unix_s: f64, offset_m: Option<&[f64; 3]>) -> String {
     })
 }
 
+/// What both ways of running a scenario (`simulate`, `sim-vehicle`) start from: the world, its route,
+/// and the vehicle at the route's start with the LiDAR and GNSS twins, each on its own sub-seed.
+pub(crate) struct Rig {
+    pub world: World,
+    pub route: Route,
+    pub geo_route: GeoRoute,
+    pub vehicle: SimVehicle,
+    pub lidar: LidarTwin,
+    pub gnss: ReceiverTwin,
+}
+
+impl Rig {
+    pub(crate) fn build(s: &Scenario) -> Result<Rig, SimError> {
+        let world = World::build(s)?;
+        let (route, geo_route) = scenario_route(s, &world)?;
+        let start = route.vertices().first().map_or(Pose2::default(), |p| Pose2::new(p.x, p.y, route.start_yaw_rad()));
+        let vehicle = SimVehicle::new(&s.vehicle, &world, start, Stamp::ZERO, sub_seed(s.seed, 1));
+        let lidar = LidarTwin::new(s, &world, sub_seed(s.seed, 2), Stamp::ZERO)?;
+        let gnss = ReceiverTwin::new(&s.gnss, s.vehicle.antenna_position_m, sub_seed(s.seed, 3), s.start_unix_s)?;
+        Ok(Rig { world, route, geo_route, vehicle, lidar, gnss })
+    }
+}
+
 /// Runs `s` and writes the recording into `out`.
 pub fn simulate(s: &Scenario, out: &Path, progress: &mut dyn FnMut(&Progress)) -> Result<SimSummary, SimError> {
     let wall = Instant::now();
     std::fs::create_dir_all(out).map_err(|source| SimError::Io { path: out.to_owned(), source })?;
-    let world = World::build(s)?;
-    let (route, geo_route) = scenario_route(s, &world)?;
+    let Rig { world, route, geo_route, mut vehicle, mut lidar, mut gnss } = Rig::build(s)?;
     let config = driver_config(s);
     let route_length_m = route.length_m();
-    let start = route.vertices().first().map_or(Pose2::default(), |p| Pose2::new(p.x, p.y, route.start_yaw_rad()));
     let mut tracker = PathTracker::new(route.clone(), &config);
-    let mut vehicle = SimVehicle::new(&s.vehicle, &world, start, Stamp::ZERO, sub_seed(s.seed, 1));
-    let mut lidar = LidarTwin::new(s, &world, sub_seed(s.seed, 2), Stamp::ZERO)?;
-    let mut gnss = ReceiverTwin::new(&s.gnss, s.vehicle.antenna_position_m, sub_seed(s.seed, 3), s.start_unix_s)?;
     let mut imu = ImuTwin::new(&s.imu, &world, s.vehicle.lidar_position_m, sub_seed(s.seed, 4))?;
 
     let record_err = |name: &str| {
