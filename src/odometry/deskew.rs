@@ -8,7 +8,7 @@
 //! exp(s·ξ) with ξ = log(motion), evaluated in [`BINS`] time bins (the bin width, 0.8 ms, moves a
 //! point by under 0.4 mm at 0.5 rad/s and 10 m, against the sensor's ±2 cm range noise).
 
-use nalgebra::{Isometry3, Matrix3, Point3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
 
 use crate::lidar::scan::ScanPoint;
 
@@ -61,16 +61,11 @@ pub fn pose_at_fraction(motion: &Isometry3<f64>, s: f64) -> Isometry3<f64> {
     interpolate(&motion.rotation.scaled_axis(), &motion.translation.vector, s)
 }
 
-/// Applies `t` to a point given as f32 coordinates.
-pub fn transform_f32(t: &Isometry3<f64>, p: [f32; 3]) -> [f32; 3] {
-    let q = t * Point3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
-    [q.x as f32, q.y as f32, q.z as f32]
-}
-
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used, clippy::indexing_slicing)]
     use super::*;
+    use nalgebra::Point3;
 
     /// A static world seen by a sensor that moves with `motion` during a 0.1 s scan: each point's
     /// coordinates are those of a fixed world point in the sensor frame at its firing time.
@@ -102,23 +97,18 @@ mod tests {
             })
             .collect();
         let mut points = skewed(&world, &motion);
-        let before: f64 = points
-            .iter()
-            .zip(&world)
-            .map(|(p, w)| {
-                let q = motion.inverse() * w;
-                (Vector3::new(f64::from(p.xyz_m[0]), f64::from(p.xyz_m[1]), f64::from(p.xyz_m[2])) - q.coords).norm()
-            })
-            .fold(0.0, f64::max);
+        // the largest distance of a point from where the sensor sees its world point at the scan's end
+        let largest_error = |points: &[ScanPoint]| {
+            let end = motion.inverse();
+            points
+                .iter()
+                .zip(&world)
+                .map(|(p, w)| (Point3::from(p.xyz_m.map(f64::from)) - end * w).norm())
+                .fold(0.0, f64::max)
+        };
+        let before = largest_error(&points);
         deskew_to_end(&mut points, 100_000_000, &motion);
-        let after: f64 = points
-            .iter()
-            .zip(&world)
-            .map(|(p, w)| {
-                let q = motion.inverse() * w;
-                (Vector3::new(f64::from(p.xyz_m[0]), f64::from(p.xyz_m[1]), f64::from(p.xyz_m[2])) - q.coords).norm()
-            })
-            .fold(0.0, f64::max);
+        let after = largest_error(&points);
         assert!(before > 0.4, "the skew is visible: {before}");
         assert!(after < 1e-3, "largest error after deskewing {after}");
     }
