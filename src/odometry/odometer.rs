@@ -403,8 +403,8 @@ impl Odometer {
             // the motion over the scan: the predicted motion is over the interval between scan ends,
             // which is the scan's own length for a sensor turning continuously
             let interval = self.velocity.map_or(duration_ns, |(_, dt)| dt).max(1);
+            // (no motion model yet: the prediction is the identity, and so is this)
             let over_scan = scale(motion, duration_ns as f64 / interval as f64);
-            let over_scan = if self.velocity.is_some() { over_scan } else { Isometry3::identity() };
             deskew_to_end(&mut self.points, duration_ns, &over_scan);
         }
         self.xyz.clear();
