@@ -12,7 +12,8 @@ use serde::Serialize;
 use std::collections::{BTreeMap, BTreeSet};
 use std::io::Read;
 
-use crate::gnss::{FirstSeen, FixQuality, GnssConfig, GnssDecoder, GnssFix, Located, Message};
+use crate::gnss::{FirstSeen, GnssConfig, GnssDecoder, Located, Message};
+use crate::msg::{FixQuality, GnssFix};
 use crate::record::{IMU_CSV_HEADER, ImuCsvReader, RawReader, RecordError, is_raw};
 use crate::time::Stamp;
 

@@ -20,6 +20,7 @@ pub mod gnss;
 pub mod inspect;
 pub mod lidar;
 pub mod motor;
+pub mod msg;
 pub mod odometry;
 pub mod record;
 pub mod sim;

@@ -3,9 +3,9 @@
 //! NovAtel and INS sentences; output committed as `fixtures/gnss/golden.jsonl`).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use orchard_nav::gnss::fix::{FixQuality, STATUS_FIX, STATUS_GBAS_FIX};
 use orchard_nav::gnss::novatel::NovatelLog;
-use orchard_nav::gnss::{GnssConfig, GnssDecoder, GnssFix, Located, Message};
+use orchard_nav::gnss::{GnssConfig, GnssDecoder, Located, Message};
+use orchard_nav::msg::{FixQuality, GnssFix, STATUS_FIX, STATUS_GBAS_FIX};
 use orchard_nav::time::Stamp;
 use serde_json::Value;
 use std::collections::BTreeMap;

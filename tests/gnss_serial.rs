@@ -4,9 +4,9 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use nix::pty::openpty;
-use orchard_nav::gnss::fix::{FixQuality, STATUS_GBAS_FIX};
+use orchard_nav::gnss::GnssConfig;
 use orchard_nav::gnss::reader::{ReaderStats, SerialOpener, run};
-use orchard_nav::gnss::{GnssConfig, GnssFix};
+use orchard_nav::msg::{FixQuality, GnssFix, STATUS_GBAS_FIX};
 use orchard_nav::time::SystemClock;
 use std::fs::File;
 use std::io::Write;

@@ -6,7 +6,8 @@
 
 use nalgebra::Vector3;
 use orchard_nav::gnss::sim::{EpochOutput, ReceiverOptions, ReceiverTwin, Solution};
-use orchard_nav::gnss::{FixQuality, GnssConfig, GnssDecoder, GnssFix, Message, Sentence};
+use orchard_nav::gnss::{GnssConfig, GnssDecoder, Message, Sentence};
+use orchard_nav::msg::{FixQuality, GnssFix};
 use orchard_nav::sim::scenario::{GnssFormat, GnssSimSpec, NetSpec, Scenario};
 use orchard_nav::sim::vehicle::Pose3;
 use orchard_nav::sim::world::{Sky, World};

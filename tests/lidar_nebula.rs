@@ -20,9 +20,10 @@
 
 use orchard_nav::lidar::helios16p::Helios16pDecoder;
 use orchard_nav::lidar::pcap::Packets;
-use orchard_nav::lidar::scan::{Scan, ScanAssembler, ScanLimits};
+use orchard_nav::lidar::scan::{ScanAssembler, ScanLimits};
 use orchard_nav::lidar::vlp16::{AzimuthRule, Vlp16Decoder};
 use orchard_nav::lidar::{DecodeError, DecoderOptions, PacketInfo, PacketPoint, ReturnMode};
+use orchard_nav::msg::Scan;
 use orchard_nav::time::Stamp;
 use std::path::{Path, PathBuf};
 

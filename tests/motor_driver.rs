@@ -3,11 +3,11 @@
 //! behind a stable symlink, as udev provides) is reopened without restarting the daemon.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use orchard_nav::control::kinematics::TrackSpeeds;
 use orchard_nav::motor::driver::{self, MotorDrive};
-use orchard_nav::motor::machine::Phase;
 use orchard_nav::motor::sim;
 use orchard_nav::motor::{DriverKind, MotorConfig, Transport};
+use orchard_nav::msg::DrivePhase;
+use orchard_nav::msg::TrackSpeeds;
 use orchard_nav::time::{Clock, SystemClock};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -46,7 +46,7 @@ fn a_dry_run_opens_no_device_and_fails_safe() {
             drive.turn(Duration::from_millis(5));
         }
         let s = drive.status();
-        assert_eq!((s.phase, s.commanded), (Phase::CommLost, TrackSpeeds::ZERO), "{driver:?}");
+        assert_eq!((s.phase, s.commanded), (DrivePhase::CommLost, TrackSpeeds::ZERO), "{driver:?}");
         assert!(s.counters.frames_sent > 10);
         assert_eq!(s.counters.io_errors, 0);
     }
@@ -73,11 +73,11 @@ fn the_driver_reopens_its_adapter_after_it_is_unplugged_and_plugged_back() {
         }
         false
     };
-    assert!(turn_until(&mut drive, Duration::from_secs(5), &|d| d.status().phase == Phase::Running));
+    assert!(turn_until(&mut drive, Duration::from_secs(5), &|d| d.status().phase == DrivePhase::Running));
 
     // unplugged: the pseudo-terminal goes away, reads and writes fail
     twin.stop().unwrap();
-    assert!(turn_until(&mut drive, Duration::from_secs(3), &|d| d.status().phase == Phase::CommLost));
+    assert!(turn_until(&mut drive, Duration::from_secs(3), &|d| d.status().phase == DrivePhase::CommLost));
     assert!(turn_until(&mut drive, Duration::from_secs(3), &|d| d.status().counters.io_errors > 0));
 
     // plugged back: a new device behind the same name
@@ -91,6 +91,6 @@ fn the_driver_reopens_its_adapter_after_it_is_unplugged_and_plugged_back() {
     assert!(back, "not driving again: {:?}", drive.status());
     println!("reconnected and driving {} ms after the adapter came back", start.elapsed().as_millis());
     let s = drive.shutdown();
-    assert_eq!(s.phase, Phase::Stopped);
+    assert_eq!(s.phase, DrivePhase::Stopped);
     assert_eq!(twin.with(|t| t.report()).enabled, [false, false]);
 }

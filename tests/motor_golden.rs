@@ -7,9 +7,10 @@ use orchard_nav::motor::keya::{
     Channel, Command, DualFaults, FromDriver, Heartbeat, HeartbeatLayout, Message, Query, Reply, SingleFaults,
     SpeedEncoding, Telemetry,
 };
-use orchard_nav::motor::machine::{ChannelReport, Event, Heard, Protocol};
+use orchard_nav::motor::machine::{Event, Heard, Protocol};
 use orchard_nav::motor::protocol::{CommandScale, KeyaProtocol};
 use orchard_nav::motor::{MotorConfig, Side};
+use orchard_nav::msg::ChannelReport;
 use std::path::Path;
 
 struct Line {

@@ -3,14 +3,15 @@
 //! No I/O, no sleeping: a second of driving takes microseconds, and each test is deterministic.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use orchard_nav::control::kinematics::TrackSpeeds;
 use orchard_nav::motor::can::CanFrame;
 use orchard_nav::motor::keya::{Channel, Command, DualFaults, HeartbeatLayout, SingleFaults};
-use orchard_nav::motor::machine::{DriveMachine, Phase, Protocol, Timing};
+use orchard_nav::motor::machine::{DriveMachine, Protocol, Timing};
 use orchard_nav::motor::protocol::{Exchange, KeyaProtocol, ZlacProtocol};
 use orchard_nav::motor::sim::{KeyaTwin, ZlacTwin};
 use orchard_nav::motor::zlac8015d::{Direction, Request, Response, RtuFramer, ZlacFaults, control, reg};
 use orchard_nav::motor::{DriverKind, MotorConfig, Side, SpeedScale};
+use orchard_nav::msg::DrivePhase;
+use orchard_nav::msg::TrackSpeeds;
 use orchard_nav::time::Stamp;
 use std::time::Duration;
 
@@ -101,7 +102,7 @@ const FORWARD: TrackSpeeds = TrackSpeeds { left_mps: 0.5, right_mps: 0.3 };
 fn the_drive_enables_both_channels_then_follows_a_fresh_command() {
     let mut b = KeyaBench::new(MotorConfig::default());
     b.drive(FORWARD, Duration::from_millis(300));
-    assert_eq!(b.m.phase(), Phase::Running);
+    assert_eq!(b.m.phase(), DrivePhase::Running);
     assert_eq!(b.twin.report().enabled, [true, true]);
     assert!(close(b.tracks(), FORWARD), "{:?}", b.tracks());
     let s = b.m.status();
@@ -144,7 +145,7 @@ fn a_stale_command_is_replaced_by_zero_with_the_channels_held() {
         b.t.saturating_since(last).as_millis()
     );
     let s = b.m.status();
-    assert_eq!((s.phase, s.command_fresh, s.counters.stale_commands), (Phase::Running, false, 1));
+    assert_eq!((s.phase, s.command_fresh, s.counters.stale_commands), (DrivePhase::Running, false, 1));
     assert_eq!(b.twin.report().enabled, [true, true], "zero with enable holds the tracks");
     // a fresh command moves the tracks again
     b.drive(FORWARD, Duration::from_millis(100));
@@ -179,7 +180,7 @@ fn a_fault_zeroes_and_disables_then_re_enables_once_it_has_cleared() {
     b.twin.inject_fault(Side::Right, DualFaults::ROTOR_SENSOR);
     b.drive(FORWARD, Duration::from_millis(150));
     let s = b.m.status();
-    assert_eq!(s.phase, Phase::Faulted);
+    assert_eq!(s.phase, DrivePhase::Faulted);
     assert_eq!(s.counters.faults_seen, 1);
     assert_eq!(s.commanded, TrackSpeeds::ZERO);
     assert_eq!(b.twin.report().enabled, [false, false], "both channels are disabled, not just the faulted one");
@@ -187,14 +188,14 @@ fn a_fault_zeroes_and_disables_then_re_enables_once_it_has_cleared() {
     assert_eq!(s.reports[1].unwrap().word & DualFaults::ROTOR_SENSOR, DualFaults::ROTOR_SENSOR);
     // while the fault persists, nothing is re-enabled
     b.drive(FORWARD, Duration::from_secs(3));
-    assert_eq!(b.m.phase(), Phase::Faulted);
+    assert_eq!(b.m.phase(), DrivePhase::Faulted);
     assert!(!b.sent.iter().rev().take(100).any(|(_, c)| matches!(c, Command::Enable(_))));
     // cleared: clean for fault_clear_ms (1 s), then enabled and driving again
     b.twin.clear_faults();
     b.drive(FORWARD, Duration::from_millis(900));
-    assert_eq!(b.m.phase(), Phase::Faulted, "not yet clean for a full second");
+    assert_eq!(b.m.phase(), DrivePhase::Faulted, "not yet clean for a full second");
     b.drive(FORWARD, Duration::from_millis(400));
-    assert_eq!(b.m.phase(), Phase::Running);
+    assert_eq!(b.m.phase(), DrivePhase::Running);
     assert!(close(b.tracks(), FORWARD));
     assert_eq!(b.m.status().counters.reenables, 1);
 }
@@ -207,7 +208,7 @@ fn silence_is_a_comm_loss_and_the_drive_recovers_when_the_driver_answers_again()
     let silent_at = b.t;
     b.drive(FORWARD, Duration::from_millis(400));
     let s = b.m.status();
-    assert_eq!((s.phase, s.counters.comm_losses), (Phase::CommLost, 1));
+    assert_eq!((s.phase, s.counters.comm_losses), (DrivePhase::CommLost, 1));
     assert_eq!(s.commanded, TrackSpeeds::ZERO);
     // the twin still hears: the blind zero and disable stopped it
     assert_eq!(b.tracks(), TrackSpeeds::ZERO);
@@ -216,7 +217,7 @@ fn silence_is_a_comm_loss_and_the_drive_recovers_when_the_driver_answers_again()
     assert!((250..=360).contains(&when), "disable {when} ms after the driver fell silent");
     b.twin.set_silent(false);
     b.drive(FORWARD, Duration::from_millis(1300));
-    assert_eq!(b.m.phase(), Phase::Running);
+    assert_eq!(b.m.phase(), DrivePhase::Running);
     assert!(close(b.tracks(), FORWARD));
     assert_eq!(b.m.status().counters.reenables, 1);
 }
@@ -229,10 +230,10 @@ fn a_cut_bus_trips_the_drivers_watchdog_and_the_drive_recovers_after_reconnectio
     b.drive(FORWARD, Duration::from_millis(1500));
     assert_eq!(b.twin.report().counters.watchdog_trips, 1, "the second line of defence");
     assert_eq!(b.tracks(), TrackSpeeds::ZERO);
-    assert_eq!(b.m.phase(), Phase::CommLost);
+    assert_eq!(b.m.phase(), DrivePhase::CommLost);
     b.cut = false;
     b.drive(FORWARD, Duration::from_millis(1500));
-    assert_eq!(b.m.phase(), Phase::Running);
+    assert_eq!(b.m.phase(), DrivePhase::Running);
     assert!(close(b.tracks(), FORWARD));
 }
 
@@ -246,7 +247,7 @@ fn a_channel_that_drops_out_without_a_fault_is_re_enabled() {
     b.twin.on_frame(b.t, &disable, &mut ignored);
     assert!(!b.twin.report().enabled[0]);
     b.drive(FORWARD, Duration::from_millis(200));
-    assert_eq!(b.m.phase(), Phase::Running);
+    assert_eq!(b.m.phase(), DrivePhase::Running);
     assert_eq!(b.twin.report().enabled, [true, true]);
     assert_eq!(b.m.status().counters.reenables, 1);
     assert!(close(b.tracks(), FORWARD));
@@ -302,7 +303,7 @@ fn requests_are_serialised_and_a_dead_bus_gets_no_backlog() {
     let n = b.sent.len() as u64;
     assert!((n - 1..=n).contains(&s.counters.reply_timeouts), "every request but the one in flight timed out");
     // lost: one status probe per period, nothing piled up behind it
-    assert_eq!(s.phase, Phase::CommLost);
+    assert_eq!(s.phase, DrivePhase::CommLost);
     let last_second: Vec<Command> =
         b.sent.iter().filter(|(t, _)| *t >= Stamp::from_millis(1000)).map(|(_, c)| *c).collect();
     assert_eq!(last_second, vec![Command::Query(orchard_nav::motor::keya::Query::Faults); 20]);
@@ -320,7 +321,7 @@ fn frames_of_other_nodes_are_ignored_and_garbage_is_counted() {
     let s = b.m.status();
     assert_eq!((s.counters.ignored, s.counters.decode_errors), (1, 1));
     assert!(s.last_decode_error.unwrap().contains("1 data bytes"));
-    assert_eq!(s.phase, Phase::Running);
+    assert_eq!(s.phase, DrivePhase::Running);
 }
 
 #[test]
@@ -331,18 +332,18 @@ fn a_single_channel_heartbeat_fault_is_a_fault_and_the_watchdog_state_is_not() {
     };
     let mut b = KeyaBench::new(config);
     b.drive(FORWARD, Duration::from_millis(300));
-    assert_eq!(b.m.phase(), Phase::Running);
+    assert_eq!(b.m.phase(), DrivePhase::Running);
     assert!(b.m.status().counters.heartbeats > 10, "20 ms heartbeats");
     // a watchdog trip (disabled + CAN disconnected) is a state: re-enabled, not a fault
     b.cut = true;
     b.drive(FORWARD, Duration::from_millis(1100));
     b.cut = false;
     b.drive(FORWARD, Duration::from_millis(1500));
-    assert_eq!(b.m.phase(), Phase::Running);
+    assert_eq!(b.m.phase(), DrivePhase::Running);
     assert_eq!(b.m.status().counters.faults_seen, 0);
     b.twin.inject_fault(Side::Left, SingleFaults::OVER_CURRENT);
     b.drive(FORWARD, Duration::from_millis(50));
-    assert_eq!(b.m.phase(), Phase::Faulted);
+    assert_eq!(b.m.phase(), DrivePhase::Faulted);
     assert_eq!(b.m.status().counters.faults_seen, 1);
 }
 
@@ -398,7 +399,7 @@ fn the_zlac_is_configured_enabled_and_driven_in_velocity_mode() {
     let config = MotorConfig { driver: DriverKind::Zlac8015d, ..MotorConfig::default() };
     let mut b = ZlacBench::new(config);
     b.drive(FORWARD, Duration::from_millis(300));
-    assert_eq!(b.m.phase(), Phase::Running);
+    assert_eq!(b.m.phase(), DrivePhase::Running);
     let r = b.twin.report();
     // whole-rpm resolution: 1 rpm is 3.5e-4 m/s at the default gear
     assert!((r.tracks.left_mps - 0.5).abs() < 4e-4 && (r.tracks.right_mps - 0.3).abs() < 4e-4, "{r:?}");
@@ -421,13 +422,13 @@ fn a_latched_zlac_alarm_is_cleared_after_its_cause_is_gone_then_re_enabled() {
     b.drive(FORWARD, Duration::from_millis(500));
     b.twin.inject_fault(Side::Left, ZlacFaults::OVER_CURRENT);
     b.drive(FORWARD, Duration::from_millis(150));
-    assert_eq!(b.m.phase(), Phase::Faulted);
+    assert_eq!(b.m.phase(), DrivePhase::Faulted);
     assert_eq!(b.twin.report().tracks, TrackSpeeds::ZERO);
     b.drive(FORWARD, Duration::from_secs(3));
-    assert_eq!(b.m.phase(), Phase::Faulted, "the condition persists: the alarm re-latches");
+    assert_eq!(b.m.phase(), DrivePhase::Faulted, "the condition persists: the alarm re-latches");
     b.twin.clear_faults();
     b.drive(FORWARD, Duration::from_millis(2500));
-    assert_eq!(b.m.phase(), Phase::Running);
+    assert_eq!(b.m.phase(), DrivePhase::Running);
     assert!((b.twin.report().tracks.left_mps - 0.5).abs() < 4e-4);
     let clears =
         b.sent.iter().filter(|r| matches!(r, Request::WriteSingle { value: control::CLEAR_ALARM, .. })).count();
@@ -461,7 +462,7 @@ fn regression_the_zero_speeds_of_a_comm_loss_survive_a_cycle_starting_at_the_sam
     b.cut = true;
     let cut_at = b.sent.len();
     b.drive(FORWARD, Duration::from_millis(400));
-    assert_eq!(b.m.phase(), Phase::CommLost);
+    assert_eq!(b.m.phase(), DrivePhase::CommLost);
     let after: Vec<Command> = b.sent[cut_at..].iter().map(|(_, c)| *c).collect();
     let disable = after.iter().position(|c| matches!(c, Command::Disable(_))).unwrap();
     assert_eq!(
@@ -509,7 +510,7 @@ fn a_late_enable_ack_is_not_taken_for_the_other_channels() {
             Command::Query(orchard_nav::motor::keya::Query::Faults)
         ]
     );
-    assert_eq!(m.phase(), Phase::Enabling, "B is not enabled, whatever the ack seemed to say");
+    assert_eq!(m.phase(), DrivePhase::Enabling, "B is not enabled, whatever the ack seemed to say");
     assert_eq!(m.status().enabled, [true, false]);
     // the next cycle enables B again
     assert_eq!(m.poll(Stamp::from_millis(50)), Some(Command::Enable(Channel::B)));

@@ -4,18 +4,19 @@
 //! puts a non-zero speed on the wire unless it runs on a fresh command.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use orchard_nav::control::kinematics::TrackSpeeds;
 use orchard_nav::motor::can::{CanFrame, CanId, parse_log_line};
 use orchard_nav::motor::keya::{
     Channel, Command, DualFaults, FromDriver, Heartbeat, HeartbeatLayout, Message as KeyaMessage, Query, Reply,
     SingleFaults, SpeedEncoding, Telemetry,
 };
-use orchard_nav::motor::machine::{COMMAND_FUTURE_TOLERANCE, DriveMachine, Phase, Timing};
+use orchard_nav::motor::machine::{COMMAND_FUTURE_TOLERANCE, DriveMachine, Timing};
 use orchard_nav::motor::protocol::{CommandScale, KeyaProtocol};
 use orchard_nav::motor::sim::KeyaTwin;
 use orchard_nav::motor::slcan::{self, Bitrate, Framer, Message};
 use orchard_nav::motor::zlac8015d::{self as zlac, Direction, Registers, Request, Response, RtuFramer};
 use orchard_nav::motor::{KeyaConfig, MirroredSide, MotorConfig, Side, SpeedScale};
+use orchard_nav::msg::DrivePhase;
+use orchard_nav::msg::TrackSpeeds;
 use orchard_nav::time::Stamp;
 use proptest::prelude::*;
 use std::time::Duration;
@@ -398,7 +399,7 @@ proptest! {
                         && s.left_mps.is_finite()
                         && s.right_mps.is_finite()
                 });
-                if m.phase() == Phase::Running && fresh {
+                if m.phase() == DrivePhase::Running && fresh {
                     last_ok = Some(t);
                 }
                 while let Some(c) = m.poll(t) {

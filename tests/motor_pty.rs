@@ -4,17 +4,18 @@
 //! `orchard-nav sim-vehicle` and the simulator do. Timeouts are generous: the machine is shared.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use orchard_nav::control::kinematics::TrackSpeeds;
 use orchard_nav::motor::can::{CanPort, Incoming};
 use orchard_nav::motor::driver::{self, Driver, MotorDrive};
 use orchard_nav::motor::keya::DualFaults;
 use orchard_nav::motor::link::KeyaLink;
-use orchard_nav::motor::machine::{DriveMachine, Phase, Timing};
+use orchard_nav::motor::machine::{DriveMachine, Timing};
 use orchard_nav::motor::port::{DryRunPort, SlcanPort};
 use orchard_nav::motor::protocol::KeyaProtocol;
 use orchard_nav::motor::sim::{self, TwinReport};
 use orchard_nav::motor::zlac8015d::ZlacFaults;
 use orchard_nav::motor::{DriverKind, MotorConfig, Side, SpeedScale};
+use orchard_nav::msg::DrivePhase;
+use orchard_nav::msg::TrackSpeeds;
 use orchard_nav::time::{Clock, SystemClock};
 use std::io::Write;
 use std::sync::{Arc, Mutex};
@@ -71,7 +72,7 @@ fn the_daemon_drives_the_keya_twin_over_slcan_through_a_pseudo_terminal() {
     let moving = moving.expect("the twin never reported the commanded speeds");
     println!("pty/SLCAN: enabled and moving {} ms after opening the port", moving.as_millis());
     let s = drive.status();
-    assert_eq!(s.phase, Phase::Running);
+    assert_eq!(s.phase, DrivePhase::Running);
     assert_eq!(report().enabled, [true, true]);
     turn_until(drive.as_mut(), clock.as_ref(), Some(FORWARD), Duration::from_millis(500), |_| false);
     let s = drive.status();
@@ -81,7 +82,7 @@ fn the_daemon_drives_the_keya_twin_over_slcan_through_a_pseudo_terminal() {
     // a fault on the right channel stops both tracks
     twin.with(|t| t.inject_fault(Side::Right, DualFaults::UNDER_VOLTAGE));
     let t = turn_until(drive.as_mut(), clock.as_ref(), Some(FORWARD), Duration::from_secs(2), |d| {
-        d.status().phase == Phase::Faulted && report().enabled == [false, false]
+        d.status().phase == DrivePhase::Faulted && report().enabled == [false, false]
     });
     println!("pty/SLCAN: fault seen and both channels disabled in {} ms", t.expect("no fault").as_millis());
     assert_eq!(report().tracks, TrackSpeeds::ZERO);
@@ -96,7 +97,7 @@ fn the_daemon_drives_the_keya_twin_over_slcan_through_a_pseudo_terminal() {
     // the twin falls silent: a communication loss, zero and disable sent blindly (and heard)
     twin.with(|t| t.set_silent(true));
     let t = turn_until(drive.as_mut(), clock.as_ref(), Some(FORWARD), Duration::from_secs(3), |d| {
-        d.status().phase == Phase::CommLost
+        d.status().phase == DrivePhase::CommLost
     });
     println!("pty/SLCAN: communication loss detected in {} ms", t.expect("no comm loss").as_millis());
     turn_until(drive.as_mut(), clock.as_ref(), Some(FORWARD), Duration::from_secs(2), |_| {
@@ -111,7 +112,7 @@ fn the_daemon_drives_the_keya_twin_over_slcan_through_a_pseudo_terminal() {
 
     // shutdown: zero, disable, confirmed
     let last = drive.shutdown();
-    assert_eq!(last.phase, Phase::Stopped);
+    assert_eq!(last.phase, DrivePhase::Stopped);
     assert_eq!(report().enabled, [false, false]);
     assert_eq!(report().tracks, TrackSpeeds::ZERO);
     let c = last.counters;
@@ -167,7 +168,7 @@ fn a_bus_at_another_bit_rate_never_moves_and_is_a_comm_loss() {
     let twin = sim::spawn_keya_pty(&twin_config, clock.clone()).unwrap();
     let mut drive = driver::open(&keya_config(twin.path()), clock.clone()).unwrap();
     let lost = turn_until(drive.as_mut(), clock.as_ref(), Some(FORWARD), Duration::from_secs(3), |d| {
-        d.status().phase == Phase::CommLost
+        d.status().phase == DrivePhase::CommLost
     });
     assert!(lost.is_some());
     turn_until(drive.as_mut(), clock.as_ref(), Some(FORWARD), Duration::from_millis(500), |_| false);
@@ -189,7 +190,7 @@ fn the_daemon_drives_the_zlac_twin_over_modbus_through_a_pseudo_terminal() {
     println!("pty/Modbus: moving {} ms after opening the port", t.expect("never moved").as_millis());
     twin.with(|t| t.inject_fault(Side::Left, ZlacFaults::HALL));
     turn_until(drive.as_mut(), clock.as_ref(), Some(FORWARD), Duration::from_secs(2), |d| {
-        d.status().phase == Phase::Faulted
+        d.status().phase == DrivePhase::Faulted
     })
     .expect("no fault");
     assert_eq!(report().tracks, TrackSpeeds::ZERO);
@@ -199,7 +200,7 @@ fn the_daemon_drives_the_zlac_twin_over_modbus_through_a_pseudo_terminal() {
     })
     .expect("not re-enabled after the alarm cleared");
     let last = drive.shutdown();
-    assert_eq!(last.phase, Phase::Stopped);
+    assert_eq!(last.phase, DrivePhase::Stopped);
     assert_eq!(report().tracks, TrackSpeeds::ZERO);
     // on a loaded machine an answer can come after its timeout and then fails to match the next
     // request; without late answers there is nothing to misread
@@ -264,7 +265,7 @@ fn the_dry_run_logs_what_it_would_send_and_stops_on_drop() {
     let link = KeyaLink::new(DryRunPort::new(log.clone()), 1, config.keya.speed_encoding);
     let mut drive = Driver::new(machine, link, clock.clone(), Duration::from_millis(50));
     turn_until(&mut drive, clock.as_ref(), Some(FORWARD), Duration::from_millis(500), |_| false);
-    assert_eq!(drive.status().phase, Phase::CommLost, "nobody answers a dry run");
+    assert_eq!(drive.status().phase, DrivePhase::CommLost, "nobody answers a dry run");
     drop(drive);
     let text = String::from_utf8(log.0.lock().unwrap().clone()).unwrap();
     let lines: Vec<&str> = text.lines().collect();
@@ -308,7 +309,7 @@ fn the_twin_also_serves_a_can_port_as_it_would_on_socketcan() {
         close(twin.lock().unwrap().report().tracks, FORWARD, 2e-4)
     });
     assert!(moving.is_some(), "{:?}", drive.status());
-    assert_eq!(drive.shutdown().phase, Phase::Stopped);
+    assert_eq!(drive.shutdown().phase, DrivePhase::Stopped);
     assert_eq!(twin.lock().unwrap().report().enabled, [false, false]);
     stop.store(true, std::sync::atomic::Ordering::Release);
     server.join().unwrap().unwrap();
@@ -337,6 +338,6 @@ fn run_drives_on_its_own_thread_until_stopped_then_shuts_down() {
     assert!(close(twin.with(|t| t.report()).tracks, FORWARD, 2e-4));
     stop.store(true, std::sync::atomic::Ordering::Release);
     let last = worker.join().unwrap();
-    assert_eq!(last.phase, Phase::Stopped);
+    assert_eq!(last.phase, DrivePhase::Stopped);
     assert_eq!(twin.with(|t| t.report()).enabled, [false, false]);
 }

@@ -5,7 +5,7 @@
 use nalgebra::{Isometry3, Vector3};
 use orchard_nav::config::Config;
 use orchard_nav::eval::{trajectory, tum};
-use orchard_nav::lidar::scan::{Scan, ScanPoint};
+use orchard_nav::msg::{Scan, ScanPoint};
 use orchard_nav::odometry::odometer::{GroundHandling, Odometer, OdometerParams};
 use orchard_nav::odometry::odometry_cmd::{GroundArg, OdometryArgs, run};
 use orchard_nav::time::Stamp;

@@ -127,9 +127,9 @@ fn inspect_reads_a_twin_recording_at_its_receive_stamps_and_gives_the_latency() 
     );
     // the timeline: fixed, then what the net gives, then fixed again, with receive times
     let first = &report.timeline[0];
-    assert_eq!(first.quality, orchard_nav::gnss::FixQuality::RtkFixed);
+    assert_eq!(first.quality, orchard_nav::msg::FixQuality::RtkFixed);
     assert_eq!(first.first_receive_s, Some(epochs[0].stamp.as_secs_f64()));
-    assert_eq!(report.timeline.last().unwrap().quality, orchard_nav::gnss::FixQuality::RtkFixed);
+    assert_eq!(report.timeline.last().unwrap().quality, orchard_nav::msg::FixQuality::RtkFixed);
     assert!(report.timeline.len() >= 4, "{:?}", report.timeline);
     let text = report.render("gnss.raw");
     assert!(text.contains("raw-bytes recording of \"gnss\" (NMEA), 501 records") && text.contains("latency"), "{text}");

@@ -4,11 +4,12 @@
 //! pseudo-terminal) makes the vehicle move. Real time on a shared machine: bounds are generous.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use orchard_nav::control::kinematics::TrackSpeeds;
-use orchard_nav::gnss::{FixQuality, GnssConfig, GnssDecoder};
+use orchard_nav::gnss::{GnssConfig, GnssDecoder};
 use orchard_nav::lidar::rs16::{Difop, Msop};
 use orchard_nav::motor::driver;
 use orchard_nav::motor::{MotorConfig, port::open_serial};
+use orchard_nav::msg::FixQuality;
+use orchard_nav::msg::TrackSpeeds;
 use orchard_nav::sim::live::{Endpoints, run_live};
 use orchard_nav::sim::scenario::Scenario;
 use orchard_nav::time::{Clock, Stamp, SystemClock};

@@ -9,12 +9,13 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use serde::Serialize;
 
-use super::kinematics::{BodyTwist, DiffTrack, TrackSpeeds, arc_step};
+use super::kinematics::{BodyTwist, DiffTrack, arc_step};
 use super::route::Route;
 use super::tracker::{PathTracker, TrackerMode, TrackerOutput};
 use crate::config::Config;
 use crate::eval::metrics::{StepFigures, step_figures, swing_past_zero};
 use crate::geo::Pose2;
+use crate::msg::TrackSpeeds;
 
 /// Longitudinal and lateral slip of the tracks on soft ground.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

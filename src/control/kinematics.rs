@@ -14,17 +14,7 @@
 use serde::Serialize;
 
 use crate::geo::{Pose2, wrap_pi};
-
-/// Commanded or measured track speeds, forward positive.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
-pub struct TrackSpeeds {
-    pub left_mps: f64,
-    pub right_mps: f64,
-}
-
-impl TrackSpeeds {
-    pub const ZERO: TrackSpeeds = TrackSpeeds { left_mps: 0.0, right_mps: 0.0 };
-}
+use crate::msg::TrackSpeeds;
 
 /// Velocity of the chassis centre: forward speed and yaw rate (counter-clockwise positive).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]

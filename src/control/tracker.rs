@@ -12,11 +12,11 @@
 
 use serde::Serialize;
 
-use super::kinematics::TrackSpeeds;
 use super::pid::{LateralPid, PidLimits};
 use super::route::{Route, RouteCursor};
 use crate::config::Config;
 use crate::geo::{Pose2, wrap_pi};
+use crate::msg::TrackSpeeds;
 
 /// What the tracker is doing.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]

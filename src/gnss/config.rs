@@ -4,8 +4,8 @@
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
-use super::fix::FixQuality;
 use crate::config::{Invalid, check, in_range};
+use crate::msg::FixQuality;
 
 /// Which sentence families feed the fixes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]

@@ -5,9 +5,10 @@ use serde::Serialize;
 use std::collections::BTreeMap;
 
 use super::config::GnssConfig;
-use super::fix::{EpochAssembler, GnssFix};
+use super::fix::EpochAssembler;
 use super::framer::{FrameEvent, Framer};
 use super::sentence::{Sentence, parse_sentence};
+use crate::msg::GnssFix;
 use crate::time::Stamp;
 
 /// Where an error kind was first seen.

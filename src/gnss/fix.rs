@@ -18,7 +18,7 @@
 //! ground-based differential solution good enough to steer by. Here that is RTK fixed, and RTK float
 //! only if configured. Code-differential DGPS (≈ 0.5 m) and SBAS read 1: too coarse for 3.5 m rows.
 
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 
 use super::config::{GnssConfig, Receiver};
 use super::fpd::{Chc, Fpd};
@@ -26,144 +26,53 @@ use super::nmea::Gga;
 use super::novatel::{NovatelLog, PosType};
 use super::sentence::{Message, Sentence};
 use crate::geo::GeoPoint;
+use crate::msg::{FixQuality, GnssFix, STATUS_NO_FIX};
 use crate::time::Stamp;
 
-/// Quality of a position solution, unified across receivers.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Default, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum FixQuality {
-    #[default]
-    NoFix,
-    /// Autonomous single-point solution (≈ 1.5 m).
-    Single,
-    /// Code-differential (DGPS, ≈ 0.5 m).
-    Dgps,
-    /// Satellite-based augmentation.
-    Sbas,
-    /// Precise point positioning (converging or converged).
-    Ppp,
-    RtkFloat,
-    RtkFixed,
-    /// Propagated by the INS or dead reckoning without a fresh GNSS solution.
-    DeadReckoning,
-    Manual,
-    Simulator,
-}
-
-/// ROS `sensor_msgs/NavSatStatus` status values (the paper's "status").
-pub const STATUS_NO_FIX: i8 = -1;
-pub const STATUS_FIX: i8 = 0;
-pub const STATUS_SBAS_FIX: i8 = 1;
-pub const STATUS_GBAS_FIX: i8 = 2;
-
-impl FixQuality {
-    /// The name used in configuration and reports.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            FixQuality::NoFix => "no_fix",
-            FixQuality::Single => "single",
-            FixQuality::Dgps => "dgps",
-            FixQuality::Sbas => "sbas",
-            FixQuality::Ppp => "ppp",
-            FixQuality::RtkFloat => "rtk_float",
-            FixQuality::RtkFixed => "rtk_fixed",
-            FixQuality::DeadReckoning => "dead_reckoning",
-            FixQuality::Manual => "manual",
-            FixQuality::Simulator => "simulator",
-        }
-    }
-
-    /// GGA quality indicator.
-    pub fn from_gga(q: u8) -> FixQuality {
-        match q {
-            1 | 3 => FixQuality::Single,
-            2 => FixQuality::Dgps,
-            4 => FixQuality::RtkFixed,
-            5 => FixQuality::RtkFloat,
-            6 => FixQuality::DeadReckoning,
-            7 => FixQuality::Manual,
-            8 => FixQuality::Simulator,
-            9 => FixQuality::Sbas,
-            _ => FixQuality::NoFix,
-        }
-    }
-
-    /// The GGA indicator a receiver writes for this quality (for the twin).
-    pub fn to_gga(self) -> u8 {
-        match self {
-            FixQuality::NoFix => 0,
-            FixQuality::Single | FixQuality::Ppp => 1,
-            FixQuality::Dgps => 2,
-            FixQuality::RtkFixed => 4,
-            FixQuality::RtkFloat => 5,
-            FixQuality::DeadReckoning => 6,
-            FixQuality::Manual => 7,
-            FixQuality::Simulator => 8,
-            FixQuality::Sbas => 9,
-        }
-    }
-
-    pub fn from_pos_type(p: PosType) -> FixQuality {
-        match p {
-            PosType::None => FixQuality::NoFix,
-            PosType::Fixed => FixQuality::Manual,
-            PosType::Single | PosType::InsPsrSp => FixQuality::Single,
-            PosType::PsrDiff | PosType::InsPsrDiff => FixQuality::Dgps,
-            PosType::Sbas | PosType::InsSbas => FixQuality::Sbas,
-            PosType::Propagated => FixQuality::DeadReckoning,
-            PosType::Float | PosType::InsRtkFloat => FixQuality::RtkFloat,
-            PosType::Integer | PosType::InsRtkFixed => FixQuality::RtkFixed,
-            PosType::Ppp | PosType::InsPpp => FixQuality::Ppp,
-            PosType::Other => FixQuality::NoFix,
-        }
-    }
-
-    /// The `NavSatStatus` status of this quality.
-    pub fn nav_sat_status(self, rtk_float_is_differential: bool) -> i8 {
-        match self {
-            FixQuality::RtkFixed => STATUS_GBAS_FIX,
-            FixQuality::RtkFloat if rtk_float_is_differential => STATUS_GBAS_FIX,
-            FixQuality::RtkFloat | FixQuality::Dgps | FixQuality::Sbas => STATUS_SBAS_FIX,
-            FixQuality::Single | FixQuality::Ppp => STATUS_FIX,
-            FixQuality::NoFix | FixQuality::DeadReckoning | FixQuality::Manual | FixQuality::Simulator => STATUS_NO_FIX,
-        }
+/// The fix quality a GGA quality indicator means.
+pub fn quality_from_gga(q: u8) -> FixQuality {
+    match q {
+        1 | 3 => FixQuality::Single,
+        2 => FixQuality::Dgps,
+        4 => FixQuality::RtkFixed,
+        5 => FixQuality::RtkFloat,
+        6 => FixQuality::DeadReckoning,
+        7 => FixQuality::Manual,
+        8 => FixQuality::Simulator,
+        9 => FixQuality::Sbas,
+        _ => FixQuality::NoFix,
     }
 }
 
-/// One receiver epoch.
-#[derive(Debug, Clone, PartialEq, Default, Serialize)]
-pub struct GnssFix {
-    /// Receive time of the sentence that completed the epoch.
-    pub stamp: Stamp,
-    /// UTC time of day of the epoch, when a sentence gave one.
-    pub time_of_day_ms: Option<u32>,
-    pub position: Option<GeoPoint>,
-    /// Ellipsoidal height where the receiver gives the geoid separation, else height above MSL.
-    pub height_m: Option<f64>,
-    pub quality: FixQuality,
-    /// The paper's status (ROS `NavSatStatus`): 2 = differential (RTK) solution.
-    pub status: i8,
-    pub satellites: Option<u32>,
-    pub hdop: Option<f64>,
-    /// Horizontal standard deviation √(σ_lat² + σ_lon²), when the receiver gives one (GST, BESTPOS,
-    /// INSPVAX).
-    pub horizontal_sigma_m: Option<f64>,
-    /// True heading, clockwise from north.
-    pub heading_true_deg: Option<f64>,
-    /// Whether the receiver vouches for the heading (INS aligned, or an HDT solution).
-    pub heading_valid: bool,
-    pub pitch_deg: Option<f64>,
-    pub roll_deg: Option<f64>,
-    /// East, north, up.
-    pub velocity_enu_mps: Option<[f64; 3]>,
-    /// Speed and course over ground (RMC, VTG).
-    pub speed_mps: Option<f64>,
-    pub course_true_deg: Option<f64>,
-    pub diff_age_s: Option<f64>,
-    /// INS status as the receiver names it (`INS_SOLUTION_GOOD`, `$GPFPD` status, …).
-    pub ins_status: Option<String>,
-    /// The wire names of the sentences merged into this fix, in arrival order.
-    pub sentences: Vec<String>,
+/// The GGA indicator a receiver writes for this quality (for the twin).
+pub fn gga_indicator(quality: FixQuality) -> u8 {
+    match quality {
+        FixQuality::NoFix => 0,
+        FixQuality::Single | FixQuality::Ppp => 1,
+        FixQuality::Dgps => 2,
+        FixQuality::RtkFixed => 4,
+        FixQuality::RtkFloat => 5,
+        FixQuality::DeadReckoning => 6,
+        FixQuality::Manual => 7,
+        FixQuality::Simulator => 8,
+        FixQuality::Sbas => 9,
+    }
+}
+
+/// The fix quality of a NovAtel position type.
+pub fn quality_from_pos_type(p: PosType) -> FixQuality {
+    match p {
+        PosType::None => FixQuality::NoFix,
+        PosType::Fixed => FixQuality::Manual,
+        PosType::Single | PosType::InsPsrSp => FixQuality::Single,
+        PosType::PsrDiff | PosType::InsPsrDiff => FixQuality::Dgps,
+        PosType::Sbas | PosType::InsSbas => FixQuality::Sbas,
+        PosType::Propagated => FixQuality::DeadReckoning,
+        PosType::Float | PosType::InsRtkFloat => FixQuality::RtkFloat,
+        PosType::Integer | PosType::InsRtkFixed => FixQuality::RtkFixed,
+        PosType::Ppp | PosType::InsPpp => FixQuality::Ppp,
+        PosType::Other => FixQuality::NoFix,
+    }
 }
 
 /// Rank of a position source: a more complete solution replaces a less complete one.
@@ -394,7 +303,7 @@ fn merge(config: &GnssConfig, epoch: &mut Epoch, s: &Sentence) {
         Message::Chc(c) => merge_chc(config, epoch, rank, c),
         Message::Novatel(NovatelLog::BestPos(_, b)) => {
             let quality = if b.solution_status == "SOL_COMPUTED" {
-                FixQuality::from_pos_type(PosType::from_name(&b.position_type))
+                quality_from_pos_type(PosType::from_name(&b.position_type))
             } else {
                 FixQuality::NoFix
             };
@@ -416,7 +325,7 @@ fn merge(config: &GnssConfig, epoch: &mut Epoch, s: &Sentence) {
                 rank,
                 GeoPoint::new(x.lat_deg, x.lon_deg),
                 Some(x.height_msl_m + x.undulation_m),
-                FixQuality::from_pos_type(PosType::from_name(&x.position_type)),
+                quality_from_pos_type(PosType::from_name(&x.position_type)),
                 sigma(x.lat_sigma_m, x.lon_sigma_m),
             );
             merge_ins(
@@ -452,7 +361,7 @@ fn merge_gga(epoch: &mut Epoch, rank: u8, g: &Gga) {
             (Some(a), Some(n)) => Some(a + n),
             (a, _) => a,
         };
-        take_position(epoch, rank, GeoPoint::new(lat, lon), height, FixQuality::from_gga(g.quality), None);
+        take_position(epoch, rank, GeoPoint::new(lat, lon), height, quality_from_gga(g.quality), None);
     }
     let fix = &mut epoch.fix;
     fix.satellites = fix.satellites.or(g.satellites);
@@ -502,6 +411,7 @@ mod tests {
     use super::*;
     use crate::gnss::framer::FrameKind;
     use crate::gnss::sentence::parse_sentence;
+    use crate::msg::{STATUS_FIX, STATUS_GBAS_FIX, STATUS_SBAS_FIX};
 
     fn fixes(config: &GnssConfig, lines: &[&str]) -> (Vec<GnssFix>, AssemblerCounts) {
         let mut a = EpochAssembler::new(config);
@@ -624,13 +534,13 @@ mod tests {
 
     #[test]
     fn every_quality_maps_to_the_paper_status() {
-        assert_eq!(FixQuality::from_gga(4).nav_sat_status(false), STATUS_GBAS_FIX);
-        assert_eq!(FixQuality::from_gga(2).nav_sat_status(false), STATUS_SBAS_FIX);
-        assert_eq!(FixQuality::from_gga(1).nav_sat_status(false), STATUS_FIX);
-        assert_eq!(FixQuality::from_gga(0).nav_sat_status(true), STATUS_NO_FIX);
-        assert_eq!(FixQuality::from_gga(6).nav_sat_status(true), STATUS_NO_FIX);
+        assert_eq!(quality_from_gga(4).nav_sat_status(false), STATUS_GBAS_FIX);
+        assert_eq!(quality_from_gga(2).nav_sat_status(false), STATUS_SBAS_FIX);
+        assert_eq!(quality_from_gga(1).nav_sat_status(false), STATUS_FIX);
+        assert_eq!(quality_from_gga(0).nav_sat_status(true), STATUS_NO_FIX);
+        assert_eq!(quality_from_gga(6).nav_sat_status(true), STATUS_NO_FIX);
         for q in 0..=9 {
-            assert_eq!(FixQuality::from_gga(FixQuality::from_gga(q).to_gga()), FixQuality::from_gga(q));
+            assert_eq!(quality_from_gga(gga_indicator(quality_from_gga(q))), quality_from_gga(q));
         }
     }
 }

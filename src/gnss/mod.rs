@@ -18,6 +18,6 @@ pub mod sim;
 pub use config::{GnssConfig, Parity, Receiver};
 pub use decoder::{DecoderCounts, FirstSeen, GnssDecoder, Located};
 pub use fields::FieldError;
-pub use fix::{EpochAssembler, FixQuality, GnssFix};
+pub use fix::EpochAssembler;
 pub use framer::{FrameError, FrameEvent, FrameKind, Framer};
 pub use sentence::{Message, Sentence, SentenceError, parse_sentence};

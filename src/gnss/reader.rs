@@ -13,7 +13,7 @@ use std::time::Duration;
 
 use super::config::{GnssConfig, Parity};
 use super::decoder::GnssDecoder;
-use super::fix::GnssFix;
+use crate::msg::GnssFix;
 use crate::time::Clock;
 
 /// Opens the byte source, again after each failure.

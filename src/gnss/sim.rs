@@ -57,11 +57,12 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
 use super::config::GnssConfig;
-use super::fix::FixQuality;
+use super::fix::{gga_indicator, quality_from_gga, quality_from_pos_type};
 use super::fpd::Fpd;
 use super::nmea::{Gga, Gst, Hdt, Rmc, Vtg};
 use super::novatel::{BestPos, Header, InsPvaX, PosType};
 use crate::geo::{GeoError, GeoPoint, Pose2};
+use crate::msg::FixQuality;
 use crate::sim::scenario::{GnssFormat, GnssSimSpec};
 use crate::sim::vehicle::Pose3;
 use crate::sim::world::{Sky, World};
@@ -114,10 +115,10 @@ pub enum Solution {
 impl Solution {
     fn gga(self) -> u8 {
         match self {
-            Solution::RtkFixed => FixQuality::RtkFixed.to_gga(),
-            Solution::RtkFloat => FixQuality::RtkFloat.to_gga(),
-            Solution::Dgps => FixQuality::Dgps.to_gga(),
-            Solution::Single => FixQuality::Single.to_gga(),
+            Solution::RtkFixed => gga_indicator(FixQuality::RtkFixed),
+            Solution::RtkFloat => gga_indicator(FixQuality::RtkFloat),
+            Solution::Dgps => gga_indicator(FixQuality::Dgps),
+            Solution::Single => gga_indicator(FixQuality::Single),
         }
     }
 
@@ -768,8 +769,8 @@ impl ReceiverTwin {
     /// The quality the decoder reads from what this format writes for `solution`.
     fn reported_quality(&self, solution: Solution) -> FixQuality {
         match self.spec.format {
-            GnssFormat::Nmea => FixQuality::from_gga(solution.gga()),
-            GnssFormat::Novatel => FixQuality::from_pos_type(PosType::from_name(solution.novatel_pos_types().1)),
+            GnssFormat::Nmea => quality_from_gga(solution.gga()),
+            GnssFormat::Novatel => quality_from_pos_type(PosType::from_name(solution.novatel_pos_types().1)),
             GnssFormat::Fpd => {
                 GnssConfig::default().fpd_status.get(solution.fpd_status()).copied().unwrap_or(FixQuality::NoFix)
             }

@@ -9,8 +9,9 @@ use std::collections::BTreeMap;
 use std::time::Duration;
 
 use super::pcap::{CaptureError, Captured, Packets};
-use super::scan::{Scan, ScanAssembler, ScanCounts, ScanLimits};
+use super::scan::{ScanAssembler, ScanCounts, ScanLimits};
 use super::{Decoded, LidarConfig, LidarModel, PacketDecoder, PacketKind, PacketPoint, detect};
+use crate::msg::Scan;
 use crate::time::Stamp;
 
 /// One scan, summed up.

@@ -5,7 +5,7 @@
 
 use std::io::{self, Write};
 
-use super::scan::Scan;
+use crate::msg::Scan;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PlyFormat {
@@ -73,7 +73,7 @@ pub fn write_ply<W: Write>(mut w: W, scan: &Scan, format: PlyFormat) -> io::Resu
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::lidar::scan::ScanPoint;
+    use crate::msg::ScanPoint;
 
     fn scan() -> Scan {
         Scan {

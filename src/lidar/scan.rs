@@ -24,42 +24,11 @@
 //!   emitted as incomplete (a sensor whose azimuth never crosses the split cannot grow memory).
 
 use super::{PacketInfo, PacketPoint};
+use crate::msg::{Scan, ScanPoint};
 use crate::time::Stamp;
 
 /// A gap in sensor time longer than this (1 s) is a break in the stream, not lost packets.
 pub const MAX_GAP_NS: u64 = 1_000_000_000;
-
-/// One point of a scan, in the sensor frame (REP-103: x forward, y left, z up).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct ScanPoint {
-    pub xyz_m: [f32; 3],
-    pub intensity: u8,
-    /// 0 is the lowest beam.
-    pub ring: u8,
-    /// Firing time after the scan's first point (for deskewing).
-    pub time_offset_ns: u32,
-}
-
-/// One revolution.
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct Scan {
-    /// Time of the first point (receive clock).
-    pub start: Stamp,
-    /// Time of the last point (receive clock).
-    pub end: Stamp,
-    pub points: Vec<ScanPoint>,
-    /// Sensor-clock time of the first point, when the packets carried one.
-    pub sensor_start_ns: Option<u64>,
-    /// Began at the split azimuth (and was not cut short).
-    pub complete: bool,
-    /// Packets of this revolution, with or without points in range (the packet split between two
-    /// scans counts in both).
-    pub packets: u32,
-    /// Packets missing from the sequence (sensor-time gaps).
-    pub lost_packets: u32,
-    /// Packets that arrived after a later one.
-    pub reordered_packets: u32,
-}
 
 /// Totals over the whole stream.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]

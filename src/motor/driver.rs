@@ -13,12 +13,13 @@ use std::time::{Duration, Instant};
 
 use super::can::{CanPort, Incoming};
 use super::link::{KeyaLink, Link, ZlacLink};
-use super::machine::{DriveMachine, Protocol, Status, Timing};
+use super::machine::{DriveMachine, Protocol, Timing};
 use super::port::{self, ByteStream, DryRunPort, DryRunStream, SlcanPort};
 use super::protocol::{KeyaProtocol, ZlacProtocol};
 use super::slcan::Bitrate;
 use super::{DriverKind, MotorConfig, SpeedScale, Transport};
-use crate::control::kinematics::TrackSpeeds;
+use crate::msg::MotorStatus;
+use crate::msg::TrackSpeeds;
 use crate::time::{Clock, Stamp};
 
 /// How often a lost port is reopened.
@@ -79,7 +80,7 @@ impl<P: Protocol, L: Link<Tx = P::Tx, Rx = P::Rx>> Driver<P, L> {
     }
 
     /// Zero, disable, and wait (at most `[motor.safety] shutdown_timeout_ms`) for the answers.
-    pub fn shutdown(&mut self) -> Status {
+    pub fn shutdown(&mut self) -> MotorStatus {
         self.machine.shutdown();
         let until = Instant::now() + self.shutdown_timeout;
         while !self.machine.is_stopped() && Instant::now() < until {
@@ -116,8 +117,8 @@ pub trait MotorDrive: Send {
     /// One turn of the adapter (see [`Driver::turn`]).
     fn turn(&mut self, max_wait: Duration);
     /// Stops the drive and returns the final status.
-    fn shutdown(&mut self) -> Status;
-    fn status(&self) -> Status;
+    fn shutdown(&mut self) -> MotorStatus;
+    fn status(&self) -> MotorStatus;
 }
 
 impl<P, L> MotorDrive for Driver<P, L>
@@ -132,10 +133,10 @@ where
     fn turn(&mut self, max_wait: Duration) {
         Driver::turn(self, max_wait);
     }
-    fn shutdown(&mut self) -> Status {
+    fn shutdown(&mut self) -> MotorStatus {
         Driver::shutdown(self)
     }
-    fn status(&self) -> Status {
+    fn status(&self) -> MotorStatus {
         self.machine.status()
     }
 }
@@ -146,7 +147,7 @@ pub fn run(
     drive: &mut dyn MotorDrive,
     latest: &mut dyn FnMut() -> Option<(TrackSpeeds, Stamp)>,
     stop: &AtomicBool,
-) -> Status {
+) -> MotorStatus {
     while !stop.load(Ordering::Acquire) {
         if let Some((speeds, stamp)) = latest() {
             drive.set_command(speeds, stamp);

@@ -1,5 +1,5 @@
 //! The motor driver's decisions, as a pure state machine: time, the latest track-speed command and the
-//! driver's answers in; the requests to send and a [`Status`] out. No I/O, no clock: `driver.rs`
+//! driver's answers in; the requests to send and a [`MotorStatus`] out. No I/O, no clock: `driver.rs`
 //! executes what this decides, and the tests drive it on a manual clock against the twin.
 //!
 //! ```text
@@ -38,13 +38,12 @@
 //! The protocol specifics sit behind [`Protocol`]: how a [`Step`] becomes requests, and what an answer
 //! means as [`Event`]s. `protocol.rs` implements it for the KEYA and the ZLAC8015D.
 
-use serde::Serialize;
 use std::collections::VecDeque;
 use std::fmt;
 use std::time::Duration;
 
 use super::{DecodeError, MotorConfig, Side, SpeedScale};
-use crate::control::kinematics::TrackSpeeds;
+use crate::msg::{ChannelReport, DriveCounters, DrivePhase, DriveTelemetry, MotorStatus, TrackSpeeds};
 use crate::time::Stamp;
 
 /// Bound on queued requests (a cycle plans at most six); beyond it the oldest is dropped.
@@ -70,17 +69,6 @@ pub enum Step {
     PollStatus,
     /// Clear latched faults, where the driver needs it (ZLAC8015D "clear alarm").
     ClearFaults,
-}
-
-/// What the driver said about one channel.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-pub struct ChannelReport {
-    /// Whether the channel is enabled, when the protocol tells.
-    pub enabled: Option<bool>,
-    /// Whether any fault bit is set.
-    pub fault: bool,
-    /// The raw fault/status word.
-    pub word: u16,
 }
 
 /// The meaning of an answer, protocol-neutral.
@@ -130,77 +118,6 @@ pub trait Protocol {
     }
 }
 
-/// Where the machine is; see the module docs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-pub enum Phase {
-    Enabling,
-    Running,
-    Faulted,
-    CommLost,
-    Stopping,
-    Stopped,
-}
-
-/// Everything the machine counted since it started.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
-pub struct Counters {
-    /// Requests released to the wire.
-    pub frames_sent: u64,
-    /// Answers of the driver (to the request in flight or not).
-    pub replies: u64,
-    pub heartbeats: u64,
-    /// Requests that got no answer within `reply_timeout_ms`.
-    pub reply_timeouts: u64,
-    /// SDO aborts / Modbus exceptions.
-    pub rejected: u64,
-    /// Messages not addressed to us.
-    pub ignored: u64,
-    /// Messages (or bytes) that did not decode.
-    pub decode_errors: u64,
-    /// Transitions into `Faulted` on a reported fault.
-    pub faults_seen: u64,
-    pub comm_losses: u64,
-    /// Returns to `Enabling` after having run, faulted or lost the link.
-    pub reenables: u64,
-    /// Times the command went stale (older than `command_timeout_ms`) and zero was sent instead.
-    pub stale_commands: u64,
-    /// Commands with a non-finite speed (sent as zero).
-    pub invalid_commands: u64,
-    /// Cycles whose speed had to be bounded to the rated speed.
-    pub saturated_commands: u64,
-    /// Queued speeds and queries dropped because a newer cycle superseded them.
-    pub superseded: u64,
-    /// I/O errors of the adapter (counted by `driver.rs`).
-    pub io_errors: u64,
-}
-
-/// The latest measurements, as far as the protocol reports them.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
-pub struct Telemetry {
-    pub motor_rpm: [Option<f64>; 2],
-    /// The measured speeds as track speeds (m/s, forward positive).
-    pub track_mps: [Option<f64>; 2],
-    pub current_raw: [Option<u16>; 2],
-    pub bus_voltage_raw: Option<u16>,
-    pub temperature_raw: Option<u32>,
-}
-
-/// A snapshot for logs, `orchard-nav` status output and tests.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Status {
-    pub phase: Phase,
-    /// The track speeds the last cycle put on the wire (zero unless running on a fresh command).
-    pub commanded: TrackSpeeds,
-    pub command_fresh: bool,
-    /// Whether each side's channel is confirmed enabled (left, right).
-    pub enabled: [bool; 2],
-    /// The driver's latest report per side (left, right).
-    pub reports: [Option<ChannelReport>; 2],
-    pub telemetry: Telemetry,
-    pub counters: Counters,
-    pub last_decode_error: Option<String>,
-}
-
 /// The timing of the machine, from `[motor]`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Timing {
@@ -229,7 +146,7 @@ pub struct DriveMachine<P: Protocol> {
     protocol: P,
     timing: Timing,
     scale: SpeedScale,
-    phase: Phase,
+    phase: DrivePhase,
     command: Option<(TrackSpeeds, Stamp)>,
     command_fresh: bool,
     queue: VecDeque<P::Tx>,
@@ -242,8 +159,8 @@ pub struct DriveMachine<P: Protocol> {
     clean_since: Option<Stamp>,
     last_clear: Stamp,
     commanded: TrackSpeeds,
-    telemetry: Telemetry,
-    counters: Counters,
+    telemetry: DriveTelemetry,
+    counters: DriveCounters,
     last_decode_error: Option<DecodeError>,
     events: Vec<Event>,
 }
@@ -255,7 +172,7 @@ impl<P: Protocol> DriveMachine<P> {
             protocol,
             timing,
             scale,
-            phase: Phase::Enabling,
+            phase: DrivePhase::Enabling,
             command: None,
             command_fresh: false,
             queue: VecDeque::new(),
@@ -268,19 +185,19 @@ impl<P: Protocol> DriveMachine<P> {
             clean_since: None,
             last_clear: now,
             commanded: TrackSpeeds::ZERO,
-            telemetry: Telemetry::default(),
-            counters: Counters::default(),
+            telemetry: DriveTelemetry::default(),
+            counters: DriveCounters::default(),
             last_decode_error: None,
             events: Vec::with_capacity(8),
         }
     }
 
-    pub fn phase(&self) -> Phase {
+    pub fn phase(&self) -> DrivePhase {
         self.phase
     }
 
     pub fn is_stopped(&self) -> bool {
-        self.phase == Phase::Stopped
+        self.phase == DrivePhase::Stopped
     }
 
     /// The latest command of the path tracker, stamped when it was computed.
@@ -308,11 +225,11 @@ impl<P: Protocol> DriveMachine<P> {
             self.counters.reply_timeouts += 1;
             self.inflight = None;
         }
-        let watching = matches!(self.phase, Phase::Enabling | Phase::Running | Phase::Faulted);
+        let watching = matches!(self.phase, DrivePhase::Enabling | DrivePhase::Running | DrivePhase::Faulted);
         if watching && now.saturating_since(self.last_heard) >= self.timing.comm_loss_timeout {
             self.enter_comm_lost();
         }
-        if now >= self.next_cycle && !matches!(self.phase, Phase::Stopping | Phase::Stopped) {
+        if now >= self.next_cycle && !matches!(self.phase, DrivePhase::Stopping | DrivePhase::Stopped) {
             self.cycle(now);
             self.next_cycle = self.next_cycle.saturating_add(self.timing.send_period);
             if self.next_cycle <= now {
@@ -320,8 +237,8 @@ impl<P: Protocol> DriveMachine<P> {
                 self.next_cycle = now.saturating_add(self.timing.send_period);
             }
         }
-        if self.phase == Phase::Stopping && self.inflight.is_none() && self.queue.is_empty() {
-            self.phase = Phase::Stopped;
+        if self.phase == DrivePhase::Stopping && self.inflight.is_none() && self.queue.is_empty() {
+            self.phase = DrivePhase::Stopped;
         }
         if self.inflight.is_some() {
             return None;
@@ -335,7 +252,7 @@ impl<P: Protocol> DriveMachine<P> {
     /// When the machine next needs [`Self::poll`] without an incoming message.
     pub fn next_deadline(&self) -> Stamp {
         let mut t = match self.phase {
-            Phase::Stopping | Phase::Stopped => Stamp(u64::MAX),
+            DrivePhase::Stopping | DrivePhase::Stopped => Stamp(u64::MAX),
             _ => self.next_cycle,
         };
         match &self.inflight {
@@ -343,7 +260,7 @@ impl<P: Protocol> DriveMachine<P> {
             None if !self.queue.is_empty() => t = Stamp::ZERO,
             None => {}
         }
-        if matches!(self.phase, Phase::Enabling | Phase::Running | Phase::Faulted) {
+        if matches!(self.phase, DrivePhase::Enabling | DrivePhase::Running | DrivePhase::Faulted) {
             t = t.min(self.last_heard.saturating_add(self.timing.comm_loss_timeout));
         }
         t
@@ -366,9 +283,9 @@ impl<P: Protocol> DriveMachine<P> {
         }
         if matches!(heard, Heard::Answer | Heard::Unsolicited | Heard::Heartbeat) {
             self.last_heard = now;
-            if self.phase == Phase::CommLost {
+            if self.phase == DrivePhase::CommLost {
                 tracing::info!("motor driver answers again; waiting for a clean status before re-enabling");
-                self.phase = Phase::Faulted;
+                self.phase = DrivePhase::Faulted;
                 self.clean_since = None;
                 self.fault_active = [false; 2];
             }
@@ -382,10 +299,10 @@ impl<P: Protocol> DriveMachine<P> {
     /// Starts the stop sequence (zero, disable); [`Self::poll`] releases it and the machine ends in
     /// `Stopped` once it is answered or timed out.
     pub fn shutdown(&mut self) {
-        if matches!(self.phase, Phase::Stopping | Phase::Stopped) {
+        if matches!(self.phase, DrivePhase::Stopping | DrivePhase::Stopped) {
             return;
         }
-        self.phase = Phase::Stopping;
+        self.phase = DrivePhase::Stopping;
         self.queue.clear();
         self.commanded = TrackSpeeds::ZERO;
         self.plan(Step::Speeds { left_rpm: 0.0, right_rpm: 0.0 });
@@ -402,8 +319,8 @@ impl<P: Protocol> DriveMachine<P> {
         out.into()
     }
 
-    pub fn status(&self) -> Status {
-        Status {
+    pub fn status(&self) -> MotorStatus {
+        MotorStatus {
             phase: self.phase,
             commanded: self.commanded,
             command_fresh: self.command_fresh,
@@ -430,7 +347,7 @@ impl<P: Protocol> DriveMachine<P> {
     fn cycle(&mut self, now: Stamp) {
         // a running cycle's speeds replace the last cycle's; in Faulted and CommLost the queue holds
         // the zero-and-disable of the transition, which must go out in order
-        if matches!(self.phase, Phase::Enabling | Phase::Running) {
+        if matches!(self.phase, DrivePhase::Enabling | DrivePhase::Running) {
             let before = self.queue.len();
             let protocol = &self.protocol;
             self.queue.retain(|tx| !protocol.supersedable(tx));
@@ -439,7 +356,7 @@ impl<P: Protocol> DriveMachine<P> {
 
         let speeds = self.safe_command(now);
         match self.phase {
-            Phase::Enabling => {
+            DrivePhase::Enabling => {
                 let critical_pending = self
                     .queue
                     .iter()
@@ -452,17 +369,17 @@ impl<P: Protocol> DriveMachine<P> {
                 self.send_speeds(TrackSpeeds::ZERO);
                 self.plan(Step::PollStatus);
             }
-            Phase::Running => {
+            DrivePhase::Running => {
                 self.send_speeds(speeds);
                 self.plan(Step::Poll);
             }
-            Phase::Faulted => {
+            DrivePhase::Faulted => {
                 if let Some(since) = self.clean_since
                     && now.saturating_since(since) >= self.timing.fault_clear
                 {
                     tracing::info!("motor driver clean for {:?}: re-enabling", self.timing.fault_clear);
                     self.counters.reenables += 1;
-                    self.phase = Phase::Enabling;
+                    self.phase = DrivePhase::Enabling;
                     self.enabled = [false; 2];
                     return self.cycle(now);
                 }
@@ -473,11 +390,11 @@ impl<P: Protocol> DriveMachine<P> {
                 self.send_speeds(TrackSpeeds::ZERO);
                 self.plan(Step::PollStatus);
             }
-            Phase::CommLost => {
+            DrivePhase::CommLost => {
                 self.commanded = TrackSpeeds::ZERO;
                 self.plan(Step::PollStatus);
             }
-            Phase::Stopping | Phase::Stopped => {}
+            DrivePhase::Stopping | DrivePhase::Stopped => {}
         }
     }
 
@@ -495,7 +412,7 @@ impl<P: Protocol> DriveMachine<P> {
         }
         self.command_fresh = fresh;
         match self.command {
-            Some((speeds, _)) if fresh && self.phase == Phase::Running => {
+            Some((speeds, _)) if fresh && self.phase == DrivePhase::Running => {
                 if speeds.left_mps.is_finite() && speeds.right_mps.is_finite() {
                     speeds
                 } else {
@@ -523,7 +440,7 @@ impl<P: Protocol> DriveMachine<P> {
     fn enter_fault(&mut self, now: Stamp, side: Side, report: ChannelReport) {
         tracing::error!(?side, word = report.word, "motor driver reports a fault: zero and disable");
         self.counters.faults_seen += 1;
-        self.phase = Phase::Faulted;
+        self.phase = DrivePhase::Faulted;
         self.enabled = [false; 2];
         self.clean_since = None;
         self.last_clear = now;
@@ -537,7 +454,7 @@ impl<P: Protocol> DriveMachine<P> {
     fn enter_comm_lost(&mut self) {
         tracing::error!("no answer from the motor driver for {:?}: zero and disable", self.timing.comm_loss_timeout);
         self.counters.comm_losses += 1;
-        self.phase = Phase::CommLost;
+        self.phase = DrivePhase::CommLost;
         self.enabled = [false; 2];
         self.queue.clear();
         self.commanded = TrackSpeeds::ZERO;
@@ -549,7 +466,7 @@ impl<P: Protocol> DriveMachine<P> {
         match event {
             Event::Enabled(side) => {
                 if let Some(e) = self.enabled.get_mut(side.index())
-                    && self.phase == Phase::Enabling
+                    && self.phase == DrivePhase::Enabling
                     && !self.protocol.status_confirms_enable()
                 {
                     *e = true;
@@ -565,22 +482,22 @@ impl<P: Protocol> DriveMachine<P> {
                     *slot = Some(report);
                 }
                 match self.phase {
-                    Phase::Enabling | Phase::Running if report.fault => self.enter_fault(now, side, report),
-                    Phase::Enabling => {
+                    DrivePhase::Enabling | DrivePhase::Running if report.fault => self.enter_fault(now, side, report),
+                    DrivePhase::Enabling => {
                         if let (Some(flag), Some(e)) = (report.enabled, self.enabled.get_mut(side.index())) {
                             // where the status tells, it decides; otherwise it can only confirm
                             *e = if self.protocol.status_confirms_enable() { flag } else { *e || flag };
                         }
                     }
-                    Phase::Running if report.enabled == Some(false) => {
+                    DrivePhase::Running if report.enabled == Some(false) => {
                         tracing::warn!(?side, "motor channel reports disabled without a fault: re-enabling");
                         self.counters.reenables += 1;
-                        self.phase = Phase::Enabling;
+                        self.phase = DrivePhase::Enabling;
                         if let Some(e) = self.enabled.get_mut(side.index()) {
                             *e = false;
                         }
                     }
-                    Phase::Faulted => {
+                    DrivePhase::Faulted => {
                         if let Some(f) = self.fault_active.get_mut(side.index()) {
                             *f = report.fault;
                         }
@@ -592,7 +509,7 @@ impl<P: Protocol> DriveMachine<P> {
                     }
                     _ => {}
                 }
-                if self.phase == Phase::Faulted
+                if self.phase == DrivePhase::Faulted
                     && report.fault
                     && let Some(f) = self.fault_active.get_mut(side.index())
                 {
@@ -618,9 +535,9 @@ impl<P: Protocol> DriveMachine<P> {
                 self.counters.rejected += 1;
             }
         }
-        if self.phase == Phase::Enabling && self.enabled == [true, true] {
+        if self.phase == DrivePhase::Enabling && self.enabled == [true, true] {
             tracing::info!("motor channels enabled");
-            self.phase = Phase::Running;
+            self.phase = DrivePhase::Running;
         }
     }
 }

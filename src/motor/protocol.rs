@@ -13,9 +13,10 @@ use std::collections::VecDeque;
 
 use super::can::CanFrame;
 use super::keya::{self, Channel, Command, FromDriver, HeartbeatLayout, KeyaError, Query, Reply, SpeedEncoding};
-use super::machine::{ChannelReport, Event, Heard, Protocol, Step};
+use super::machine::{Event, Heard, Protocol, Step};
 use super::zlac8015d::{self as zlac, ModbusError, Registers, Request, Response, control, reg};
 use super::{DecodeError, MotorConfig, Side};
+use crate::msg::ChannelReport;
 
 /// Motor rpm ↔ the KEYA's command units: ±`full_scale` = ± rated speed.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -30,7 +30,7 @@ use super::protocol::{ChannelMap, KeyaProtocol, ZlacProtocol};
 use super::slcan::{self, Bitrate, Framer, Message};
 use super::zlac8015d::{self as zlac, Direction, Registers, Request, Response, RtuFramer, control, reg};
 use super::{KEYA_WATCHDOG_MS, MotorConfig, Side, SpeedScale};
-use crate::control::kinematics::TrackSpeeds;
+use crate::msg::TrackSpeeds;
 use crate::time::{Clock, Stamp};
 
 /// What the twin's motors are told to do.

@@ -10,7 +10,7 @@
 
 use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
 
-use crate::lidar::scan::ScanPoint;
+use crate::msg::ScanPoint;
 
 /// Time bins over one scan.
 pub const BINS: usize = 128;

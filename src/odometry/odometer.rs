@@ -34,7 +34,7 @@ use super::deskew::deskew_to_end;
 use super::ground::{GroundParams, segment_ground};
 use super::voxel::voxel_downsample;
 use super::{GicpParams, PreprocessParams, PreprocessedCloud, RegistrationError, align};
-use crate::lidar::scan::{Scan, ScanPoint};
+use crate::msg::{OdomPose, Scan, ScanPoint};
 use crate::time::Stamp;
 
 /// What the odometer does with the ground.
@@ -76,34 +76,6 @@ impl Default for OdometerParams {
     fn default() -> Self {
         super::OdometryConfig::default().odometer_params()
     }
-}
-
-/// One pose of the odometer.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
-pub struct OdomPose {
-    /// Time of the scan's last point, where the pose applies.
-    pub stamp: Stamp,
-    /// Odometer frame ← sensor at `stamp`.
-    #[serde(skip)]
-    pub pose: Isometry3<f64>,
-    /// 6 × 6 covariance of the pose, rotation (rad) first, then translation (m), odometer frame.
-    #[serde(skip)]
-    pub covariance: Matrix6<f64>,
-    /// Along a direction the scan hardly constrains.
-    pub degenerate: bool,
-    /// That direction (odometer frame), when degenerate.
-    pub weak_direction: Option<[f64; 3]>,
-    /// Smallest over largest eigenvalue of the translation information.
-    pub conditioning: f64,
-    /// Share of the scan's points with a correspondence in the map, 0..1; 0 when registration failed.
-    pub quality: f64,
-    pub fitness: f64,
-    pub iterations: usize,
-    pub points: usize,
-    /// This scan started a keyframe.
-    pub keyframe: bool,
-    /// Registration failed and the pose is the prediction.
-    pub predicted_only: bool,
 }
 
 #[derive(Debug, thiserror::Error)]

@@ -13,11 +13,11 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use super::cloud_io::{CloudReadError, read_cloud};
-use super::odometer::{GroundHandling, OdomPose, Odometer, OdometerCounts, OdometerParams, OdometryError};
+use super::odometer::{GroundHandling, Odometer, OdometerCounts, OdometerParams, OdometryError};
 use super::{OdometryConfig, RegistrationError};
 use crate::eval::tum::{TumPose, line as tum_line};
 use crate::lidar::LidarConfig;
-use crate::lidar::scan::{Scan, ScanPoint};
+use crate::msg::{OdomPose, Scan, ScanPoint};
 use crate::time::Stamp;
 
 /// Arguments of `orchard-nav odometry`.

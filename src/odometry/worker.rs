@@ -167,14 +167,14 @@ impl<In: Send + 'static, Out: Send + 'static> Drop for Worker<In, Out> {
 /// requests (the paper's row-end reset) go through their own channel so that a scan arriving next
 /// can never replace one, and are applied before the next scan is processed.
 pub struct OdometerWorker {
-    worker: Worker<crate::lidar::scan::Scan, OdometerOutput>,
+    worker: Worker<crate::msg::Scan, OdometerOutput>,
     resets: Sender<nalgebra::Isometry3<f64>>,
 }
 
 /// What the odometer thread sends: a pose, or why a scan gave none.
 #[derive(Debug)]
 pub enum OdometerOutput {
-    Pose(Box<super::odometer::OdomPose>),
+    Pose(Box<crate::msg::OdomPose>),
     Failed { stamp: crate::time::Stamp, error: String },
 }
 
@@ -182,7 +182,7 @@ impl OdometerWorker {
     /// Starts `odometer` on a thread named "odometry" with room for `capacity` results.
     pub fn spawn(mut odometer: super::odometer::Odometer, capacity: usize) -> std::io::Result<OdometerWorker> {
         let (resets, reset_rx) = bounded::<nalgebra::Isometry3<f64>>(4);
-        let worker = Worker::spawn("odometry", capacity, move |scan: crate::lidar::scan::Scan| {
+        let worker = Worker::spawn("odometry", capacity, move |scan: crate::msg::Scan| {
             while let Ok(pose) = reset_rx.try_recv() {
                 odometer.reset(pose);
             }
@@ -195,7 +195,7 @@ impl OdometerWorker {
     }
 
     /// Hands over the newest scan (replacing one not yet taken).
-    pub fn submit(&mut self, scan: crate::lidar::scan::Scan) {
+    pub fn submit(&mut self, scan: crate::msg::Scan) {
         self.worker.submit(scan);
     }
 

@@ -11,20 +11,12 @@
 use std::io::{BufRead, Write};
 
 use super::RecordError;
+use crate::msg::ImuSample;
 use crate::time::Stamp;
 
 /// The header line.
 pub const IMU_CSV_HEADER: &str =
     "stamp_ns,gyro_x_radps,gyro_y_radps,gyro_z_radps,accel_x_mps2,accel_y_mps2,accel_z_mps2";
-
-/// One IMU sample: angular rate and specific force (gravity included) in the body frame.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct ImuSample {
-    /// Measurement time.
-    pub stamp: Stamp,
-    pub gyro_radps: [f64; 3],
-    pub accel_mps2: [f64; 3],
-}
 
 /// Writes `imu.csv`.
 #[derive(Debug)]

@@ -30,7 +30,7 @@
 pub mod imu_csv;
 pub mod raw;
 
-pub use imu_csv::{IMU_CSV_HEADER, ImuCsvReader, ImuCsvWriter, ImuSample};
+pub use imu_csv::{IMU_CSV_HEADER, ImuCsvReader, ImuCsvWriter};
 pub use raw::{MAGIC, RawHeader, RawReader, RawRecord, RawWriter, is_raw};
 
 /// What can go wrong reading or writing a recording.

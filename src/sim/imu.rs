@@ -26,7 +26,7 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::Serialize;
 
 use crate::geo::{GeoError, Pose2};
-pub use crate::record::ImuSample;
+pub use crate::msg::ImuSample;
 use crate::sim::scenario::{ImuProfile, ImuSpec};
 use crate::sim::vehicle::Pose3;
 use crate::sim::world::World;

@@ -4,7 +4,7 @@
 use super::world::World;
 use crate::control::route::Route;
 use crate::eval::svg::{Panel, Series, Style, render};
-use crate::gnss::FixQuality;
+use crate::msg::FixQuality;
 
 /// Colour of the path for a reported quality.
 fn colour(q: FixQuality) -> &'static str {

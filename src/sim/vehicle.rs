@@ -7,8 +7,8 @@ use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 use super::scenario::VehicleSpec;
 use super::world::World;
 use crate::control::closed_loop::{PlantParams, SlipParams, TrackedPlant};
-use crate::control::kinematics::TrackSpeeds;
 use crate::geo::Pose2;
+use crate::msg::TrackSpeeds;
 use crate::time::Stamp;
 
 /// A full pose in the orchard frame: position of the vehicle origin (on the ground under the chassis
