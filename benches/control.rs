@@ -4,7 +4,7 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use orchard_nav::config::Config;
 use orchard_nav::control::orchard::OrchardLayout;
-use orchard_nav::control::tracker::PathTracker;
+use orchard_nav::control::tracker::{PathTracker, TrackerSettings};
 use orchard_nav::geo::{GeoPoint, OdomFrame, Pose2, Zone, ZoneChoice, forward, inverse};
 use std::hint::black_box;
 
@@ -25,14 +25,15 @@ fn tracker(c: &mut Criterion) {
     let frame = geo.start_frame(ZoneChoice::Auto, "orchard").unwrap_or_else(|e| panic!("{e}"));
     let route = geo.to_route(&frame, "orchard").unwrap_or_else(|e| panic!("{e}"));
     let config = Config::default();
+    let settings = TrackerSettings::new(&config.vehicle, &config.path, &config.control);
     c.bench_function("tracker_step", |b| {
-        let mut t = PathTracker::new(route.clone(), &config);
+        let mut t = PathTracker::new(route.clone(), settings);
         let mut x = 0.0;
         b.iter(|| {
             // creep along the first row so that the search advances as on the vehicle
             x = (x + 0.0625) % 80.0;
             if x < 0.0625 {
-                t = PathTracker::new(route.clone(), &config);
+                t = PathTracker::new(route.clone(), settings);
             }
             t.step(black_box(Pose2::new(x, 0.02, 0.01)))
         })

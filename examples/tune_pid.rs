@@ -8,7 +8,8 @@
 //! cargo run --release --example tune_pid
 
 use orchard_nav::config::Config;
-use orchard_nav::control::closed_loop::{PlantParams, SlipParams, StepResponse, step_response};
+use orchard_nav::eval::report::StepResponse;
+use orchard_nav::sim::kinematic::{PlantParams, SlipParams, step_response};
 
 fn meets_spec(r: &StepResponse) -> bool {
     r.lateral.rise_time_s.is_some_and(|t| t <= 1.0)
@@ -31,7 +32,8 @@ fn main() {
                     c.control.kd_mps_per_mps = Some(kd);
                     let ideal = PlantParams::ideal(c.vehicle.track_centre_distance_m, c.vehicle.max_track_speed_mps);
                     let r = StepResponse::of(&step_response(&c, 0.1, ideal, 10.0, 1));
-                    let lagged = StepResponse::of(&step_response(&c, 0.1, PlantParams::from_config(&c), 10.0, 1));
+                    let lagged =
+                        StepResponse::of(&step_response(&c, 0.1, PlantParams::from_vehicle(&c.vehicle), 10.0, 1));
                     if !(meets_spec(&r) && meets_spec(&lagged)) {
                         continue;
                     }

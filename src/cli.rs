@@ -11,13 +11,14 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use orchard_nav::config::Config;
-use orchard_nav::control::closed_loop::{PlantParams, SlipParams, StepResponse, drive_route, step_response};
 use orchard_nav::control::orchard::{OrchardLayout, Side};
 use orchard_nav::control::pid::PidPreset;
 use orchard_nav::control::waypoints::GeoRoute;
+use orchard_nav::eval::report::StepResponse;
 use orchard_nav::eval::report::{TrackSummary, write_step_response, write_track};
 use orchard_nav::geo::csv::{forward_stream, inverse_stream};
 use orchard_nav::geo::{GeoPoint, Zone, ZoneChoice};
+use orchard_nav::sim::kinematic::{PlantParams, SlipParams, drive_route, step_response};
 
 #[derive(Debug, Parser)]
 #[command(
@@ -732,7 +733,7 @@ fn plant(config: &Config, model: ModelArg, slip: SlipParams) -> PlantParams {
         ModelArg::Ideal => {
             PlantParams::ideal(config.vehicle.track_centre_distance_m, config.vehicle.max_track_speed_mps)
         }
-        ModelArg::Vehicle => PlantParams::from_config(config),
+        ModelArg::Vehicle => PlantParams::from_vehicle(&config.vehicle),
     };
     p.slip = slip;
     p

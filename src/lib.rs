@@ -25,3 +25,5 @@ pub mod odometry;
 pub mod record;
 pub mod sim;
 pub mod time;
+pub mod validate;
+pub mod vehicle;

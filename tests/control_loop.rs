@@ -3,12 +3,13 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use orchard_nav::config::Config;
-use orchard_nav::control::closed_loop::{PlantParams, SlipParams, StepResponse, drive_route, step_response};
 use orchard_nav::control::orchard::OrchardLayout;
 use orchard_nav::control::pid::PidPreset;
 use orchard_nav::control::tracker::TrackerMode;
 use orchard_nav::eval::metrics::ErrorStats;
+use orchard_nav::eval::report::StepResponse;
 use orchard_nav::geo::{OdomFrame, ZoneChoice};
+use orchard_nav::sim::kinematic::{PlantParams, SlipParams, drive_route, step_response};
 
 fn ideal(c: &Config) -> PlantParams {
     PlantParams::ideal(c.vehicle.track_centre_distance_m, c.vehicle.max_track_speed_mps)
@@ -53,7 +54,7 @@ fn default_gains_meet_the_paper_step_response_spec_on_the_kinematic_model() {
 #[test]
 fn default_gains_meet_the_spec_with_the_configured_motor_lag() {
     let c = Config::default();
-    let r = StepResponse::of(&step_response(&c, 0.10, PlantParams::from_config(&c), 20.0, 1));
+    let r = StepResponse::of(&step_response(&c, 0.10, PlantParams::from_vehicle(&c.vehicle), 20.0, 1));
     report("motor lag, 0.10 m", &r);
     assert_paper_spec(&r);
 }
@@ -93,12 +94,12 @@ fn a_thirty_centimetre_offset_is_bounded_and_settles() {
     assert!(r.lateral.overshoot <= 0.05);
     assert!(r.lateral.settling_time_s.unwrap() <= 4.0);
     assert!(r.lateral.steady_state < 1e-3);
-    let r = StepResponse::of(&step_response(&c, 0.30, PlantParams::from_config(&c), 20.0, 1));
+    let r = StepResponse::of(&step_response(&c, 0.30, PlantParams::from_vehicle(&c.vehicle), 20.0, 1));
     report("motor lag, 0.30 m", &r);
     assert!(r.lateral.overshoot <= 0.05);
     assert!(r.lateral.settling_time_s.unwrap() <= 4.0);
     // the approach-angle bound keeps it a smooth approach: no stop to pivot on the way
-    let samples = step_response(&c, 0.30, PlantParams::from_config(&c), 20.0, 1);
+    let samples = step_response(&c, 0.30, PlantParams::from_vehicle(&c.vehicle), 20.0, 1);
     assert!(samples.iter().all(|s| s.out.mode == TrackerMode::Tracking));
     assert!(r.heading_peak_rad < c.control.max_approach_angle_deg.to_radians() * 1.3);
 }
@@ -148,17 +149,13 @@ fn paper_orchard(turn_radius_m: f64) -> OrchardLayout {
     OrchardLayout { turn_radius_m, ..OrchardLayout::paper_experiment() }
 }
 
-fn drive(
-    layout: &OrchardLayout,
-    slip: SlipParams,
-    seed: u64,
-) -> (Vec<orchard_nav::control::closed_loop::LoopSample>, f64) {
+fn drive(layout: &OrchardLayout, slip: SlipParams, seed: u64) -> (Vec<orchard_nav::eval::report::LoopSample>, f64) {
     let c = Config::default();
     let (geo, _) = layout.serpentine(ZoneChoice::Auto).unwrap();
     let frame = OdomFrame::at_start(layout.start, layout.bearing_deg, ZoneChoice::Auto).unwrap();
     let route = geo.to_route(&frame, "orchard").unwrap();
     let length = route.length_m();
-    let mut plant = PlantParams::from_config(&c);
+    let mut plant = PlantParams::from_vehicle(&c.vehicle);
     plant.slip = slip;
     (drive_route(&c, route, plant, seed, 3000.0), length)
 }

@@ -1,7 +1,7 @@
-//! Path-tracking control (paper §2.3): kinematics, routes, the PID tracker, and a kinematic closed
-//! loop to tune and demonstrate it.
+//! Path-tracking control (paper §2.3): kinematics, routes, the PID tracker and its settings. The
+//! kinematic closed loop that tunes and demonstrates it is the simulator's (`sim::kinematic`).
 
-pub mod closed_loop;
+pub mod config;
 pub mod kinematics;
 pub mod orchard;
 pub mod pid;

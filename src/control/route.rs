@@ -7,7 +7,7 @@
 //! ahead along the route. The window must exceed the distance driven in a control period and stay
 //! below the length of a row-end turn (≥ 3.5 m even for a pivot turn), which `config` checks.
 //!
-//! [`search window`]: crate::config::PathConfig::search_window_m
+//! [`search window`]: crate::control::config::PathConfig::search_window_m
 
 use nalgebra::{Point2, Vector2};
 

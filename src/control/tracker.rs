@@ -12,11 +12,12 @@
 
 use serde::Serialize;
 
-use super::pid::{LateralPid, PidLimits};
+use super::config::{ControlConfig, PathConfig};
+use super::pid::{LateralPid, PidGains, PidLimits};
 use super::route::{Route, RouteCursor};
-use crate::config::Config;
 use crate::geo::{Pose2, wrap_pi};
 use crate::msg::TrackSpeeds;
+use crate::vehicle::VehicleConfig;
 
 /// What the tracker is doing.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -58,7 +59,7 @@ pub struct TrackerOutput {
     pub steer_mps: f64,
 }
 
-/// The tracker's settings, taken from [`Config`].
+/// The tracker's settings: `[path]`, `[control]` and the chassis of `[vehicle]`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrackerSettings {
     pub track_centre_distance_m: f64,
@@ -74,30 +75,32 @@ pub struct TrackerSettings {
     pub off_route_limit_m: f64,
     pub period_s: f64,
     pub limits: PidLimits,
+    pub gains: PidGains,
 }
 
 impl TrackerSettings {
-    pub fn from_config(c: &Config) -> Self {
+    pub fn new(vehicle: &VehicleConfig, path: &PathConfig, control: &ControlConfig) -> Self {
         TrackerSettings {
-            track_centre_distance_m: c.vehicle.track_centre_distance_m,
-            max_track_speed_mps: c.vehicle.max_track_speed_mps,
-            cruise_speed_mps: c.path.cruise_speed_mps,
-            search_window_m: c.path.search_window_m,
-            end_tolerance_m: c.path.end_tolerance_m,
-            end_slowdown_m: c.path.end_slowdown_m,
-            curvature_window_m: c.path.curvature_window_m,
-            curvature_feedforward: c.control.curvature_feedforward,
-            pivot_enter_rad: c.control.pivot_enter_heading_deg.to_radians(),
-            pivot_exit_rad: c.control.pivot_exit_heading_deg.to_radians(),
-            off_route_limit_m: c.control.off_route_limit_m,
-            period_s: c.control.period_s(),
+            track_centre_distance_m: vehicle.track_centre_distance_m,
+            max_track_speed_mps: vehicle.max_track_speed_mps,
+            cruise_speed_mps: path.cruise_speed_mps,
+            search_window_m: path.search_window_m,
+            end_tolerance_m: path.end_tolerance_m,
+            end_slowdown_m: path.end_slowdown_m,
+            curvature_window_m: path.curvature_window_m,
+            curvature_feedforward: control.curvature_feedforward,
+            pivot_enter_rad: control.pivot_enter_heading_deg.to_radians(),
+            pivot_exit_rad: control.pivot_exit_heading_deg.to_radians(),
+            off_route_limit_m: control.off_route_limit_m,
+            period_s: control.period_s(),
             limits: PidLimits {
-                integral_limit_m_s: c.control.integral_limit_m_s,
-                integral_band_m: c.control.integral_band_m,
-                max_steer_mps: c.control.max_steer_mps,
-                steer_rate_limit_mps2: c.control.steer_rate_limit_mps2,
-                max_approach_angle_rad: c.control.max_approach_angle_deg.to_radians(),
+                integral_limit_m_s: control.integral_limit_m_s,
+                integral_band_m: control.integral_band_m,
+                max_steer_mps: control.max_steer_mps,
+                steer_rate_limit_mps2: control.steer_rate_limit_mps2,
+                max_approach_angle_rad: control.max_approach_angle_deg.to_radians(),
             },
+            gains: control.gains(),
         }
     }
 }
@@ -113,9 +116,8 @@ pub struct PathTracker {
 }
 
 impl PathTracker {
-    pub fn new(route: Route, config: &Config) -> Self {
-        let settings = TrackerSettings::from_config(config);
-        let pid = LateralPid::new(config.control.gains(), settings.limits, settings.period_s);
+    pub fn new(route: Route, settings: TrackerSettings) -> Self {
+        let pid = LateralPid::new(settings.gains, settings.limits, settings.period_s);
         PathTracker { route, settings, pid, cursor: RouteCursor::default(), mode: TrackerMode::Tracking }
     }
 
@@ -199,13 +201,17 @@ mod tests {
     use super::*;
     use nalgebra::Point2;
 
+    fn settings() -> TrackerSettings {
+        TrackerSettings::new(&VehicleConfig::default(), &PathConfig::default(), &ControlConfig::default())
+    }
+
     fn straight(len: f64) -> Route {
         Route::new(&[(Point2::new(0.0, 0.0), None), (Point2::new(len, 0.0), None)]).unwrap()
     }
 
     #[test]
     fn on_the_route_it_drives_straight_at_cruise_speed() {
-        let mut t = PathTracker::new(straight(50.0), &Config::default());
+        let mut t = PathTracker::new(straight(50.0), settings());
         let out = t.step(Pose2::new(1.0, 0.0, 0.0));
         assert_eq!(out.mode, TrackerMode::Tracking);
         assert!((out.tracks.left_mps - 0.25).abs() < 1e-12 && (out.tracks.right_mps - 0.25).abs() < 1e-12);
@@ -214,24 +220,24 @@ mod tests {
 
     #[test]
     fn left_of_the_route_the_left_track_runs_faster() {
-        let mut t = PathTracker::new(straight(50.0), &Config::default());
+        let mut t = PathTracker::new(straight(50.0), settings());
         let out = t.step(Pose2::new(1.0, 0.1, 0.0));
         assert!(out.tracks.left_mps > out.tracks.right_mps, "{out:?}");
     }
 
     #[test]
     fn tracks_never_exceed_the_speed_limit() {
-        let mut t = PathTracker::new(straight(50.0), &Config::default());
+        let mut t = PathTracker::new(straight(50.0), settings());
         for k in 0..40 {
             let out = t.step(Pose2::new(1.0, 1.2 * (f64::from(k) * 0.7).sin(), 0.5 * (f64::from(k) * 1.3).cos()));
-            let vmax = Config::default().vehicle.max_track_speed_mps;
+            let vmax = VehicleConfig::default().max_track_speed_mps;
             assert!(out.tracks.left_mps.abs() <= vmax + 1e-12 && out.tracks.right_mps.abs() <= vmax + 1e-12, "{out:?}");
         }
     }
 
     #[test]
     fn a_large_heading_error_turns_on_the_spot_towards_the_route() {
-        let mut t = PathTracker::new(straight(50.0), &Config::default());
+        let mut t = PathTracker::new(straight(50.0), settings());
         let out = t.step(Pose2::new(1.0, 0.0, 1.5));
         assert_eq!(out.mode, TrackerMode::Pivoting);
         assert_eq!(out.tracks.left_mps, -out.tracks.right_mps);
@@ -243,7 +249,7 @@ mod tests {
 
     #[test]
     fn the_end_of_the_route_stops_the_vehicle_for_good() {
-        let mut t = PathTracker::new(straight(1.0), &Config::default());
+        let mut t = PathTracker::new(straight(1.0), settings());
         let out = t.step(Pose2::new(0.98, 0.0, 0.0));
         assert_eq!(out.mode, TrackerMode::Arrived);
         assert_eq!(out.tracks, TrackSpeeds::ZERO);
@@ -252,7 +258,7 @@ mod tests {
 
     #[test]
     fn leaving_the_route_stops_the_vehicle() {
-        let mut t = PathTracker::new(straight(10.0), &Config::default());
+        let mut t = PathTracker::new(straight(10.0), settings());
         let out = t.step(Pose2::new(1.0, 2.0, 0.0));
         assert_eq!(out.mode, TrackerMode::OffRoute);
         assert_eq!(out.tracks, TrackSpeeds::ZERO);
@@ -261,7 +267,7 @@ mod tests {
 
     #[test]
     fn speed_ramps_down_before_the_end() {
-        let mut t = PathTracker::new(straight(1.0), &Config::default());
+        let mut t = PathTracker::new(straight(1.0), settings());
         let out = t.step(Pose2::new(0.75, 0.0, 0.0));
         let v = 0.5 * (out.tracks.left_mps + out.tracks.right_mps);
         assert!((v - 0.125).abs() < 1e-9, "{v}");

@@ -5,10 +5,43 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use super::metrics::ErrorStats;
+use super::metrics::{StepFigures, step_figures, swing_past_zero};
 use super::svg::{Panel, Series, Style, render};
-use crate::control::closed_loop::{LoopSample, StepResponse};
 use crate::control::route::Route;
 use crate::control::tracker::TrackerMode;
+use crate::control::tracker::TrackerOutput;
+use crate::geo::Pose2;
+
+/// One control period of a closed-loop run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LoopSample {
+    pub t_s: f64,
+    /// True pose at the tick (what the tracker saw).
+    pub pose: Pose2,
+    pub out: TrackerOutput,
+}
+
+/// Step-response figures of a run: lateral (rise, overshoot, settling to ±2 cm, steady state over
+/// the last 2 s) and heading (peak, and swing past straight after the peak).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct StepResponse {
+    pub lateral: StepFigures,
+    pub heading_peak_rad: f64,
+    pub heading_overshoot_rad: f64,
+}
+
+impl StepResponse {
+    pub fn of(samples: &[LoopSample]) -> Self {
+        let t: Vec<f64> = samples.iter().map(|s| s.t_s).collect();
+        let d: Vec<f64> = samples.iter().map(|s| s.out.cross_track_m).collect();
+        let theta: Vec<f64> = samples.iter().map(|s| s.out.heading_error_rad).collect();
+        StepResponse {
+            lateral: step_figures(&t, &d, 0.02, 2.0),
+            heading_peak_rad: theta.iter().fold(0.0, |m, v| m.max(v.abs())),
+            heading_overshoot_rad: swing_past_zero(&theta),
+        }
+    }
+}
 
 #[derive(Debug, thiserror::Error)]
 #[error("{}: {source}", path.display())]

@@ -4,8 +4,8 @@
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
-use crate::config::{Invalid, check, in_range};
 use crate::msg::FixQuality;
+use crate::validate::{Invalid, check, in_range};
 
 /// Which sentence families feed the fixes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -44,6 +44,8 @@ pub struct GnssConfig {
     pub parity: Parity,
     /// Wait before reopening the port after a read error or unplug.
     pub reconnect_period_ms: u64,
+    /// An epoch whose end the decoder has not learned is complete after the line is quiet this long.
+    pub epoch_gap_ms: u64,
     /// Longest NMEA-framed line accepted, `$` to checksum (real receivers send 90–183 bytes).
     pub max_line_len: usize,
     /// Longest NovAtel ASCII log accepted (INSPVAXA is ~300 bytes).
@@ -68,6 +70,7 @@ impl Default for GnssConfig {
             baud: 115_200,
             parity: Parity::None,
             reconnect_period_ms: 500,
+            epoch_gap_ms: 50,
             max_line_len: 256,
             max_log_len: 512,
             receiver: Receiver::Auto,
@@ -110,6 +113,13 @@ impl GnssConfig {
             "a baud rate in 1200..=4000000".into(),
         );
         in_range(e, "gnss.reconnect_period_ms", self.reconnect_period_ms as f64, 0.0, 60_000.0);
+        check(
+            e,
+            (5..=1000).contains(&self.epoch_gap_ms),
+            "gnss.epoch_gap_ms",
+            self.epoch_gap_ms,
+            "5..=1000 ms (shorter than the receiver's period, longer than a pause within an epoch)".into(),
+        );
         check(
             e,
             (90..=4096).contains(&self.max_line_len),

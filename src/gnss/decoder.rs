@@ -1,8 +1,15 @@
 //! Bytes in, fixes out: the framer, the parsers and the epoch assembler in one pure state machine,
 //! with counters of everything seen. The serial reader, `inspect` and the replay all drive it.
+//!
+//! Time is an input, in the shape of `motor::machine::DriveMachine`: bytes come with their receive
+//! [`Stamp`], and an epoch whose last sentence is not known yet is complete when the line has been
+//! quiet for `[gnss] epoch_gap_ms` — [`GnssDecoder::next_deadline`] says when that is, and
+//! [`GnssDecoder::poll`] (or bytes arriving after it) completes the epoch. So a live port, a raw
+//! recording and a log emit the same fixes with the same stamps, whatever the reads' sizes.
 
 use serde::Serialize;
 use std::collections::BTreeMap;
+use std::time::Duration;
 
 use super::config::GnssConfig;
 use super::fix::EpochAssembler;
@@ -64,6 +71,9 @@ pub struct Located {
 pub struct GnssDecoder {
     framer: Framer,
     assembler: EpochAssembler,
+    epoch_gap: Duration,
+    /// Receive time of the latest bytes.
+    last_bytes: Option<Stamp>,
     pub counts: DecoderCounts,
 }
 
@@ -72,12 +82,33 @@ impl GnssDecoder {
         GnssDecoder {
             framer: Framer::new(config.max_line_len, config.max_log_len),
             assembler: EpochAssembler::new(config),
+            epoch_gap: Duration::from_millis(config.epoch_gap_ms),
+            last_bytes: None,
             counts: DecoderCounts::default(),
         }
     }
 
+    /// When the epoch in progress is complete if no byte arrives before: `epoch_gap_ms` after the
+    /// latest bytes. `None` when no epoch is in progress.
+    pub fn next_deadline(&self) -> Option<Stamp> {
+        if self.assembler.pending() { self.last_bytes.map(|t| t.saturating_add(self.epoch_gap)) } else { None }
+    }
+
+    /// Time has come to `now`: at or past [`Self::next_deadline`], the epoch in progress goes to
+    /// `on_fix` (a partial line stays pending).
+    pub fn poll(&mut self, now: Stamp, on_fix: &mut impl FnMut(GnssFix)) {
+        if self.next_deadline().is_some_and(|d| now >= d) {
+            let Self { assembler, counts, .. } = self;
+            assembler.flush(&mut |f: GnssFix| {
+                counts.fixes += 1;
+                on_fix(f)
+            });
+        }
+    }
+
     /// Feeds bytes received at `stamp`. Each decoded sentence goes to `on_sentence`, each completed
-    /// fix to `on_fix`.
+    /// fix to `on_fix`. Bytes that arrive after the quiet gap first complete the epoch in progress
+    /// (as [`Self::poll`] at `stamp` would).
     pub fn feed(
         &mut self,
         stamp: Stamp,
@@ -85,23 +116,19 @@ impl GnssDecoder {
         on_sentence: &mut impl FnMut(&Located),
         on_fix: &mut impl FnMut(GnssFix),
     ) {
+        if bytes.is_empty() {
+            return;
+        }
+        self.poll(stamp, on_fix);
+        self.last_bytes = Some(stamp);
         self.counts.bytes += bytes.len() as u64;
-        let Self { framer, assembler, counts } = self;
+        let Self { framer, assembler, counts, .. } = self;
         framer.feed(bytes, &mut |e| handle(e, stamp, assembler, counts, on_sentence, on_fix));
-    }
-
-    /// A quiet line: the epoch in progress is complete (a partial line stays pending).
-    pub fn flush_epoch(&mut self, on_fix: &mut impl FnMut(GnssFix)) {
-        let Self { assembler, counts, .. } = self;
-        assembler.flush(&mut |f: GnssFix| {
-            counts.fixes += 1;
-            on_fix(f)
-        });
     }
 
     /// Ends the stream: pending bytes and the epoch in progress out.
     pub fn flush(&mut self, stamp: Stamp, on_sentence: &mut impl FnMut(&Located), on_fix: &mut impl FnMut(GnssFix)) {
-        let Self { framer, assembler, counts } = self;
+        let Self { framer, assembler, counts, .. } = self;
         framer.finish(&mut |e| handle(e, stamp, assembler, counts, on_sentence, on_fix));
         let mut counted = |f: GnssFix| {
             counts.fixes += 1;
@@ -170,5 +197,34 @@ mod tests {
         assert_eq!(fixes.len(), 1);
         assert_eq!(d.counts.fixes, 1);
         assert_eq!(d.counts.bytes, stream.len() as u64);
+    }
+
+    #[test]
+    fn an_epoch_is_complete_after_the_quiet_gap_whoever_reads_the_line() {
+        let gga = "$GNGGA,092542.00,4846.4008666,N,00854.7249096,E,4,12,0.47,419.166,M,47.535,M,0.0,0000*66\r\n";
+        let ms = |m: u64| Stamp::from_millis(m);
+        // one read, or the same bytes in two reads: the fix comes out at 50 ms after the last byte
+        for cut in [gga.len(), 20] {
+            let mut d = GnssDecoder::new(&GnssConfig::default());
+            let mut fixes = Vec::new();
+            let (a, b) = gga.as_bytes().split_at(cut);
+            d.feed_fixes(ms(100), a, &mut |f| fixes.push(f));
+            d.feed_fixes(ms(103), b, &mut |f| fixes.push(f));
+            let last = if b.is_empty() { ms(100) } else { ms(103) };
+            assert_eq!(d.next_deadline(), Some(last.saturating_add(Duration::from_millis(50))));
+            d.poll(ms(140), &mut |f| fixes.push(f));
+            assert!(fixes.is_empty(), "not before the gap");
+            d.poll(ms(160), &mut |f| fixes.push(f));
+            assert_eq!(fixes.len(), 1);
+            assert_eq!(fixes[0].stamp, last, "the fix keeps the stamp of its last sentence");
+            assert_eq!(d.next_deadline(), None);
+        }
+        // bytes arriving after the gap complete the epoch before they are decoded
+        let mut d = GnssDecoder::new(&GnssConfig::default());
+        let mut fixes = Vec::new();
+        d.feed_fixes(ms(0), gga.as_bytes(), &mut |f| fixes.push(f));
+        d.feed_fixes(ms(100), gga.replace("092542.00", "092542.10").as_bytes(), &mut |f| fixes.push(f));
+        assert_eq!(fixes.len(), 1);
+        assert_eq!(fixes[0].stamp, ms(0));
     }
 }

@@ -19,6 +19,7 @@
 //! only if configured. Code-differential DGPS (≈ 0.5 m) and SBAS read 1: too coarse for 3.5 m rows.
 
 use serde::Serialize;
+use std::collections::BTreeMap;
 
 use super::config::{GnssConfig, Receiver};
 use super::fpd::{Chc, Fpd};
@@ -119,10 +120,32 @@ pub struct AssemblerCounts {
     pub ignored: u64,
 }
 
+/// What the assembler needs of `[gnss]`: which sentences count, how status codes read, GPS − UTC.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpochRules {
+    pub receiver: Receiver,
+    pub rtk_float_is_differential: bool,
+    pub gps_utc_offset_s: u32,
+    pub fpd_status: BTreeMap<String, FixQuality>,
+    pub chc_status: BTreeMap<String, FixQuality>,
+}
+
+impl EpochRules {
+    pub fn from_config(c: &GnssConfig) -> EpochRules {
+        EpochRules {
+            receiver: c.receiver,
+            rtk_float_is_differential: c.rtk_float_is_differential,
+            gps_utc_offset_s: c.gps_utc_offset_s,
+            fpd_status: c.fpd_status.clone(),
+            chc_status: c.chc_status.clone(),
+        }
+    }
+}
+
 /// Merges sentences into epochs.
 #[derive(Debug, Clone)]
 pub struct EpochAssembler {
-    config: GnssConfig,
+    config: EpochRules,
     current: Option<Epoch>,
     /// The kind of sentence that ends an epoch, once learned.
     learned_last: Option<String>,
@@ -146,7 +169,7 @@ fn sigma(a: f64, b: f64) -> Option<f64> {
 impl EpochAssembler {
     pub fn new(config: &GnssConfig) -> Self {
         EpochAssembler {
-            config: config.clone(),
+            config: EpochRules::from_config(config),
             current: None,
             learned_last: None,
             last_emitted_key: None,
@@ -217,6 +240,11 @@ impl EpochAssembler {
         }
     }
 
+    /// Whether an epoch is in progress (sentences merged, not yet emitted).
+    pub fn pending(&self) -> bool {
+        self.current.is_some()
+    }
+
     /// Emits the epoch in progress, if any (at the end of a stream or on a quiet line).
     pub fn flush(&mut self, sink: &mut impl FnMut(GnssFix)) {
         self.emit(sink);
@@ -255,7 +283,7 @@ fn take_position(
     }
 }
 
-fn merge(config: &GnssConfig, epoch: &mut Epoch, s: &Sentence) {
+fn merge(config: &EpochRules, epoch: &mut Epoch, s: &Sentence) {
     let rank = rank(&s.name);
     match &s.message {
         Message::Gga(g) => merge_gga(epoch, rank, g),
@@ -379,7 +407,7 @@ fn merge_ins(epoch: &mut Epoch, heading: f64, pitch: f64, roll: f64, enu: [f64; 
     fix.ins_status = Some(status.to_owned());
 }
 
-fn merge_fpd(config: &GnssConfig, epoch: &mut Epoch, rank: u8, f: &Fpd) {
+fn merge_fpd(config: &EpochRules, epoch: &mut Epoch, rank: u8, f: &Fpd) {
     let quality = config.fpd_status.get(&f.status).copied().unwrap_or(FixQuality::NoFix);
     if quality != FixQuality::NoFix {
         take_position(epoch, rank, GeoPoint::new(f.lat_deg, f.lon_deg), Some(f.altitude_m), quality, None);
@@ -391,7 +419,7 @@ fn merge_fpd(config: &GnssConfig, epoch: &mut Epoch, rank: u8, f: &Fpd) {
     epoch.fix.satellites = Some(f.satellites_1);
 }
 
-fn merge_chc(config: &GnssConfig, epoch: &mut Epoch, rank: u8, c: &Chc) {
+fn merge_chc(config: &EpochRules, epoch: &mut Epoch, rank: u8, c: &Chc) {
     let gnss = c.status.get(0..1).unwrap_or("0");
     let ins = c.status.as_bytes().get(1).copied().unwrap_or(b'0');
     let quality = config.chc_status.get(gnss).copied().unwrap_or(FixQuality::NoFix);

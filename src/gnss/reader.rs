@@ -2,9 +2,10 @@
 //! each fix to the caller. On a read error or an unplugged adapter it logs, waits
 //! `reconnect_period_ms`, reopens, and counts; it returns only when told to stop.
 //!
-//! Generic over [`PortOpener`] so that tests open a pseudo-terminal through the same serial code; a
-//! quiet line (a read timeout) flushes the epoch in progress, so the last fix of a burst never waits
-//! for the next one.
+//! Generic over [`PortOpener`] so that tests open a pseudo-terminal through the same serial code.
+//! When an epoch is complete is the decoder's decision ([`GnssDecoder::poll`], time as input): the
+//! reader reads with a short timeout and hands the decoder the time after every read, so the last
+//! fix of a burst leaves `epoch_gap_ms` after its last byte, as it does when a recording is replayed.
 
 use std::io::{ErrorKind, Read};
 use std::sync::Arc;
@@ -30,13 +31,15 @@ pub struct SerialOpener {
     pub path: String,
     pub baud: u32,
     pub parity: Parity,
-    /// Read timeout: a quiet line of this long flushes the epoch in progress.
+    /// Read timeout: how late the decoder may learn that the line has gone quiet.
     pub read_timeout: Duration,
 }
 
 impl SerialOpener {
     pub fn from_config(c: &GnssConfig) -> Self {
-        SerialOpener { path: c.port.clone(), baud: c.baud, parity: c.parity, read_timeout: Duration::from_millis(50) }
+        // half the quiet gap: a flush is at most that late
+        let read_timeout = Duration::from_millis((c.epoch_gap_ms / 2).max(2));
+        SerialOpener { path: c.port.clone(), baud: c.baud, parity: c.parity, read_timeout }
     }
 }
 
@@ -134,7 +137,7 @@ pub fn run<O: PortOpener>(
                     decoder.feed_fixes(clock.now(), buf.get(..n).unwrap_or_default(), &mut emit);
                 }
                 Err(e) if e.kind() == ErrorKind::TimedOut || e.kind() == ErrorKind::WouldBlock => {
-                    decoder.flush_epoch(&mut emit);
+                    decoder.poll(clock.now(), &mut emit);
                 }
                 Err(e) if e.kind() == ErrorKind::Interrupted => {}
                 Err(e) => {

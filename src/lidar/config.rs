@@ -5,7 +5,7 @@ use std::fmt;
 use std::net::Ipv4Addr;
 
 use super::{DecoderOptions, ReturnMode};
-use crate::config::{Invalid, check, check_with};
+use crate::validate::{Invalid, check, check_with};
 
 /// The sensor.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]

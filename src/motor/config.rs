@@ -5,7 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::keya::{Channel, HeartbeatLayout, SpeedEncoding};
-use crate::config::{Invalid, check, check_with, in_range};
+use crate::validate::{Invalid, check, check_with, in_range};
 
 /// The KEYA driver's own watchdog: it stops and needs re-enabling after this long without a command.
 pub const KEYA_WATCHDOG_MS: u64 = 1000;

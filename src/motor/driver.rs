@@ -9,7 +9,7 @@
 use std::io;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use super::can::{CanPort, Incoming};
 use super::link::{KeyaLink, Link, ZlacLink};
@@ -25,13 +25,16 @@ use crate::time::{Clock, Stamp};
 /// How often a lost port is reopened.
 const REOPEN_PERIOD: Duration = Duration::from_secs(1);
 
+/// Turns the stop sequence may take besides its timeout: a few requests, each answered or timed out.
+const MAX_SHUTDOWN_TURNS: u32 = 64;
+
 /// The machine and its link; see the module docs.
 pub struct Driver<P: Protocol, L: Link<Tx = P::Tx, Rx = P::Rx>> {
     machine: DriveMachine<P>,
     link: L,
     clock: Arc<dyn Clock>,
     shutdown_timeout: Duration,
-    last_reopen: Option<Instant>,
+    last_reopen: Option<Stamp>,
 }
 
 impl<P: Protocol, L: Link<Tx = P::Tx, Rx = P::Rx>> Driver<P, L> {
@@ -46,8 +49,9 @@ impl<P: Protocol, L: Link<Tx = P::Tx, Rx = P::Rx>> Driver<P, L> {
     fn io_error(&mut self, what: &str, e: &io::Error) {
         tracing::warn!(%e, "motor link: {what} failed");
         self.machine.io_error();
-        if self.last_reopen.is_none_or(|t| t.elapsed() >= REOPEN_PERIOD) {
-            self.last_reopen = Some(Instant::now());
+        let now = self.clock.now();
+        if self.last_reopen.is_none_or(|t| now.saturating_since(t) >= REOPEN_PERIOD) {
+            self.last_reopen = Some(now);
             match self.link.reopen() {
                 Ok(()) => tracing::info!("motor link reopened"),
                 Err(e) => tracing::warn!(%e, "motor link: reopening failed"),
@@ -79,12 +83,16 @@ impl<P: Protocol, L: Link<Tx = P::Tx, Rx = P::Rx>> Driver<P, L> {
         }
     }
 
-    /// Zero, disable, and wait (at most `[motor.safety] shutdown_timeout_ms`) for the answers.
+    /// Zero, disable, and wait (at most `[motor.safety] shutdown_timeout_ms` on the driver's clock)
+    /// for the answers. On a clock that does not move while it waits (a manual clock, with a link
+    /// that answers at once or never), the wait also ends after a bounded number of turns.
     pub fn shutdown(&mut self) -> MotorStatus {
         self.machine.shutdown();
-        let until = Instant::now() + self.shutdown_timeout;
-        while !self.machine.is_stopped() && Instant::now() < until {
-            self.turn(until.saturating_duration_since(Instant::now()));
+        let until = self.clock.now().saturating_add(self.shutdown_timeout);
+        let mut turns = 0u32;
+        while !self.machine.is_stopped() && self.clock.now() < until && turns < MAX_SHUTDOWN_TURNS {
+            self.turn(until.saturating_since(self.clock.now()));
+            turns += 1;
         }
         if !self.machine.is_stopped() {
             tracing::warn!("motor driver did not confirm the stop in time; sending it unanswered");

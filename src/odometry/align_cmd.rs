@@ -13,7 +13,7 @@ use super::cloud::PreprocessedCloud;
 use super::cloud_io::{CloudReadError, read_cloud};
 use super::config::OdometryConfig;
 use super::gicp::{Registration, align};
-use crate::config::Invalid;
+use crate::validate::Invalid;
 
 /// Arguments of `orchard-nav align`; unset options take the values of the configuration's `odometry` section.
 #[derive(Debug, Clone, clap::Args)]

@@ -6,7 +6,7 @@ use super::cloud::PreprocessParams;
 use super::gicp::{GicpParams, RobustKernel};
 use super::ground::GroundParams;
 use super::odometer::{GroundHandling, OdometerParams};
-use crate::config::{Invalid, check, in_range};
+use crate::validate::{Invalid, check, in_range};
 
 /// The robust kernel of the registration.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]

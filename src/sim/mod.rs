@@ -2,6 +2,7 @@
 //! the device twins that turn the truth into the exact bytes the real devices send.
 
 pub mod imu;
+pub mod kinematic;
 pub mod live;
 pub mod map;
 pub mod raycast;

@@ -36,7 +36,7 @@ use super::vehicle::{Pose3, SimVehicle};
 use super::world::{World, WorldError};
 use crate::config::Config;
 use crate::control::route::Route;
-use crate::control::tracker::{PathTracker, TrackerMode};
+use crate::control::tracker::{PathTracker, TrackerMode, TrackerSettings};
 use crate::control::waypoints::GeoRoute;
 use crate::eval::tum::{TumPose, line as tum_line};
 use crate::geo::Pose2;
@@ -183,7 +183,8 @@ pub fn simulate(s: &Scenario, out: &Path, progress: &mut dyn FnMut(&Progress)) -
     let Rig { world, route, geo_route, mut vehicle, mut lidar, mut gnss } = Rig::build(s)?;
     let config = driver_config(s);
     let route_length_m = route.length_m();
-    let mut tracker = PathTracker::new(route.clone(), &config);
+    let mut tracker =
+        PathTracker::new(route.clone(), TrackerSettings::new(&config.vehicle, &config.path, &config.control));
     let mut imu = ImuTwin::new(&s.imu, &world, s.vehicle.lidar_position_m, sub_seed(s.seed, 4))?;
 
     let record_err = |name: &str| {

@@ -10,7 +10,7 @@
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-use crate::config::{ConfigError, Invalid, check, in_range, parse_validated, read_text};
+use crate::validate::{ConfigError, Invalid, check, in_range, parse_validated, read_text};
 
 /// The whole scenario.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -4,9 +4,9 @@
 
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 
+use super::kinematic::{PlantParams, SlipParams, TrackedPlant};
 use super::scenario::VehicleSpec;
 use super::world::World;
-use crate::control::closed_loop::{PlantParams, SlipParams, TrackedPlant};
 use crate::geo::Pose2;
 use crate::msg::TrackSpeeds;
 use crate::time::Stamp;

@@ -1,21 +1,21 @@
 //! A kinematic closed loop for tuning, tests and demos: the tracker drives a tracked chassis model
 //! (eq. 23 integrated exactly, with motor lag, an acceleration limit, and track slip and side slip
-//! as seeded random processes). Deterministic for a seed. The full orchard simulator builds on the
-//! same [`TrackedPlant`].
+//! as seeded random processes). Deterministic for a seed. The orchard simulator's vehicle builds on
+//! the same [`TrackedPlant`]; the figures of a run ([`LoopSample`], [`StepResponse`]) are `eval`'s.
 
 use nalgebra::Point2;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
-use serde::Serialize;
 
-use super::kinematics::{BodyTwist, DiffTrack, arc_step};
-use super::route::Route;
-use super::tracker::{PathTracker, TrackerMode, TrackerOutput};
 use crate::config::Config;
-use crate::eval::metrics::{StepFigures, step_figures, swing_past_zero};
+use crate::control::kinematics::{BodyTwist, DiffTrack, arc_step};
+use crate::control::route::Route;
+use crate::control::tracker::{PathTracker, TrackerMode, TrackerSettings};
+use crate::eval::report::LoopSample;
 use crate::geo::Pose2;
 use crate::msg::TrackSpeeds;
+use crate::vehicle::VehicleConfig;
 
 /// Longitudinal and lateral slip of the tracks on soft ground.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -45,12 +45,12 @@ pub struct PlantParams {
 
 impl PlantParams {
     /// The configured vehicle, without slip.
-    pub fn from_config(c: &Config) -> Self {
+    pub fn from_vehicle(v: &VehicleConfig) -> Self {
         PlantParams {
-            track_centre_distance_m: c.vehicle.track_centre_distance_m,
-            max_track_speed_mps: c.vehicle.max_track_speed_mps,
-            max_track_accel_mps2: c.vehicle.max_track_accel_mps2,
-            motor_time_constant_s: c.vehicle.motor_time_constant_s,
+            track_centre_distance_m: v.track_centre_distance_m,
+            max_track_speed_mps: v.max_track_speed_mps,
+            max_track_accel_mps2: v.max_track_accel_mps2,
+            motor_time_constant_s: v.motor_time_constant_s,
             slip: SlipParams::default(),
         }
     }
@@ -158,15 +158,6 @@ impl TrackedPlant {
 /// it the side slip shrinks in proportion, to none at a standstill.
 pub const SIDE_SLIP_FULL_MPS: f64 = 0.3;
 
-/// One control period of a closed-loop run.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct LoopSample {
-    pub t_s: f64,
-    /// True pose at the tick (what the tracker saw).
-    pub pose: Pose2,
-    pub out: TrackerOutput,
-}
-
 /// Runs the tracker against the plant, one tick per `period_s`, until the route ends, the vehicle
 /// leaves it, or `max_duration_s` passes. The tracker sees the true pose.
 pub fn run(tracker: &mut PathTracker, plant: &mut TrackedPlant, period_s: f64, max_duration_s: f64) -> Vec<LoopSample> {
@@ -196,31 +187,9 @@ pub fn step_response(
     let length_m = (duration_s * config.vehicle.max_track_speed_mps * 2.0).max(10.0);
     let route = Route::new(&[(Point2::new(0.0, 0.0), None), (Point2::new(length_m, 0.0), None)]);
     let Ok(route) = route else { return Vec::new() };
-    let mut tracker = PathTracker::new(route, config);
+    let mut tracker = PathTracker::new(route, TrackerSettings::new(&config.vehicle, &config.path, &config.control));
     let mut plant = TrackedPlant::new(plant, Pose2::new(0.0, offset_m, 0.0), seed);
     run(&mut tracker, &mut plant, config.control.period_s(), duration_s)
-}
-
-/// Step-response figures of a run: lateral (rise, overshoot, settling to ±2 cm, steady state over
-/// the last 2 s) and heading (peak, and swing past straight after the peak).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct StepResponse {
-    pub lateral: StepFigures,
-    pub heading_peak_rad: f64,
-    pub heading_overshoot_rad: f64,
-}
-
-impl StepResponse {
-    pub fn of(samples: &[LoopSample]) -> Self {
-        let t: Vec<f64> = samples.iter().map(|s| s.t_s).collect();
-        let d: Vec<f64> = samples.iter().map(|s| s.out.cross_track_m).collect();
-        let theta: Vec<f64> = samples.iter().map(|s| s.out.heading_error_rad).collect();
-        StepResponse {
-            lateral: step_figures(&t, &d, 0.02, 2.0),
-            heading_peak_rad: theta.iter().fold(0.0, |m, v| m.max(v.abs())),
-            heading_overshoot_rad: swing_past_zero(&theta),
-        }
-    }
 }
 
 /// Drives a whole route: the vehicle starts on its first point, aligned with it, and the run ends
@@ -237,7 +206,7 @@ pub fn drive_route(
         Some(p) => Pose2::new(p.x, p.y, start.yaw_rad),
         None => start,
     };
-    let mut tracker = PathTracker::new(route, config);
+    let mut tracker = PathTracker::new(route, TrackerSettings::new(&config.vehicle, &config.path, &config.control));
     let mut plant = TrackedPlant::new(plant, start, seed);
     run(&mut tracker, &mut plant, config.control.period_s(), max_duration_s)
 }
