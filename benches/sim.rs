@@ -7,7 +7,7 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::Vector3;
-use orchard_nav::lidar::sim::LidarTwin;
+use orchard_nav::sim::lidar::LidarTwin;
 use orchard_nav::sim::raycast::RayIndex;
 use orchard_nav::sim::scenario::Scenario;
 use orchard_nav::sim::vehicle::Pose3;

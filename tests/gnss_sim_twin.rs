@@ -5,9 +5,10 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
 use nalgebra::Vector3;
-use orchard_nav::gnss::sim::{EpochOutput, ReceiverOptions, ReceiverTwin, Solution};
+use orchard_nav::gnss::sim::Solution;
 use orchard_nav::gnss::{GnssConfig, GnssDecoder, Message, Sentence};
 use orchard_nav::msg::{FixQuality, GnssFix};
+use orchard_nav::sim::gnss::{EpochOutput, ReceiverOptions, ReceiverTwin};
 use orchard_nav::sim::scenario::{GnssFormat, GnssSimSpec, NetSpec, Scenario};
 use orchard_nav::sim::vehicle::Pose3;
 use orchard_nav::sim::world::{Sky, World};

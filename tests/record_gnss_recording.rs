@@ -8,9 +8,9 @@
 
 use nalgebra::Vector3;
 use orchard_nav::gnss::GnssConfig;
-use orchard_nav::gnss::sim::{EpochOutput, ReceiverTwin};
 use orchard_nav::inspect::{inspect_gnss, inspect_gnss_recording};
 use orchard_nav::record::{RawHeader, RawReader, RawWriter};
+use orchard_nav::sim::gnss::{EpochOutput, ReceiverTwin};
 use orchard_nav::sim::scenario::{GnssFormat, GnssSimSpec, NetSpec, Scenario};
 use orchard_nav::sim::vehicle::Pose3;
 use orchard_nav::sim::world::{Sky, World};

@@ -6,8 +6,9 @@
 
 use nalgebra::Vector3;
 use orchard_nav::lidar::rs16::{Difop, Rs16Decoder};
-use orchard_nav::lidar::sim::{DIFOP_PORT, FiringTruth, LidarPacket, LidarTwin, MSOP_PORT, UNIT_ELEVATIONS_E4_DEG};
+use orchard_nav::lidar::sim::{DIFOP_PORT, LidarPacket, MSOP_PORT, UNIT_ELEVATIONS_E4_DEG};
 use orchard_nav::lidar::{DecoderOptions, PacketPoint};
+use orchard_nav::sim::lidar::{FiringTruth, LidarTwin};
 use orchard_nav::sim::raycast::Surface;
 use orchard_nav::sim::scenario::Scenario;
 use orchard_nav::sim::vehicle::Pose3;

@@ -1,31 +1,25 @@
-//! The RS-LiDAR-16's device twin: the simulated orchard in, the sensor's UDP payloads out — MSOP
-//! packets of 24 firing sequences and a DIFOP about once a second, encoded by [`super::rs16`]
-//! (the same code the vehicle's decoder is the inverse of), so that whatever decodes a real
-//! sensor decodes the twin.
+//! The RS-LiDAR-16's device twin, the half that belongs to the codec: the sensor's timing, beams and
+//! packets. An [`Rs16Emitter`] turns the head, fires every laser at its time and direction, asks a
+//! [`Scene`] what each firing returns, and packs the answers into MSOP packets — 24 firing sequences
+//! each, encoded by [`super::rs16`] (the same code the vehicle's decoder is the inverse of) — with a
+//! DIFOP about once a second, so that whatever decodes a real sensor decodes the twin. What a firing
+//! meets in the orchard is the simulator's (`sim::lidar`).
 //!
 //! **Geometry and timing** are the sensor's (`docs/specs/rslidar16.md` §3–4): 16 lasers fire
-//! 2.8 µs apart, a sequence every 55.5 µs, the head turning at the scenario's rpm (600: 0.1998° per
+//! 2.8 µs apart, a sequence every 55.5 µs, the head turning at the configured rpm (600: 0.1998° per
 //! sequence, ~1801.8 sequences and ~75 packets per turn). Each laser's ray leaves the lens centre
 //! — 38.25 mm out from the rotation axis along the beam's azimuth — at its calibrated elevation
 //! ([`UNIT_ELEVATIONS_E4_DEG`], a real unit's small offsets from the nominal ±15°, which the DIFOP
-//! carries so that the decoder uses them). Every firing is cast from the vehicle's pose at its own
+//! carries so that the decoder uses them). Every firing is cast from the sensor's pose at its own
 //! firing time (asked of `pose_at` at the first and last firing of each sequence, interpolated
 //! between), so a scan taken while moving or turning is distorted as a real one is. The azimuth a
 //! block reports is the encoder's: the true azimuth of its first firing rounded to 0.01°, from
 //! which the decoder interpolates the others, with the same small error a real sensor's stream has.
 //!
-//! **What a firing returns** ([`RayIndex::cast`]): the first surface along the ray that sends light
-//! back — ground, trunk, weed, or a leaf cluster or net that the ray's crossing happens to hit
-//! (`foliage_density`, `hit_probability`). Then the sensor: a hit whose incidence on the ground or
-//! a trunk is beyond `grazing_limit_deg` is lost with a probability rising linearly to 1 at 90°;
-//! the range gets Gaussian noise of `range_sigma_m`, is cut at `max_range_m`, and is quantised to
-//! `distance_resolution_m`; the intensity is the surface's reflectivity, shaded by incidence (leaves
-//! and nets, whose orientation the spheres and planes do not model, get a fixed average shading)
-//! and varied by 8 %. No return is sent as distance 0.
-//!
 //! **Randomness** comes from one ChaCha8 stream per MSOP packet (stream number = packet number,
-//! key from the twin's seed): the output is a function of the seed, the world and the poses only —
-//! not of how the caller slices time into [`LidarTwin::run_until`] calls.
+//! key from the twin's seed), handed to the scene for each firing: the output is a function of the
+//! seed, the scene and the poses only — not of how the caller slices time into
+//! [`Rs16Emitter::run_until`] calls.
 //!
 //! **Clock**: the sensor's own (UTC, as if PPS-synchronised) is `start_unix_s` + stamp. A packet's
 //! header carries the time of its first firing; the packet leaves the sensor (its [`LidarPacket`]
@@ -33,23 +27,17 @@
 //! DIFOP goes out at `start`, the next every `difop_period_s` (0: none, and the decoder falls back
 //! on the nominal table and 0.5 cm).
 //!
-//! Not modelled: dual return, beam divergence and mixed pixels at edges, the sensor's own body,
-//! rain and dust, intensity-dependent dropouts, rotation-speed jitter.
+//! Not modelled: dual return, rotation-speed jitter.
 
 use nalgebra::{Matrix3, Vector3};
-use rand::{Rng, RngExt, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, StandardNormal};
 use std::io::Write;
 use std::net::{Ipv4Addr, SocketAddrV4};
 use std::time::Duration;
 
 use super::pcap_writer::{Endpoint, PcapWriteError, UdpCaptureWriter};
 use super::rs16::{self, Channel, Difop, EncodeError, Msop, PACKET_LEN, Rs16ReturnMode, RsTime};
-use crate::sim::raycast::{RayHit, RayIndex, Surface, mix64};
-use crate::sim::scenario::Scenario;
-use crate::sim::vehicle::Pose3;
-use crate::sim::world::World;
 use crate::time::Stamp;
 
 /// UDP ports the sensor sends to (and from).
@@ -83,18 +71,6 @@ const FIRMWARE_HALF_CM: [u8; 5] = [0x00, 0x06, 0x00, 0x03, 0x10];
 const FIRMWARE_ONE_CM: [u8; 5] = [0x00, 0x55, 0xAA, 0x5A, 0x00];
 /// Bottom-board firmware (≥ 08 02 09: dual return supported, spec §3).
 const FIRMWARE_BOTTOM: [u8; 5] = [0x00, 0x08, 0x02, 0x09, 0x00];
-
-/// Calibrated reflectivity of each surface (RS-LiDAR-16 intensity, 0–255).
-fn reflectivity(surface: Surface) -> f64 {
-    match surface {
-        Surface::Ground => 28.0,
-        Surface::Trunk => 42.0,
-        // leaves reflect about half of the 905 nm light
-        Surface::Foliage => 95.0,
-        Surface::Weed => 70.0,
-        Surface::Net => 18.0,
-    }
-}
 
 /// Why the twin cannot start or go on.
 #[derive(Debug, thiserror::Error)]
@@ -133,62 +109,11 @@ impl LidarPacket {
     }
 }
 
-/// What the twin did with one firing, for tests and for the truth of what the sensor saw.
+/// Where the sensor is at one instant: world ← sensor rotation and the sensor origin.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct FiringTruth {
-    pub stamp: Stamp,
-    pub laser: u8,
-    /// Azimuth of the firing in the sensor frame, degrees clockwise from x seen from above, [0, 360).
-    pub azimuth_deg: f64,
-    /// Lens centre and unit beam direction at the firing, orchard frame.
+pub struct SensorPose {
+    pub rotation: Matrix3<f64>,
     pub origin: Vector3<f64>,
-    pub direction: Vector3<f64>,
-    /// The surface the beam met, before the sensor's own losses.
-    pub hit: Option<RayHit>,
-    /// The range sent (after noise, before quantisation); `None`: sent as no return.
-    pub sent_range_m: Option<f64>,
-}
-
-/// Running totals.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct LidarTwinCounts {
-    pub firings: u64,
-    /// Firings sent with a distance.
-    pub returns: u64,
-    /// Returns by [`Surface`] (in its declaration order: ground, trunk, foliage, weed, net).
-    pub returns_by_surface: [u64; 5],
-    /// Nothing within `max_range_m` sent light back.
-    pub no_target: u64,
-    /// Lost at grazing incidence.
-    pub grazing_dropouts: u64,
-    /// Pushed beyond `max_range_m` (or below 0) by the noise.
-    pub noise_out_of_range: u64,
-    pub msop_packets: u64,
-    pub difop_packets: u64,
-}
-
-impl LidarTwinCounts {
-    pub fn returns_from(&self, surface: Surface) -> u64 {
-        self.returns_by_surface.get(surface_index(surface)).copied().unwrap_or(0)
-    }
-}
-
-fn surface_index(s: Surface) -> usize {
-    match s {
-        Surface::Ground => 0,
-        Surface::Trunk => 1,
-        Surface::Foliage => 2,
-        Surface::Weed => 3,
-        Surface::Net => 4,
-    }
-}
-
-/// Where the sensor is at one instant: world ← sensor rotation and the sensor origin (orchard
-/// frame). The sensor's axes are the vehicle's.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct SensorPose {
-    rotation: Matrix3<f64>,
-    origin: Vector3<f64>,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -197,16 +122,51 @@ struct Beam {
     cos_el: f64,
 }
 
-/// The simulated RS-LiDAR-16.
+/// One laser firing: when, which laser, and the ray it casts (world frame).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Firing {
+    pub stamp: Stamp,
+    pub laser: u8,
+    /// Azimuth of the firing in the sensor frame, degrees clockwise from x seen from above, [0, 360).
+    pub azimuth_deg: f64,
+    /// Lens centre and unit beam direction.
+    pub origin: Vector3<f64>,
+    pub direction: Vector3<f64>,
+}
+
+/// What the sensor looks at: the range and intensity a firing returns, or `None` (no return). It
+/// draws its random numbers from `rng`, the same count for every firing.
+pub trait Scene {
+    fn fire(&mut self, firing: &Firing, rng: &mut ChaCha8Rng) -> Option<(f64, u8)>;
+}
+
+/// The sensor's settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Rs16Settings {
+    /// 300, 600 or 1200.
+    pub rpm: f64,
+    /// 0.005 or 0.01 m.
+    pub distance_resolution_m: f64,
+    /// Seconds between DIFOPs; 0 for none.
+    pub difop_period_s: f64,
+    /// UTC of stamp 0 (the sensor's PPS-synchronised clock).
+    pub start_unix_s: f64,
+}
+
+/// Running totals.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct EmitterCounts {
+    pub firings: u64,
+    /// Firings sent with a distance.
+    pub returns: u64,
+    pub msop_packets: u64,
+    pub difop_packets: u64,
+}
+
+/// The sensor's firing and packet machine; see the module docs.
 #[derive(Debug)]
-pub struct LidarTwin {
-    index: RayIndex,
-    mount_m: Vector3<f64>,
+pub struct Rs16Emitter {
     beams: [Beam; 16],
-    range_sigma_m: f64,
-    max_range_m: f64,
-    grazing_limit_rad: f64,
-    grazing_limit_cos: f64,
     resolution_m: f32,
     sequence_ns: u64,
     laser_step_ns: u64,
@@ -229,7 +189,7 @@ pub struct LidarTwin {
     /// A finished MSOP not due yet.
     waiting: Option<LidarPacket>,
     difops_sent: u64,
-    counts: LidarTwinCounts,
+    counts: EmitterCounts,
 }
 
 /// Nanoseconds since the Unix epoch of `start_unix_s`, if it is one.
@@ -242,12 +202,10 @@ pub fn start_unix_ns(start_unix_s: f64) -> Option<u64> {
     (whole as u64).checked_mul(1_000_000_000)?.checked_add(nanos)
 }
 
-impl LidarTwin {
-    /// The sensor of `scenario` (its `[lidar]`, the LiDAR's place on the vehicle, the leaves'
-    /// density and the start of the UTC clock) looking at `world`; `seed` drives its noise and
-    /// dropouts; `start` is the time of its first firing.
-    pub fn new(scenario: &Scenario, world: &World, seed: u64, start: Stamp) -> Result<LidarTwin, LidarSimError> {
-        let spec = &scenario.lidar;
+impl Rs16Emitter {
+    /// A sensor with `spec`; `seed` drives the scene's draws and the sensor's serial number and
+    /// phase; `start` is the time of its first firing.
+    pub fn new(spec: &Rs16Settings, seed: u64, start: Stamp) -> Result<Rs16Emitter, LidarSimError> {
         let rpm = spec.rpm;
         if ![300.0, 600.0, 1200.0].contains(&rpm) {
             return Err(LidarSimError::Rpm(rpm));
@@ -259,9 +217,9 @@ impl LidarTwin {
         } else {
             return Err(LidarSimError::Resolution(spec.distance_resolution_m));
         };
-        let unix0 = start_unix_ns(scenario.start_unix_s)
+        let unix0 = start_unix_ns(spec.start_unix_s)
             .filter(|ns| RsTime::from_unix_ns(ns.saturating_add(start.as_nanos())).is_some())
-            .ok_or(LidarSimError::Start(scenario.start_unix_s))?;
+            .ok_or(LidarSimError::Start(spec.start_unix_s))?;
         let sequence_ns = (f64::from(rs16::SEQUENCE_US) * 1e3).round() as u64;
         let laser_step_ns = (f64::from(rs16::LASER_STEP_US) * 1e3).round() as u64;
         let deg_per_ns = rpm / 60.0 * 360.0 * 1e-9;
@@ -289,14 +247,8 @@ impl LidarTwin {
         for (i, chunk) in rng_key.chunks_exact_mut(8).enumerate() {
             chunk.copy_from_slice(&mix64(seed ^ mix64(i as u64)).to_le_bytes());
         }
-        Ok(LidarTwin {
-            index: RayIndex::new(world, scenario.trees.foliage_density),
-            mount_m: Vector3::from(scenario.vehicle.lidar_position_m),
+        Ok(Rs16Emitter {
             beams,
-            range_sigma_m: spec.range_sigma_m,
-            max_range_m: spec.max_range_m,
-            grazing_limit_rad: spec.grazing_limit_deg.to_radians(),
-            grazing_limit_cos: spec.grazing_limit_deg.to_radians().cos(),
             resolution_m: spec.distance_resolution_m as f32,
             sequence_ns,
             laser_step_ns,
@@ -317,41 +269,12 @@ impl LidarTwin {
             first_pose: None,
             waiting: None,
             difops_sent: 0,
-            counts: LidarTwinCounts::default(),
+            counts: EmitterCounts::default(),
         })
     }
 
-    /// Emits, in time order, every packet due by `until` (an MSOP is due when its last firing
-    /// sequence ends, 1.332 ms after its first firing). `pose_at(t)` gives the vehicle's pose
-    /// (orchard frame) at time t; it is asked only for t in [the previous call's `until`, `until`),
-    /// in increasing order.
-    pub fn run_until(
-        &mut self,
-        until: Stamp,
-        pose_at: &dyn Fn(Stamp) -> Pose3,
-        out: &mut dyn FnMut(LidarPacket),
-    ) -> Result<(), LidarSimError> {
-        self.run(until, pose_at, out, &mut |_| {})
-    }
-
-    /// [`LidarTwin::run_until`], telling `observe` about every firing cast.
-    pub fn run_until_observed(
-        &mut self,
-        until: Stamp,
-        pose_at: &dyn Fn(Stamp) -> Pose3,
-        out: &mut dyn FnMut(LidarPacket),
-        observe: &mut dyn FnMut(&FiringTruth),
-    ) -> Result<(), LidarSimError> {
-        self.run(until, pose_at, out, observe)
-    }
-
-    pub fn counts(&self) -> LidarTwinCounts {
+    pub fn counts(&self) -> EmitterCounts {
         self.counts
-    }
-
-    /// The spatial index the twin casts against.
-    pub fn index(&self) -> &RayIndex {
-        &self.index
     }
 
     /// Time of the first firing of sequence `n`.
@@ -359,12 +282,15 @@ impl LidarTwin {
         Stamp(self.start.as_nanos().saturating_add(n.saturating_mul(self.sequence_ns)))
     }
 
-    fn run<O: FnMut(&FiringTruth) + ?Sized>(
+    /// Emits, in time order, every packet due by `until` (an MSOP is due when its last firing
+    /// sequence ends, 1.332 ms after its first firing). `pose_at(t)` gives the sensor's pose at time
+    /// t; it is asked only for t in [the previous call's `until`, `until`), in increasing order.
+    pub fn run_until(
         &mut self,
         until: Stamp,
-        pose_at: &dyn Fn(Stamp) -> Pose3,
+        pose_at: &dyn Fn(Stamp) -> SensorPose,
+        scene: &mut dyn Scene,
         out: &mut dyn FnMut(LidarPacket),
-        observe: &mut O,
     ) -> Result<(), LidarSimError> {
         if let Some(p) = self.waiting.take() {
             if p.stamp > until {
@@ -382,16 +308,16 @@ impl LidarTwin {
             let t_last = Stamp(t_first.as_nanos().saturating_add(last_laser_ns));
             if t_last >= until {
                 if t_first < until && self.first_pose.is_none_or(|(m, _)| m != n) {
-                    self.first_pose = Some((n, self.sensor_pose(&pose_at(t_first))));
+                    self.first_pose = Some((n, pose_at(t_first)));
                 }
                 break;
             }
             let first = match self.first_pose.take() {
                 Some((m, p)) if m == n => p,
-                _ => self.sensor_pose(&pose_at(t_first)),
+                _ => pose_at(t_first),
             };
-            let last = self.sensor_pose(&pose_at(t_last));
-            self.cast_sequence(n, t_first, first, last, observe)?;
+            let last = pose_at(t_last);
+            self.cast_sequence(n, t_first, first, last, scene)?;
             self.next_sequence += 1;
             if self.next_sequence.is_multiple_of(SEQUENCES_PER_PACKET) {
                 let packet = LidarPacket {
@@ -435,19 +361,14 @@ impl LidarTwin {
         RsTime::from_unix_ns(unix_ns).ok_or(LidarSimError::Clock { unix_ns })
     }
 
-    fn sensor_pose(&self, pose: &Pose3) -> SensorPose {
-        let rotation = pose.rotation().into_inner();
-        SensorPose { rotation, origin: rotation * self.mount_m + pose.position }
-    }
-
     /// Casts the 16 firings of sequence `n` into the packet being built.
-    fn cast_sequence<O: FnMut(&FiringTruth) + ?Sized>(
+    fn cast_sequence(
         &mut self,
         n: u64,
         t_first: Stamp,
         first: SensorPose,
         last: SensorPose,
-        observe: &mut O,
+        scene: &mut dyn Scene,
     ) -> Result<(), LidarSimError> {
         let in_packet = (n % SEQUENCES_PER_PACKET) as usize;
         if in_packet == 0 {
@@ -486,14 +407,14 @@ impl LidarTwin {
             let direction = (rotation * d_sensor).normalize();
             let lens = origin + rotation * lens_sensor;
 
-            // the same four draws for every firing, whatever it hits
-            let key = self.rng.next_u64();
-            let noise: f64 = StandardNormal.sample(&mut self.rng);
-            let u_loss: f64 = self.rng.random();
-            let shade: f64 = StandardNormal.sample(&mut self.rng);
-
-            let hit = self.index.cast(&lens, &direction, self.max_range_m, key);
-            let sent = hit.and_then(|h| self.sense(&h, &direction, noise, u_loss, shade));
+            let firing = Firing {
+                stamp: Stamp(t_first.as_nanos() + laser as u64 * self.laser_step_ns),
+                laser: laser as u8,
+                azimuth_deg,
+                origin: lens,
+                direction,
+            };
+            let sent = scene.fire(&firing, &mut self.rng);
             let channel = match sent {
                 Some((range_m, intensity)) => Channel::from_range_m(range_m as f32, intensity, self.resolution_m),
                 None => Channel::default(),
@@ -502,62 +423,22 @@ impl LidarTwin {
                 *r = channel;
             }
             self.counts.firings += 1;
-            if hit.is_none() {
-                self.counts.no_target += 1;
-            }
-            if sent.is_some()
-                && let Some(h) = hit
-            {
+            if sent.is_some() {
                 self.counts.returns += 1;
-                if let Some(c) = self.counts.returns_by_surface.get_mut(surface_index(h.surface)) {
-                    *c += 1;
-                }
             }
-            observe(&FiringTruth {
-                stamp: Stamp(t_first.as_nanos() + laser as u64 * self.laser_step_ns),
-                laser: laser as u8,
-                azimuth_deg,
-                origin: lens,
-                direction,
-                hit,
-                sent_range_m: sent.map(|s| s.0),
-            });
         }
         Ok(())
     }
+}
 
-    /// The sensor's response to a hit: (range, intensity), or `None` when lost.
-    fn sense(
-        &mut self,
-        hit: &RayHit,
-        direction: &Vector3<f64>,
-        noise: f64,
-        u_loss: f64,
-        shade: f64,
-    ) -> Option<(f64, u8)> {
-        let cos_incidence = (-hit.normal.dot(direction)).clamp(0.0, 1.0);
-        let shading = match hit.surface {
-            Surface::Ground | Surface::Trunk => {
-                if cos_incidence < self.grazing_limit_cos {
-                    let beyond = cos_incidence.acos() - self.grazing_limit_rad;
-                    let span = std::f64::consts::FRAC_PI_2 - self.grazing_limit_rad;
-                    if span <= 0.0 || u_loss < beyond / span {
-                        self.counts.grazing_dropouts += 1;
-                        return None;
-                    }
-                }
-                0.35 + 0.65 * cos_incidence
-            }
-            Surface::Foliage | Surface::Weed | Surface::Net => 0.7,
-        };
-        let range_m = hit.range_m + self.range_sigma_m * noise;
-        if !(range_m > 0.0 && range_m <= self.max_range_m) {
-            self.counts.noise_out_of_range += 1;
-            return None;
-        }
-        let intensity = (reflectivity(hit.surface) * shading * (1.0 + 0.08 * shade)).round().clamp(1.0, 255.0) as u8;
-        Some((range_m, intensity))
-    }
+/// SplitMix64's finaliser: a bijective mix, each output bit depending on every input bit (seeds from
+/// seeds, and the ray caster's per-ray choices).
+#[inline]
+pub fn mix64(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
 }
 
 /// Writes the twin's packets as a capture: Ethernet/IPv4/UDP from the sensor to the host, each

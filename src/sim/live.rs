@@ -12,10 +12,10 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
+use super::gnss::EpochOutput;
 use super::run::{Rig, STEP, SimError};
 use super::scenario::Scenario;
 use super::truth::TruthBuffer;
-use crate::gnss::sim::EpochOutput;
 use crate::lidar::sim::LidarPacket;
 use crate::motor::MotorConfig;
 use crate::motor::sim::spawn_keya_pty;

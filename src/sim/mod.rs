@@ -1,8 +1,10 @@
 //! The simulated orchard: a world built from a scenario, a tracked vehicle on its uneven ground, and
 //! the device twins that turn the truth into the exact bytes the real devices send.
 
+pub mod gnss;
 pub mod imu;
 pub mod kinematic;
+pub mod lidar;
 pub mod live;
 pub mod map;
 pub mod raycast;

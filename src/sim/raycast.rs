@@ -34,6 +34,7 @@ use std::sync::OnceLock;
 use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 
 use super::world::{Ground, Net, World};
+use crate::lidar::sim::mix64;
 
 /// Width of a grid column.
 pub const CELL_M: f64 = 0.5;
@@ -197,15 +198,6 @@ impl Threshold {
             Threshold::Below(t) => mix64(key ^ u64::from(id).wrapping_mul(0xD1B5_4A32_D192_ED03)) < t,
         }
     }
-}
-
-/// SplitMix64's finaliser: a bijective mix, each output bit depending on every input bit.
-#[inline]
-pub(crate) fn mix64(mut z: u64) -> u64 {
-    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
 }
 
 /// The storage slot of column (cx, cy) in a grid `nx` columns wide.

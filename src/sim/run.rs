@@ -28,6 +28,8 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
+use super::gnss::{EpochOutput, GnssSimError, ReceiverTwin};
+use super::lidar::LidarTwin;
 use super::map::map_svg;
 use super::route::{SimRouteError, scenario_route};
 use super::scenario::Scenario;
@@ -40,8 +42,7 @@ use crate::control::tracker::{PathTracker, TrackerMode, TrackerSettings};
 use crate::control::waypoints::GeoRoute;
 use crate::eval::tum::{TumPose, line as tum_line};
 use crate::geo::Pose2;
-use crate::gnss::sim::{EpochOutput, GnssSimError, ReceiverTwin};
-use crate::lidar::sim::{LidarPacket, LidarPcapWriter, LidarSimError, LidarTwin};
+use crate::lidar::sim::{LidarPacket, LidarPcapWriter, LidarSimError};
 use crate::msg::FixQuality;
 use crate::msg::TrackSpeeds;
 use crate::record::{ImuCsvWriter, RawHeader, RawWriter, RecordError};
@@ -130,13 +131,16 @@ fn create(dir: &Path, name: &str) -> Result<BufWriter<File>, SimError> {
     File::create(&path).map(|f| BufWriter::with_capacity(1 << 20, f)).map_err(|source| SimError::Io { path, source })
 }
 
-/// The path tracker's configuration for the vehicle of a scenario.
+/// The vehicle's configuration for the vehicle of a scenario: its chassis, its sensors' mounting
+/// (the scenario's `[vehicle]` has the same keys as `config.toml`'s) and the route's speed.
 pub fn driver_config(s: &Scenario) -> Config {
     let mut c = Config::default();
     c.vehicle.track_centre_distance_m = s.vehicle.track_centre_distance_m;
     c.vehicle.max_track_speed_mps = s.vehicle.max_track_speed_mps;
     c.vehicle.max_track_accel_mps2 = s.vehicle.max_track_accel_mps2;
     c.vehicle.motor_time_constant_s = s.vehicle.motor_time_constant_s;
+    c.vehicle.antenna_position_m = s.vehicle.antenna_position_m;
+    c.vehicle.lidar_position_m = s.vehicle.lidar_position_m;
     c.path.cruise_speed_mps = s.route.speed_mps;
     c
 }

@@ -10,6 +10,7 @@
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+pub use crate::gnss::sim::GnssFormat;
 use crate::validate::{ConfigError, Invalid, check, in_range, parse_validated, read_text};
 
 /// The whole scenario.
@@ -248,19 +249,6 @@ impl Default for VehicleSpec {
             antenna_position_m: [-0.2, 0.0, 1.3],
         }
     }
-}
-
-/// What the receiver twin sends.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum GnssFormat {
-    /// GGA + RMC + HDT + GST + VTG.
-    #[default]
-    Nmea,
-    /// BESTPOSA + INSPVAXA.
-    Novatel,
-    /// `$GPFPD`.
-    Fpd,
 }
 
 /// The RTK-GNSS/INS receiver and how the orchard degrades it.
