@@ -10,7 +10,7 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::Isometry3;
 use orchard_nav::lidar::LidarConfig;
-use orchard_nav::lidar::inspect::Inspector;
+use orchard_nav::lidar::pipeline::{Datagram, ScanPipeline};
 use orchard_nav::msg::Scan;
 use orchard_nav::odometry::cloud_io::read_cloud;
 use orchard_nav::odometry::covariance::estimate_covariances;
@@ -95,11 +95,11 @@ fn orchard_scans(n: usize) -> Vec<Scan> {
     };
     let mut packets = Vec::new();
     twin.run_until(Stamp(((n as u64) + 2) * 100_000_000), &pose_at, &mut |p| packets.push(p)).unwrap();
-    let mut inspector = Inspector::new(&LidarConfig::default(), None).unwrap();
+    let mut pipeline = ScanPipeline::new(&LidarConfig::default(), None).unwrap();
     let mut scans = Vec::new();
-    for (i, p) in packets.iter().enumerate() {
-        let time = std::time::Duration::from_nanos(p.stamp.as_nanos());
-        if let Some(s) = inspector.push(i as u64, time, p.dst_port, &p.payload)
+    for p in &packets {
+        let d = Datagram { stamp: p.stamp, src: None, dst_port: p.dst_port, payload: p.payload.to_vec() };
+        if let Some(s) = pipeline.push(&d)
             && s.complete
         {
             scans.push(s);

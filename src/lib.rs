@@ -17,7 +17,6 @@ pub mod control;
 pub mod eval;
 pub mod geo;
 pub mod gnss;
-pub mod inspect;
 pub mod lidar;
 pub mod motor;
 pub mod msg;

@@ -1,7 +1,19 @@
-//! Time as an input. A [`Stamp`] is monotonic nanoseconds, assigned once at the I/O boundary (a packet
-//! received, a sentence framed); the pure core never reads a clock. One [`Clock`] trait: the system
-//! clock on the vehicle, a [`ManualClock`] for tests, replay and simulation (deterministic, and as
-//! fast as the CPU allows).
+//! Time as an input, on one axis per run.
+//!
+//! **The rule.** A [`Stamp`] is monotonic nanoseconds on the run's clock, assigned once at the I/O
+//! boundary: when a chunk of serial bytes, a datagram or an IMU sample is received (the simulator
+//! stamps what its twins send with the time the vehicle's adapters would). Nothing downstream
+//! re-stamps; the pure core never reads a clock. Each run has one [`TimeBase`]: the UTC time of
+//! stamp 0 (live: read from the system's real-time clock when the monotonic clock starts; simulated:
+//! the scenario's `start_unix_s`; replayed: the recording's). Recordings store stamps, and their
+//! folder's `recording.json` stores the time base once; a format that must carry UTC (pcap capture
+//! times, TUM poses) carries time base + stamp exactly, and its reader subtracts the time base. So a
+//! recording's GNSS fixes, IMU samples and scans line up on one axis with no offset per file. Times
+//! *inside* the sensors' messages (GNSS epochs, the LiDAR's PPS clock) are measurements, compared
+//! with stamps through the time base, never used as stamps.
+//!
+//! One [`Clock`] trait: the system clock on the vehicle, a [`ManualClock`] for tests, replay and
+//! simulation (deterministic, and as fast as the CPU allows).
 
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
@@ -38,6 +50,53 @@ impl Stamp {
 
     pub fn saturating_add(self, d: Duration) -> Stamp {
         Stamp(self.0.saturating_add(u64::try_from(d.as_nanos()).unwrap_or(u64::MAX)))
+    }
+}
+
+/// The UTC anchor of a run: the real-time clock's reading at stamp 0, in nanoseconds since 1970.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub struct TimeBase {
+    pub unix_ns_at_zero: u64,
+}
+
+/// Latest UTC a time base accepts (2500-01-01): beyond it a value is a unit error, not a date.
+const MAX_UNIX_NS: u64 = 16_725_225_600_000_000_000;
+
+impl TimeBase {
+    /// The time base with stamp 0 at `unix_s` (seconds since 1970), if that is a date from 1970 to
+    /// 2500 (nanoseconds rounded).
+    pub fn from_unix_s(unix_s: f64) -> Option<TimeBase> {
+        if !(unix_s.is_finite() && unix_s >= 0.0) {
+            return None;
+        }
+        let whole = unix_s.floor();
+        let nanos = ((unix_s - whole) * 1e9).round() as u64;
+        let ns = (whole as u64).checked_mul(1_000_000_000)?.checked_add(nanos)?;
+        (ns <= MAX_UNIX_NS).then_some(TimeBase { unix_ns_at_zero: ns })
+    }
+
+    /// UTC of `stamp`, ns since 1970.
+    pub fn unix_ns(&self, stamp: Stamp) -> u64 {
+        self.unix_ns_at_zero.saturating_add(stamp.as_nanos())
+    }
+
+    /// UTC of `stamp`, seconds since 1970 (TUM's time column).
+    pub fn unix_s(&self, stamp: Stamp) -> f64 {
+        self.unix_ns_at_zero as f64 * 1e-9 + stamp.as_secs_f64()
+    }
+
+    /// The stamp of a UTC time, `None` before stamp 0.
+    pub fn stamp_of_unix_ns(&self, unix_ns: u64) -> Option<Stamp> {
+        unix_ns.checked_sub(self.unix_ns_at_zero).map(Stamp)
+    }
+
+    /// The time base of a live run whose monotonic clock reads `at` now: the real-time clock's
+    /// reading, moved back by `at`.
+    pub fn live(at: Stamp) -> TimeBase {
+        let now_ns = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX));
+        TimeBase { unix_ns_at_zero: now_ns.saturating_sub(at.as_nanos()) }
     }
 }
 
@@ -119,6 +178,21 @@ mod tests {
         let a = c.now();
         let b = c.now();
         assert!(b >= a);
+    }
+
+    #[test]
+    fn a_time_base_converts_both_ways_and_refuses_what_is_not_a_date() {
+        let b = TimeBase::from_unix_s(1_715_679_000.0).unwrap();
+        assert_eq!(b.unix_ns(Stamp(5)), 1_715_679_000_000_000_005);
+        assert_eq!(b.stamp_of_unix_ns(1_715_679_000_000_000_005), Some(Stamp(5)));
+        assert_eq!(b.stamp_of_unix_ns(1_715_678_999_999_999_999), None);
+        assert!((b.unix_s(Stamp::from_millis(250)) - 1_715_679_000.25).abs() < 1e-6);
+        assert_eq!(TimeBase::from_unix_s(0.5), Some(TimeBase { unix_ns_at_zero: 500_000_000 }));
+        for bad in [-1.0, f64::NAN, f64::INFINITY, 1e12] {
+            assert_eq!(TimeBase::from_unix_s(bad), None, "{bad}");
+        }
+        let live = TimeBase::live(Stamp::from_millis(1000));
+        assert!(live.unix_ns_at_zero > 1_700_000_000_000_000_000);
     }
 
     #[test]

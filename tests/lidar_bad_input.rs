@@ -5,6 +5,7 @@
 
 use orchard_nav::lidar::inspect::Inspector;
 use orchard_nav::lidar::pcap::Packets;
+use orchard_nav::lidar::pipeline::{Datagram, SourceItem};
 use orchard_nav::lidar::scan::{ScanAssembler, ScanLimits};
 use orchard_nav::lidar::{
     DecodeError, DecoderOptions, LidarConfig, LidarModel, PacketDecoder, PacketInfo, PacketKind, PacketPoint, detect,
@@ -134,7 +135,8 @@ fn the_inspector_counts_each_error_kind_with_its_first_record() {
     let rs = rs16_msop();
     let inputs: [&[u8]; 6] = [&rs, helios, &vlp[..], b"garbage", &rs[..1000], helios];
     for (n, p) in inputs.iter().enumerate() {
-        i.push(n as u64, std::time::Duration::from_millis(n as u64), 6699, p);
+        let d = Datagram { stamp: Stamp::from_millis(n as u64), src: None, dst_port: 6699, payload: p.to_vec() };
+        i.push(&SourceItem::Datagram(d));
     }
     let r = i.report();
     assert_eq!(r.errors["wrong model"].count, 2);

@@ -3,11 +3,9 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
 use nalgebra::{Isometry3, Vector3};
-use orchard_nav::config::Config;
 use orchard_nav::eval::{trajectory, tum};
 use orchard_nav::msg::{Scan, ScanPoint};
 use orchard_nav::odometry::odometer::{GroundHandling, Odometer, OdometerParams};
-use orchard_nav::odometry::odometry_cmd::{GroundArg, OdometryArgs, run};
 use orchard_nav::time::Stamp;
 use rand::{RngExt, SeedableRng};
 use std::process::Command;
@@ -81,39 +79,37 @@ fn the_odometer_follows_the_simulated_vehicle_in_a_lane() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let config = Config::default();
-    let args = OdometryArgs {
-        pcap: Some(rec.join("lidar.pcap")),
-        scans_dir: None,
-        out: tmp.path().join("poses.tum"),
-        ground: Some(GroundArg::Split),
-        threads: None,
-        max_scans: None,
-        skip: 0,
-        scans_out: Some(tmp.path().join("scans")),
-        log: None,
+    let odometry = |input: &[&str], out: &std::path::Path, extra: &[&str]| -> String {
+        let o = Command::new(env!("CARGO_BIN_EXE_orchard-nav"))
+            .arg("odometry")
+            .args(input)
+            .arg("--out")
+            .arg(out)
+            .args(["--ground", "split"])
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stdout).into_owned()
     };
-    let r = run(&args, &config.odometry, &config.lidar).unwrap();
-    assert!(r.poses >= 75, "{r:?}");
-    assert_eq!(r.counts.failed, 0);
+    let poses = tmp.path().join("poses.tum");
+    let scans = tmp.path().join("scans");
+    let pcap = rec.join("lidar.pcap");
+    let summary = odometry(&["--pcap", pcap.to_str().unwrap()], &poses, &["--scans-out", scans.to_str().unwrap()]);
+    assert!(summary.contains(" 0 failed"), "{summary}");
     let truth = tum::parse(&std::fs::read_to_string(rec.join("truth_lidar.tum")).unwrap(), "truth").unwrap();
-    let est = tum::parse(&std::fs::read_to_string(&args.out).unwrap(), "est").unwrap();
+    let est = tum::parse(&std::fs::read_to_string(&poses).unwrap(), "est").unwrap();
+    assert!(est.len() >= 75, "{summary}");
     let f = trajectory::compare(&truth, &est, 1.0).unwrap();
     println!("{f:?}");
     assert!(f.distance_m > 2.0, "{f:?}");
     assert!(f.ape_m.max_abs < 0.05 && f.final_error_m < 0.05, "{f:?}");
 
     // the same scans as PLY files named by their time: the folder input (no per-point times)
-    let from_dir = OdometryArgs {
-        pcap: None,
-        scans_dir: Some(tmp.path().join("scans")),
-        out: tmp.path().join("poses_dir.tum"),
-        scans_out: None,
-        ..args.clone()
-    };
-    let r2 = run(&from_dir, &config.odometry, &config.lidar).unwrap();
-    assert_eq!(r2.poses, r.poses);
-    let est2 = tum::parse(&std::fs::read_to_string(&from_dir.out).unwrap(), "est").unwrap();
+    let poses_dir = tmp.path().join("poses_dir.tum");
+    odometry(&["--scans-dir", scans.to_str().unwrap()], &poses_dir, &[]);
+    let est2 = tum::parse(&std::fs::read_to_string(&poses_dir).unwrap(), "est").unwrap();
+    assert_eq!(est2.len(), est.len());
     assert!((est2[0].t_s - est[0].t_s).abs() < 1e-5, "stamped from the file names");
     let f2 = trajectory::compare(&truth, &est2, 1.0).unwrap();
     assert!(f2.final_error_m < 0.08, "{f2:?}");

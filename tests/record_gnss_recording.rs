@@ -8,7 +8,7 @@
 
 use nalgebra::Vector3;
 use orchard_nav::gnss::GnssConfig;
-use orchard_nav::inspect::{inspect_gnss, inspect_gnss_recording};
+use orchard_nav::gnss::inspect::{inspect_gnss, inspect_gnss_recording};
 use orchard_nav::record::{RawHeader, RawReader, RawWriter};
 use orchard_nav::sim::gnss::{EpochOutput, ReceiverTwin};
 use orchard_nav::sim::scenario::{GnssFormat, GnssSimSpec, NetSpec, Scenario};
@@ -113,7 +113,7 @@ fn inspect_reads_a_twin_recording_at_its_receive_stamps_and_gives_the_latency() 
     let (bytes, epochs) = recording(GnssFormat::Nmea, 3);
     let mut stamps = Vec::new();
     // the CLI's entry point recognises the recording by its magic line
-    let report = inspect_gnss(&bytes, &GnssConfig::default(), |f| stamps.push(f.stamp));
+    let report = inspect_gnss(bytes.as_slice(), &GnssConfig::default(), |f| stamps.push(f.stamp)).unwrap();
     let rec = report.recording.as_ref().unwrap();
     assert_eq!((rec.device.as_str(), rec.records, rec.error.as_deref()), ("gnss", 501, None));
     assert_eq!(report.fixes, 501);

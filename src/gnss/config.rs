@@ -103,7 +103,7 @@ impl Default for GnssConfig {
 }
 
 impl GnssConfig {
-    pub(crate) fn validate(&self, e: &mut Vec<Invalid>) {
+    pub fn validate(&self, e: &mut Vec<Invalid>) {
         check(e, !self.port.is_empty(), "gnss.port", "\"\"", "a serial device path".into());
         check(
             e,

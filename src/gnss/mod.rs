@@ -9,6 +9,7 @@ mod fields;
 pub mod fix;
 pub mod fpd;
 pub mod framer;
+pub mod inspect;
 pub mod nmea;
 pub mod novatel;
 pub mod reader;

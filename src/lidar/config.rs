@@ -132,7 +132,7 @@ impl Default for LidarConfig {
 }
 
 impl LidarConfig {
-    pub(crate) fn validate(&self, e: &mut Vec<Invalid>) {
+    pub fn validate(&self, e: &mut Vec<Invalid>) {
         check(e, self.msop_port != 0, "lidar.msop_port", self.msop_port, "a UDP port 1..=65535".into());
         check(e, self.difop_port != 0, "lidar.difop_port", self.difop_port, "a UDP port 1..=65535".into());
         check_with(

@@ -1,18 +1,18 @@
-//! What `orchard-nav inspect FILE` needs for a packet capture: a stream of records in, a
-//! [`LidarReport`] out — packet kinds, UDP ports, errors by kind with the first record of each, the
-//! scans with their counts — and each finished scan handed to the caller (to dump as PLY). The
-//! model is the configured one or, with `model = None`, the one the first point packet shows.
-//! Record numbers are 1-based, as Wireshark numbers frames.
+//! What `orchard-nav inspect FILE` needs for a packet capture: a stream of datagrams through the
+//! vehicle's [`ScanPipeline`], and a [`LidarReport`] out — packet kinds, UDP ports, errors by kind
+//! with the first record of each, the scans with their counts — each finished scan handed to the
+//! caller (to dump as PLY). The model is the configured one or, with `model = None`, the one the
+//! first point packet shows. Record numbers are 1-based, as Wireshark numbers frames.
 
 use serde::Serialize;
 use std::collections::BTreeMap;
-use std::time::Duration;
 
-use super::pcap::{CaptureError, Captured, Packets};
-use super::scan::{ScanAssembler, ScanCounts, ScanLimits};
-use super::{Decoded, LidarConfig, LidarModel, PacketDecoder, PacketKind, PacketPoint, detect};
+use super::pcap::{CaptureError, Packets};
+use super::pipeline::{DatagramSource, FirstPacket, PcapSource, ScanPipeline, SourceItem};
+use super::scan::ScanCounts;
+use super::{LidarConfig, LidarModel};
 use crate::msg::Scan;
-use crate::time::Stamp;
+use crate::time::{Stamp, TimeBase};
 
 /// One scan, summed up.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
@@ -24,15 +24,6 @@ pub struct ScanSummary {
     pub packets: u32,
     pub lost_packets: u32,
     pub reordered_packets: u32,
-}
-
-/// Where an error kind was first seen.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
-pub struct FirstPacket {
-    pub count: u64,
-    /// 1-based record number of its first occurrence.
-    pub first_record: u64,
-    pub first_message: String,
 }
 
 /// The report on a LiDAR capture.
@@ -57,148 +48,61 @@ pub struct LidarReport {
     pub duplicate_returns: u64,
     pub scans: Vec<ScanSummary>,
     pub scan_counts: ScanCounts,
-    pub first_capture: Option<Duration>,
-    pub last_capture: Option<Duration>,
+    /// UTC of stamp 0: the recording's, or the first record's second.
+    pub time_base: Option<TimeBase>,
+    /// Stamps of the first and last datagram.
+    pub first_capture: Option<Stamp>,
+    pub last_capture: Option<Stamp>,
 }
 
+/// The pipeline with what `inspect` adds to it: ports, time span, one summary per scan.
 pub struct Inspector {
-    config: LidarConfig,
-    fixed_model: Option<LidarModel>,
-    decoder: Option<PacketDecoder>,
-    /// A device-info packet seen before the model was known, applied once it is.
-    pending_difop: Option<Vec<u8>>,
-    assembler: ScanAssembler,
-    points: Vec<PacketPoint>,
-    report: LidarReport,
-}
-
-fn model_of(kind: PacketKind) -> Option<LidarModel> {
-    match kind {
-        PacketKind::Rs16Msop => Some(LidarModel::Rs16),
-        PacketKind::Helios16pMsop => Some(LidarModel::Helios16p),
-        PacketKind::Vlp16Data => Some(LidarModel::Vlp16),
-        _ => None,
-    }
+    pipeline: ScanPipeline,
+    ports: BTreeMap<u16, u64>,
+    first: Option<Stamp>,
+    last: Option<Stamp>,
+    scans: Vec<ScanSummary>,
 }
 
 impl Inspector {
     /// `model`: the model to decode as, or `None` to take it from the first point packet.
     pub fn new(config: &LidarConfig, model: Option<LidarModel>) -> Result<Inspector, String> {
-        let mut config = config.clone();
-        let decoder = match model {
-            Some(m) => {
-                config.model = m;
-                Some(PacketDecoder::from_config(&config)?)
-            }
-            None => None,
-        };
         Ok(Inspector {
-            fixed_model: model,
-            decoder,
-            pending_difop: None,
-            assembler: ScanAssembler::new(config.split_azimuth_cdeg(), ScanLimits::default()),
-            points: Vec::with_capacity(384),
-            report: LidarReport { model, ..LidarReport::default() },
-            config,
+            pipeline: ScanPipeline::new(config, model)?,
+            ports: BTreeMap::new(),
+            first: None,
+            last: None,
+            scans: Vec::new(),
         })
     }
 
-    /// One datagram: record number, capture time, UDP destination port and payload. Returns the
-    /// scan it finished, if any.
-    pub fn push(&mut self, index: u64, capture_time: Duration, dst_port: u16, payload: &[u8]) -> Option<Scan> {
-        let r = &mut self.report;
-        r.records += 1;
-        r.first_capture.get_or_insert(capture_time);
-        r.last_capture = Some(capture_time);
-        *r.ports.entry(dst_port).or_default() += 1;
-        let kind = detect(payload);
-        *r.packets.entry(kind.name().to_owned()).or_default() += 1;
-        *r.counts.entry(kind.wire_name().to_owned()).or_default() += 1;
-        if self.decoder.is_none() && self.fixed_model.is_none() {
-            match model_of(kind) {
-                Some(m) => {
-                    let mut config = self.config.clone();
-                    config.model = m;
-                    let decoder = PacketDecoder::from_config(&config).unwrap_or_else(|e| {
-                        self.error("configuration", index, e);
-                        PacketDecoder::new(m, config.decoder_options())
-                    });
-                    self.decoder = Some(decoder);
-                    self.report.model = Some(m);
-                    if let (Some(d), Some(difop)) = (self.decoder.as_mut(), self.pending_difop.take()) {
-                        let _ = d.decode(&difop, &mut self.points);
-                    }
-                }
-                None if matches!(kind, PacketKind::Rs16Difop | PacketKind::Helios16pDifop) => {
-                    self.pending_difop = Some(payload.to_vec());
-                    self.report.device_info_packets += 1;
-                    return None;
-                }
-                None => {}
+    /// One item of a source; returns the scan it finished, if any.
+    pub fn push(&mut self, item: &SourceItem) -> Option<Scan> {
+        let scan = match item {
+            SourceItem::Datagram(d) => {
+                self.first.get_or_insert(d.stamp);
+                self.last = Some(d.stamp);
+                *self.ports.entry(d.dst_port).or_default() += 1;
+                self.pipeline.push(d)
             }
-        }
-        let Some(decoder) = self.decoder.as_mut() else {
-            // no model yet and not a packet of any: it can only be an error
-            let kind = match payload.len() {
-                super::rs16::PACKET_LEN | super::vlp16::PACKET_LEN => "bad header magic",
-                _ => "wrong length",
-            };
-            let message = format!("{} bytes starting {:02x?}", payload.len(), super::head4(payload));
-            self.error(kind, index, message);
-            return None;
+            SourceItem::NotUdp(e) => {
+                self.pipeline.not_udp(e);
+                None
+            }
+            SourceItem::Idle | SourceItem::End => None,
         };
-        self.points.clear();
-        match decoder.decode(payload, &mut self.points) {
-            Ok(Decoded::DeviceInfo) => {
-                self.report.device_info_packets += 1;
-                None
-            }
-            Ok(Decoded::Points(info)) => {
-                self.report.points += self.points.len() as u64;
-                self.report.out_of_range += u64::from(info.out_of_range);
-                self.report.duplicate_returns += u64::from(info.duplicate_returns);
-                let stamp = Stamp(u64::try_from(capture_time.as_nanos()).unwrap_or(u64::MAX));
-                let scan = self.assembler.push(&info, &self.points, stamp);
-                self.note(scan)
-            }
-            Err(e) => {
-                self.error(e.kind().name(), index, e.to_string());
-                None
-            }
-        }
-    }
-
-    fn error(&mut self, kind: &str, index: u64, message: String) {
-        let e = self.report.errors.entry(kind.to_owned()).or_insert(FirstPacket {
-            count: 0,
-            first_record: index + 1,
-            first_message: message,
-        });
-        e.count += 1;
-    }
-
-    /// A record from [`Packets`].
-    pub fn push_captured(&mut self, c: &Captured) -> Option<Scan> {
-        match &c.datagram {
-            Ok(d) => self.push(c.index, c.capture_time, d.dst.port(), &d.payload),
-            Err(e) => {
-                self.report.records += 1;
-                self.error(super::ErrorKind::NotUdp.name(), c.index, e.to_string());
-                None
-            }
-        }
+        self.note(scan)
     }
 
     /// Ends the stream: the scan in progress, if any.
     pub fn finish(&mut self) -> Option<Scan> {
-        let scan = self.assembler.flush();
+        let scan = self.pipeline.finish();
         self.note(scan)
     }
 
     fn note(&mut self, scan: Option<Scan>) -> Option<Scan> {
-        self.report.scan_counts = self.assembler.counts();
         if let Some(s) = &scan {
-            self.report.scans.push(ScanSummary {
+            self.scans.push(ScanSummary {
                 points: s.points.len(),
                 complete: s.complete,
                 start: s.start,
@@ -211,8 +115,26 @@ impl Inspector {
         scan
     }
 
-    pub fn report(&self) -> &LidarReport {
-        &self.report
+    pub fn report(&self) -> LidarReport {
+        let c = self.pipeline.counts();
+        LidarReport {
+            format: String::new(),
+            counts: c.counts.clone(),
+            records: c.records,
+            packets: c.packets.clone(),
+            ports: self.ports.clone(),
+            errors: c.errors.clone(),
+            model: c.model,
+            device_info_packets: c.device_info_packets,
+            points: c.points,
+            out_of_range: c.out_of_range,
+            duplicate_returns: c.duplicate_returns,
+            scans: self.scans.clone(),
+            scan_counts: c.scans,
+            time_base: None,
+            first_capture: self.first,
+            last_capture: self.last,
+        }
     }
 }
 
@@ -221,7 +143,7 @@ impl LidarReport {
     pub fn render(&self, name: &str) -> String {
         let model = self.model.map_or("no LiDAR model found", LidarModel::name);
         let span = match (self.first_capture, self.last_capture) {
-            (Some(a), Some(b)) => b.saturating_sub(a).as_secs_f64(),
+            (Some(a), Some(b)) => b.saturating_since(a).as_secs_f64(),
             _ => 0.0,
         };
         let mut s = format!("{name}: LiDAR capture ({model}), {} records over {span:.3} s\n", self.records);
@@ -273,7 +195,8 @@ impl LidarReport {
     }
 }
 
-/// Inspects a whole capture file, handing each scan to `on_scan`.
+/// Inspects a whole capture file, handing each scan to `on_scan`. A capture inside a recording
+/// folder is read on the recording's time base.
 pub fn inspect_file(
     path: &std::path::Path,
     config: &LidarConfig,
@@ -281,13 +204,25 @@ pub fn inspect_file(
     mut on_scan: impl FnMut(&Scan),
 ) -> Result<LidarReport, CaptureError> {
     let mut inspector = Inspector::new(config, model).map_err(CaptureError::Format)?;
-    for record in Packets::open(path)? {
-        if let Some(scan) = inspector.push_captured(&record?) {
+    let base = path
+        .parent()
+        .and_then(|dir| crate::record::Recording::open(dir).ok())
+        .filter(|r| r.stream("lidar").is_some_and(|p| p.file_name() == path.file_name()))
+        .map(|r| r.time_base());
+    let mut source = PcapSource::new(Packets::open(path)?, base);
+    loop {
+        let item = source.next_item()?;
+        if item == SourceItem::End {
+            break;
+        }
+        if let Some(scan) = inspector.push(&item) {
             on_scan(&scan);
         }
     }
     if let Some(scan) = inspector.finish() {
         on_scan(&scan);
     }
-    Ok(inspector.report().clone())
+    let mut report = inspector.report();
+    report.time_base = source.time_base();
+    Ok(report)
 }

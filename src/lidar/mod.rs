@@ -28,6 +28,7 @@ pub mod helios16p;
 pub mod inspect;
 pub mod pcap;
 pub mod pcap_writer;
+pub mod pipeline;
 pub mod ply;
 pub mod receiver;
 mod robosense;

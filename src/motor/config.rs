@@ -165,7 +165,7 @@ impl MotorConfig {
         self.rated_rpm / self.gear_ratio / 60.0 * std::f64::consts::TAU * self.sprocket_radius_m
     }
 
-    pub(crate) fn validate(&self, e: &mut Vec<Invalid>) {
+    pub fn validate(&self, e: &mut Vec<Invalid>) {
         check(e, !self.port.is_empty(), "motor.port", "\"\"", "a serial device path".into());
         check(
             e,

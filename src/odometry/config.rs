@@ -93,7 +93,7 @@ impl Default for OdometryConfig {
 }
 
 impl OdometryConfig {
-    pub(crate) fn validate(&self, e: &mut Vec<Invalid>) {
+    pub fn validate(&self, e: &mut Vec<Invalid>) {
         in_range(e, "odometry.voxel_m", self.voxel_m, 0.0, 10.0);
         check(
             e,

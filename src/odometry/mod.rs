@@ -8,7 +8,6 @@
 //! `x y z` text clouds; [`align_cmd`] is the `orchard-nav align` command that times all this
 //! against small_gicp's figures.
 
-pub mod align_cmd;
 pub mod cloud;
 pub mod cloud_io;
 pub mod config;
@@ -18,7 +17,6 @@ pub mod gicp;
 pub mod ground;
 pub mod kdtree;
 pub mod odometer;
-pub mod odometry_cmd;
 pub mod parallel;
 pub mod voxel;
 pub mod worker;

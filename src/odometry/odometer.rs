@@ -52,6 +52,33 @@ pub enum GroundHandling {
     Split,
 }
 
+impl GroundHandling {
+    pub const NAMES: [&'static str; 4] = ["keep", "remove", "sparse", "split"];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            GroundHandling::Keep => "keep",
+            GroundHandling::Remove => "remove",
+            GroundHandling::Sparse => "sparse",
+            GroundHandling::Split => "split",
+        }
+    }
+}
+
+impl std::str::FromStr for GroundHandling {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "keep" => Ok(GroundHandling::Keep),
+            "remove" => Ok(GroundHandling::Remove),
+            "sparse" => Ok(GroundHandling::Sparse),
+            "split" => Ok(GroundHandling::Split),
+            other => Err(format!("found `{other}`, expected one of {}", GroundHandling::NAMES.join(", "))),
+        }
+    }
+}
+
 /// The odometer's parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct OdometerParams {

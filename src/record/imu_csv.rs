@@ -10,7 +10,9 @@
 
 use std::io::{BufRead, Write};
 
-use super::RecordError;
+use serde::Serialize;
+
+use super::{RecordError, Spread};
 use crate::msg::ImuSample;
 use crate::time::Stamp;
 
@@ -103,6 +105,90 @@ impl<R: BufRead> Iterator for ImuCsvReader<R> {
 
     fn next(&mut self) -> Option<Self::Item> {
         self.next_sample().transpose()
+    }
+}
+
+/// What an `imu.csv` holds.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ImuReport {
+    pub samples: u64,
+    /// Stamps of the first and last sample (s).
+    pub first_s: f64,
+    pub last_s: f64,
+    /// Sample interval (s).
+    pub interval_s: Option<Spread>,
+    /// Samples whose stamp is not after the one before.
+    pub out_of_order: u64,
+    /// Mean and standard deviation of each axis: gyro (rad/s) x y z, then accelerometer (m/s²) x y z.
+    pub mean: [f64; 6],
+    pub std: [f64; 6],
+}
+
+/// Reads a whole `imu.csv`; the first bad row stops it with its line number.
+pub fn inspect_imu(input: impl BufRead) -> Result<ImuReport, RecordError> {
+    let mut reader = ImuCsvReader::new(input)?;
+    let (mut n, mut out_of_order) = (0u64, 0u64);
+    let (mut first, mut last) = (None::<Stamp>, None::<Stamp>);
+    let mut intervals = Vec::new();
+    let (mut sum, mut sum_sq) = ([0.0f64; 6], [0.0f64; 6]);
+    while let Some(sample) = reader.next_sample()? {
+        if let Some(prev) = last {
+            if sample.stamp <= prev {
+                out_of_order += 1;
+            } else {
+                intervals.push((sample.stamp.as_nanos() - prev.as_nanos()) as f64 * 1e-9);
+            }
+        }
+        first.get_or_insert(sample.stamp);
+        last = Some(sample.stamp);
+        let values = sample.gyro_radps.iter().chain(&sample.accel_mps2);
+        for ((s, q), v) in sum.iter_mut().zip(sum_sq.iter_mut()).zip(values) {
+            *s += v;
+            *q += v * v;
+        }
+        n += 1;
+    }
+    let count = n.max(1) as f64;
+    let mean = sum.map(|s| s / count);
+    let mut std = [0.0; 6];
+    for ((d, q), m) in std.iter_mut().zip(sum_sq).zip(mean) {
+        *d = (q / count - m * m).max(0.0).sqrt();
+    }
+    Ok(ImuReport {
+        samples: n,
+        first_s: first.map_or(0.0, Stamp::as_secs_f64),
+        last_s: last.map_or(0.0, Stamp::as_secs_f64),
+        interval_s: Spread::of(intervals),
+        out_of_order,
+        mean,
+        std,
+    })
+}
+
+impl ImuReport {
+    pub fn render(&self, name: &str) -> String {
+        let mut s = format!("{name}: IMU samples, {} over {:.3} – {:.3} s\n", self.samples, self.first_s, self.last_s);
+        if let Some(i) = self.interval_s {
+            s += &format!(
+                "interval: min {:.2} ms, median {:.2} ms ({:.1} Hz), max {:.2} ms; {} out of order\n",
+                1e3 * i.min,
+                1e3 * i.median,
+                1.0 / i.median.max(1e-9),
+                1e3 * i.max,
+                self.out_of_order
+            );
+        }
+        let m = self.mean;
+        let d = self.std;
+        s += &format!(
+            "gyro  mean {:+.5} {:+.5} {:+.5} rad/s, std {:.5} {:.5} {:.5}\n",
+            m[0], m[1], m[2], d[0], d[1], d[2]
+        );
+        s += &format!(
+            "accel mean {:+.4} {:+.4} {:+.4} m/s², std {:.4} {:.4} {:.4}\n",
+            m[3], m[4], m[5], d[3], d[4], d[5]
+        );
+        s
     }
 }
 

@@ -2,7 +2,10 @@
 //! `inspect`, the replay and the tests can feed the same decoders the vehicle runs, at the same
 //! times.
 //!
-//! A recording folder holds one file per device:
+//! A recording folder holds one file per device, and a manifest:
+//! - `recording.json`: the time base of every stamp in the folder and the list of its streams
+//!   ([`manifest`]);
+//! - `lidar.pcap`: the LiDAR's datagrams, capture time = time base + stamp;
 //! - `gnss.raw`: the receiver's serial byte stream in the raw-bytes format ([`raw`]);
 //! - `imu.csv`: the IMU's samples, one line each ([`imu_csv`]).
 //!
@@ -28,9 +31,11 @@
 //! header keeps the file identifiable with `head -2`.
 
 pub mod imu_csv;
+pub mod manifest;
 pub mod raw;
 
 pub use imu_csv::{IMU_CSV_HEADER, ImuCsvReader, ImuCsvWriter};
+pub use manifest::{MANIFEST, Manifest, Recording};
 pub use raw::{MAGIC, RawHeader, RawReader, RawRecord, RawWriter, is_raw};
 
 /// What can go wrong reading or writing a recording.
@@ -50,6 +55,23 @@ pub enum RecordError {
     Length { record: u64, offset: u64, length: u32 },
     #[error("record {record} at byte {offset}: stamp {stamp_ns} ns is before the previous one ({previous_ns} ns)")]
     StampWentBack { record: u64, offset: u64, stamp_ns: u64, previous_ns: u64 },
+    #[error("bad recording.json: {0}")]
+    Manifest(String),
     #[error("imu.csv line {line}: {message}")]
     Csv { line: u64, message: String },
+}
+
+/// Smallest, median and largest of a set of values.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Spread {
+    pub min: f64,
+    pub median: f64,
+    pub max: f64,
+}
+
+impl Spread {
+    pub fn of(mut values: Vec<f64>) -> Option<Spread> {
+        values.sort_by(f64::total_cmp);
+        Some(Spread { min: *values.first()?, median: *values.get(values.len() / 2)?, max: *values.last()? })
+    }
 }

@@ -20,6 +20,7 @@
 //! | `scenario.toml` | the scenario as run (seed and duration included) |
 //! | `map.svg` | world, nets, route and the driven path coloured by GNSS quality |
 //! | `summary.json` | counts, sizes, distances and times of the run |
+//! | `recording.json` | the time base of the streams' stamps and their files (`record::manifest`) |
 
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -45,9 +46,9 @@ use crate::geo::Pose2;
 use crate::lidar::sim::{LidarPacket, LidarPcapWriter, LidarSimError};
 use crate::msg::FixQuality;
 use crate::msg::TrackSpeeds;
-use crate::record::{ImuCsvWriter, RawHeader, RawWriter, RecordError};
+use crate::record::{ImuCsvWriter, MANIFEST, Manifest, RawHeader, RawWriter, RecordError};
 use crate::sim::imu::{ImuOutput, ImuSimError, ImuTwin};
-use crate::time::Stamp;
+use crate::time::{Stamp, TimeBase};
 
 /// The files a recording holds besides `summary.json`.
 pub const RECORDING_FILES: [&str; 9] = [
@@ -337,6 +338,16 @@ pub fn simulate(s: &Scenario, out: &Path, progress: &mut dyn FnMut(&Progress)) -
         let meta = std::fs::metadata(out.join(name)).map_err(|source| SimError::Io { path: out.join(name), source })?;
         counts.files.insert(name.to_owned(), meta.len());
     }
+    // the one time base of the three streams (pcap capture times are it + stamp; gnss.raw and imu.csv
+    // hold stamps); summary.json does not list it, so that its bytes stay those of earlier recordings
+    let base = TimeBase::from_unix_s(s.start_unix_s).unwrap_or(TimeBase { unix_ns_at_zero: 0 });
+    let manifest = Manifest::new(
+        base,
+        format!("orchard-nav simulate ({}, seed {})", s.name, s.seed),
+        &[("lidar", "lidar.pcap"), ("gnss", "gnss.raw"), ("imu", "imu.csv")],
+    );
+    std::fs::write(out.join(MANIFEST), manifest.to_json())
+        .map_err(|source| SimError::Io { path: out.join(MANIFEST), source })?;
     let summary = serde_json::to_string_pretty(&counts).unwrap_or_default();
     std::fs::write(out.join("summary.json"), summary + "\n")
         .map_err(|source| SimError::Io { path: out.join("summary.json"), source })?;

@@ -1,75 +1,42 @@
 //! `orchard-nav odometry`: the odometer over a recording, poses out as TUM.
 //!
 //! Input is a LiDAR capture (`--pcap`, decoded and assembled into scans by the vehicle's own
-//! decoder, per-point times kept for deskewing) or a folder of scans (`--scans-dir`: PLY, PCD or
+//! pipeline, per-point times kept for deskewing) or a folder of scans (`--scans-dir`: PLY, PCD or
 //! `x y z` files sorted by name, the format `kiss_icp_run.py` reads; a file named by its time in
 //! seconds, such as `12.300.ply`, is stamped with it, others at index / 10 Hz; no per-point times, so
 //! no deskew). The TUM poses are the sensor's, in the odometer frame (the first scan's sensor frame),
-//! stamped at each scan's last point (a capture's UTC). Progress goes to stderr.
+//! at each scan's last point in UTC seconds (time base + stamp; a capture inside a recording folder
+//! is read on the recording's time base, so they line up with its `truth_lidar.tum`). Progress goes
+//! to stderr.
 
 use nalgebra::Isometry3;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use super::cloud_io::{CloudReadError, read_cloud};
-use super::odometer::{GroundHandling, Odometer, OdometerCounts, OdometerParams, OdometryError};
-use super::{OdometryConfig, RegistrationError};
-use crate::eval::tum::{TumPose, line as tum_line};
-use crate::lidar::LidarConfig;
-use crate::msg::{OdomPose, Scan, ScanPoint};
-use crate::time::Stamp;
+use orchard_nav::config::Config;
+use orchard_nav::eval::tum::{TumPose, line as tum_line};
+use orchard_nav::lidar::LidarConfig;
+use orchard_nav::lidar::pcap::{CaptureError, Packets};
+use orchard_nav::lidar::pipeline::{DatagramSource, PcapSource, ScanPipeline, SourceItem};
+use orchard_nav::msg::{OdomPose, Scan, ScanPoint};
+use orchard_nav::odometry::cloud_io::{CloudReadError, read_cloud};
+use orchard_nav::odometry::odometer::{Odometer, OdometerCounts, OdometerParams, OdometryError};
+use orchard_nav::odometry::{OdometryConfig, RegistrationError};
+use orchard_nav::record::Recording;
+use orchard_nav::time::{Stamp, TimeBase};
 
-/// Arguments of `orchard-nav odometry`.
-#[derive(Debug, Clone, clap::Args)]
-pub struct OdometryArgs {
-    /// LiDAR capture (pcap or pcapng) to run over.
-    #[arg(long, conflicts_with = "scans_dir", required_unless_present = "scans_dir")]
-    pub pcap: Option<PathBuf>,
-    /// Folder of scans (PLY, PCD or x y z text), sorted by name.
-    #[arg(long)]
-    pub scans_dir: Option<PathBuf>,
-    /// Where the TUM poses go.
-    #[arg(long)]
-    pub out: PathBuf,
-    /// What to do with the ground: keep, remove, sparse (one point per metre cell), or split (x, y,
-    /// yaw registered without it; z, roll, pitch with it).
-    #[arg(long, value_enum)]
-    pub ground: Option<GroundArg>,
-    /// Threads of covariances and registration. Default: [odometry] threads.
-    #[arg(long)]
-    pub threads: Option<usize>,
-    /// Stop after this many scans.
-    #[arg(long)]
-    pub max_scans: Option<u64>,
-    /// Skip this many scans at the start.
-    #[arg(long, default_value_t = 0)]
-    pub skip: u64,
-    /// Also write each scan run over as a PLY file named by its end time in seconds (the input
-    /// `kiss_icp_run.py` reads), into this folder.
-    #[arg(long)]
-    pub scans_out: Option<PathBuf>,
-    /// Also write one JSON line per scan (pose quality, degeneracy, timing) to this file.
-    #[arg(long)]
-    pub log: Option<PathBuf>,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum GroundArg {
-    Keep,
-    Remove,
-    Sparse,
-    Split,
-}
+use super::outln;
+use crate::cli::{Exit, Failure, OdometryArgs};
 
 #[derive(Debug, thiserror::Error)]
-pub enum OdometryCmdError {
+enum OdometryCmdError {
     #[error("{}: {source}", path.display())]
     Io { path: PathBuf, source: std::io::Error },
     #[error(transparent)]
     Read(#[from] CloudReadError),
     #[error("{}: {source}", path.display())]
-    Capture { path: PathBuf, source: crate::lidar::pcap::CaptureError },
+    Capture { path: PathBuf, source: CaptureError },
     #[error("{0}")]
     Config(#[from] RegistrationError),
     #[error("{}: no scan to run over", path.display())]
@@ -77,48 +44,65 @@ pub enum OdometryCmdError {
 }
 
 impl OdometryCmdError {
-    /// The CLI's exit status: 3 for bad input, 1 otherwise.
-    pub fn exit_status(&self) -> u8 {
+    fn exit(&self) -> Exit {
         match self {
-            OdometryCmdError::Read(_) | OdometryCmdError::Capture { .. } | OdometryCmdError::Empty { .. } => 3,
-            _ => 1,
+            OdometryCmdError::Read(_) | OdometryCmdError::Capture { .. } | OdometryCmdError::Empty { .. } => {
+                Exit::BadInput
+            }
+            _ => Exit::Failed,
         }
     }
 }
 
 /// What a run did.
-#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
-pub struct OdometryRun {
-    pub scans: u64,
-    pub poses: u64,
-    pub skipped_scans: u64,
-    pub counts: OdometerCounts,
-    pub median_ms: f64,
-    pub max_ms: f64,
-    pub path_length_m: f64,
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct OdometryRun {
+    scans: u64,
+    poses: u64,
+    skipped_scans: u64,
+    counts: OdometerCounts,
+    median_ms: f64,
+    max_ms: f64,
+    path_length_m: f64,
 }
 
 /// The odometer's parameters from `[odometry]` and the command line.
-pub fn params_from(config: &OdometryConfig, ground: Option<GroundArg>, threads: Option<usize>) -> OdometerParams {
+fn params_from(config: &OdometryConfig, args: &OdometryArgs) -> OdometerParams {
     let mut c = config.clone();
-    if let Some(t) = threads {
+    if let Some(t) = args.threads {
         c.threads = t;
     }
-    let mut p = c.odometer_params();
-    if let Some(g) = ground {
-        p.ground = match g {
-            GroundArg::Keep => GroundHandling::Keep,
-            GroundArg::Remove => GroundHandling::Remove,
-            GroundArg::Sparse => GroundHandling::Sparse,
-            GroundArg::Split => GroundHandling::Split,
-        };
+    if let Some(g) = args.ground {
+        c.ground = g;
     }
-    p
+    c.odometer_params()
 }
 
-/// Runs the command.
-pub fn run(args: &OdometryArgs, config: &OdometryConfig, lidar: &LidarConfig) -> Result<OdometryRun, OdometryCmdError> {
-    let params = params_from(config, args.ground, args.threads);
+pub fn run(args: &OdometryArgs, config: &Config) -> Result<(), Failure> {
+    let run =
+        odometry(args, &config.odometry, &config.lidar).map_err(|e| Failure { status: e.exit(), error: e.into() })?;
+    outln!(
+        "odometry: {} poses from {} scans ({} skipped), {:.1} m travelled; {} keyframes, {} degenerate, {} failed; {:.1} ms/scan median, {:.1} max; poses in {}",
+        run.poses,
+        run.scans,
+        run.skipped_scans,
+        run.path_length_m,
+        run.counts.keyframes,
+        run.counts.degenerate,
+        run.counts.failed,
+        run.median_ms,
+        run.max_ms,
+        args.out.display()
+    );
+    Ok(())
+}
+
+fn odometry(
+    args: &OdometryArgs,
+    config: &OdometryConfig,
+    lidar: &LidarConfig,
+) -> Result<OdometryRun, OdometryCmdError> {
+    let params = params_from(config, args);
     let io = |path: &Path| {
         let path = path.to_owned();
         move |source| OdometryCmdError::Io { path: path.clone(), source }
@@ -138,7 +122,7 @@ pub fn run(args: &OdometryArgs, config: &OdometryConfig, lidar: &LidarConfig) ->
     let mut last_position = None::<nalgebra::Vector3<f64>>;
     let started = Instant::now();
     let mut write_error = None;
-    let mut step = |scan: &Scan| -> bool {
+    let mut step = |scan: &Scan, base: TimeBase| -> bool {
         run.scans += 1;
         if run.scans <= args.skip {
             return true;
@@ -147,12 +131,12 @@ pub fn run(args: &OdometryArgs, config: &OdometryConfig, lidar: &LidarConfig) ->
             return false;
         }
         if let Some(dir) = &args.scans_out {
-            let path = dir.join(format!("{:.6}.ply", scan.end.as_secs_f64()));
+            let path = dir.join(format!("{:.6}.ply", base.unix_s(scan.end)));
             let written = std::fs::File::create(&path).and_then(|f| {
-                crate::lidar::ply::write_ply(
+                orchard_nav::lidar::ply::write_ply(
                     std::io::BufWriter::new(f),
                     scan,
-                    crate::lidar::ply::PlyFormat::BinaryFloats,
+                    orchard_nav::lidar::ply::PlyFormat::BinaryFloats,
                 )
             });
             if let Err(e) = written {
@@ -172,17 +156,14 @@ pub fn run(args: &OdometryArgs, config: &OdometryConfig, lidar: &LidarConfig) ->
                     run.path_length_m += (p - l).norm();
                 }
                 last_position = Some(p);
-                let line = tum_line(&TumPose {
-                    t_s: pose.stamp.as_secs_f64(),
-                    position_m: p,
-                    orientation: pose.pose.rotation,
-                });
+                let line =
+                    tum_line(&TumPose { t_s: base.unix_s(pose.stamp), position_m: p, orientation: pose.pose.rotation });
                 if let Err(e) = out.write_all(line.as_bytes()) {
                     write_error.get_or_insert(OdometryCmdError::Io { path: args.out.clone(), source: e });
                     return false;
                 }
                 if let Some(l) = log.as_mut()
-                    && let Err(e) = write_log(l, &pose, ms)
+                    && let Err(e) = write_log(l, &pose, base, ms)
                 {
                     let path = args.log.clone().unwrap_or_default();
                     write_error.get_or_insert(OdometryCmdError::Io { path, source: e });
@@ -235,10 +216,10 @@ pub fn run(args: &OdometryArgs, config: &OdometryConfig, lidar: &LidarConfig) ->
     Ok(run)
 }
 
-fn write_log(w: &mut impl Write, pose: &OdomPose, ms: f64) -> std::io::Result<()> {
+fn write_log(w: &mut impl Write, pose: &OdomPose, base: TimeBase, ms: f64) -> std::io::Result<()> {
     let t = pose.pose.translation.vector;
     let v = serde_json::json!({
-        "t_s": pose.stamp.as_secs_f64(),
+        "t_s": base.unix_s(pose.stamp),
         "xyz_m": [t.x, t.y, t.z],
         "ms": (ms * 1e3).round() / 1e3,
         "quality": pose.quality,
@@ -262,24 +243,37 @@ fn median(v: &mut [f64]) -> f64 {
 }
 
 /// Hands each complete scan of a capture to `step` until it returns false.
-fn read_capture(path: &Path, lidar: &LidarConfig, step: &mut dyn FnMut(&Scan) -> bool) -> Result<(), OdometryCmdError> {
+fn read_capture(
+    path: &Path,
+    lidar: &LidarConfig,
+    step: &mut dyn FnMut(&Scan, TimeBase) -> bool,
+) -> Result<(), OdometryCmdError> {
     let capture = |source| OdometryCmdError::Capture { path: path.to_owned(), source };
-    let mut inspector = crate::lidar::inspect::Inspector::new(lidar, None)
-        .map_err(|e| capture(crate::lidar::pcap::CaptureError::Format(e)))?;
-    for record in crate::lidar::pcap::Packets::open(path).map_err(capture)? {
-        let record = record.map_err(capture)?;
-        if let Some(scan) = inspector.push_captured(&record)
+    let mut pipeline = ScanPipeline::new(lidar, None).map_err(|e| capture(CaptureError::Format(e)))?;
+    let base = path.parent().and_then(|dir| Recording::open(dir).ok()).map(|r| r.time_base());
+    let mut source = PcapSource::new(Packets::open(path).map_err(capture)?, base);
+    loop {
+        let scan = match source.next_item().map_err(capture)? {
+            SourceItem::Datagram(d) => pipeline.push(&d),
+            SourceItem::NotUdp(e) => {
+                pipeline.not_udp(&e);
+                None
+            }
+            SourceItem::Idle => None,
+            SourceItem::End => return Ok(()),
+        };
+        let base = source.time_base().unwrap_or(TimeBase { unix_ns_at_zero: 0 });
+        if let Some(scan) = scan
             && scan.complete
-            && !step(&scan)
+            && !step(&scan, base)
         {
             return Ok(());
         }
     }
-    Ok(())
 }
 
 /// Hands each scan file of `dir` (sorted by name) to `step` until it returns false.
-fn read_scans_dir(dir: &Path, step: &mut dyn FnMut(&Scan) -> bool) -> Result<(), OdometryCmdError> {
+fn read_scans_dir(dir: &Path, step: &mut dyn FnMut(&Scan, TimeBase) -> bool) -> Result<(), OdometryCmdError> {
     let io = |source| OdometryCmdError::Io { path: dir.to_owned(), source };
     let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
         .map_err(io)?
@@ -306,7 +300,8 @@ fn read_scans_dir(dir: &Path, step: &mut dyn FnMut(&Scan) -> bool) -> Result<(),
             complete: true,
             ..Scan::default()
         };
-        if !step(&scan) {
+        // file names are UTC seconds already: stamp 0 is 1970
+        if !step(&scan, TimeBase { unix_ns_at_zero: 0 }) {
             break;
         }
     }
@@ -316,6 +311,8 @@ fn read_scans_dir(dir: &Path, step: &mut dyn FnMut(&Scan) -> bool) -> Result<(),
 #[cfg(test)]
 mod tests {
     use super::*;
+    use clap::Parser;
+    use orchard_nav::odometry::odometer::GroundHandling;
 
     #[test]
     fn the_configured_odometer_keys_reach_the_odometer_and_the_flags_override_them() {
@@ -327,10 +324,18 @@ mod tests {
             threads: 1,
             ..OdometryConfig::default()
         };
-        let p = params_from(&c, None, None);
+        let parse = |extra: &[&str]| {
+            let mut argv = vec!["orchard-nav", "odometry", "--pcap", "x.pcap", "--out", "o.tum"];
+            argv.extend_from_slice(extra);
+            match crate::cli::Cli::parse_from(argv).command {
+                crate::cli::Command::Odometry(a) => a,
+                _ => unreachable!(),
+            }
+        };
+        let p = params_from(&c, &parse(&[]));
         assert_eq!((p.keyframe_distance_m, p.local_map_keyframes, p.deskew), (0.5, 20, false));
         assert_eq!(p.ground, GroundHandling::Keep);
-        let p = params_from(&c, Some(GroundArg::Remove), Some(2));
+        let p = params_from(&c, &parse(&["--ground", "remove", "--threads", "2"]));
         assert_eq!((p.ground, p.gicp.threads, p.preprocess.threads), (GroundHandling::Remove, 2, 2));
     }
 }

@@ -5,45 +5,20 @@
 //! `--json` prints one JSON line with the script's keys and `"peer": "orchard-nav"`.
 
 use nalgebra::Isometry3;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Instant;
 
-use super::RegistrationError;
-use super::cloud::PreprocessedCloud;
-use super::cloud_io::{CloudReadError, read_cloud};
-use super::config::OdometryConfig;
-use super::gicp::{Registration, align};
-use crate::validate::Invalid;
+use orchard_nav::config::Config;
+use orchard_nav::odometry::cloud_io::{CloudReadError, read_cloud};
+use orchard_nav::odometry::gicp::{Registration, align};
+use orchard_nav::odometry::{OdometryConfig, PreprocessedCloud, RegistrationError};
+use orchard_nav::validate::Invalid;
 
-/// Arguments of `orchard-nav align`; unset options take the values of the configuration's `odometry` section.
-#[derive(Debug, Clone, clap::Args)]
-pub struct AlignArgs {
-    /// Target cloud (PLY, PCD or `x y z` text).
-    pub target: PathBuf,
-    /// Source cloud, registered onto the target.
-    pub source: PathBuf,
-    /// Voxel-grid leaf size (m). Default: `odometry.voxel_m` of the configuration.
-    #[arg(long)]
-    pub voxel: Option<f64>,
-    /// Neighbours of each covariance. Default: `odometry.neighbors` of the configuration.
-    #[arg(long)]
-    pub neighbors: Option<usize>,
-    /// Maximum correspondence distance (m). Default: `odometry.max_correspondence_m` of the configuration.
-    #[arg(long)]
-    pub max_corr: Option<f64>,
-    /// Threads. Default: `odometry.threads` of the configuration.
-    #[arg(long)]
-    pub threads: Option<usize>,
-    /// Timed runs of each kind; the medians are printed.
-    #[arg(long, default_value_t = 7)]
-    pub runs: usize,
-    /// Print one JSON line instead of text.
-    #[arg(long)]
-    pub json: bool,
-}
+use super::{out, outln};
+use crate::cli::{AlignArgs, Exit, Failure, Status};
 
 #[derive(Debug, thiserror::Error)]
-pub enum AlignError {
+enum AlignError {
     #[error(transparent)]
     Read(#[from] CloudReadError),
     #[error("{file}: {error}")]
@@ -54,25 +29,15 @@ pub enum AlignError {
     BadArgument(Invalid),
 }
 
-impl AlignError {
-    /// The command line's exit status: 2 for a bad argument, 3 for bad input data.
-    pub fn exit_status(&self) -> u8 {
-        match self {
-            AlignError::BadArgument(_) => 2,
-            _ => 3,
-        }
-    }
-}
-
 /// What `align` measured.
 #[derive(Debug, Clone)]
-pub struct AlignReport {
-    pub threads: usize,
-    pub points_target: usize,
-    pub points_source: usize,
-    pub full_ms: f64,
-    pub align_ms: f64,
-    pub registration: Registration,
+struct AlignReport {
+    threads: usize,
+    points_target: usize,
+    points_source: usize,
+    full_ms: f64,
+    align_ms: f64,
+    registration: Registration,
 }
 
 fn median_ms(mut v: Vec<f64>) -> f64 {
@@ -81,7 +46,7 @@ fn median_ms(mut v: Vec<f64>) -> f64 {
 }
 
 /// Reads, preprocesses and registers, `runs` times each; `config` after the arguments' overrides.
-pub fn measure(target: &Path, source: &Path, config: &OdometryConfig, runs: usize) -> Result<AlignReport, AlignError> {
+fn measure(target: &Path, source: &Path, config: &OdometryConfig, runs: usize) -> Result<AlignReport, AlignError> {
     let raw_target = read_cloud(target)?;
     let raw_source = read_cloud(source)?;
     let pre = config.preprocess_params();
@@ -120,9 +85,8 @@ pub fn measure(target: &Path, source: &Path, config: &OdometryConfig, runs: usiz
     })
 }
 
-/// Runs the command; returns what it prints.
-pub fn run(args: &AlignArgs, config: &OdometryConfig) -> Result<String, AlignError> {
-    let mut c = config.clone();
+pub fn run(args: &AlignArgs, config: &Config) -> Result<(), Failure> {
+    let mut c = config.odometry.clone();
     if let Some(v) = args.voxel {
         c.voxel_m = v;
     }
@@ -138,10 +102,15 @@ pub fn run(args: &AlignArgs, config: &OdometryConfig) -> Result<String, AlignErr
     let mut invalid = Vec::new();
     c.validate(&mut invalid);
     if let Some(inv) = invalid.into_iter().next() {
-        return Err(AlignError::BadArgument(inv));
+        return Err(AlignError::BadArgument(inv)).status(Exit::Usage);
     }
-    let report = measure(&args.target, &args.source, &c, args.runs)?;
-    Ok(if args.json { format!("{}\n", to_json(&report)) } else { to_text(&report) })
+    let report = measure(&args.target, &args.source, &c, args.runs).status(Exit::BadInput)?;
+    if args.json {
+        outln!("{}", to_json(&report));
+    } else {
+        out!("{}", to_text(&report));
+    }
+    Ok(())
 }
 
 fn matrix_rows(t: &Isometry3<f64>) -> Vec<Vec<f64>> {
@@ -150,7 +119,7 @@ fn matrix_rows(t: &Isometry3<f64>) -> Vec<Vec<f64>> {
 }
 
 /// One JSON line with gicp_pair.py's keys, in its order (serde_json's map would sort them).
-pub fn to_json(r: &AlignReport) -> String {
+fn to_json(r: &AlignReport) -> String {
     let round3 = |v: f64| (v * 1e3).round() / 1e3;
     let rows = serde_json::to_string(&matrix_rows(&r.registration.t_target_source)).unwrap_or_default();
     format!(

@@ -1,42 +1,20 @@
-//! `orchard-nav inspect FILE`: what is in a recording. A packet capture (pcap/pcapng) is read as LiDAR
-//! packets, anything else as a GNSS receiver log; the report gives counts per message or packet type
-//! as named on the wire, errors by kind with where each kind was first seen, and for GNSS a
-//! fix-quality timeline.
+//! What `orchard-nav inspect` reports of a GNSS receiver log: counts per message type as named on
+//! the wire, errors by kind with where each kind was first seen, and a fix-quality timeline.
 //!
 //! A GNSS log is either the receiver's bare byte stream (a capture with `cat`, a vendor tool's log)
 //! or a raw-bytes recording ([`crate::record`]) that keeps the receive time of every chunk; the
 //! latter is told by its magic line and decoded chunk by chunk at its stamps, so the timeline gives
-//! receive times and the report the latency from each epoch to the receipt of its last byte.
+//! receive times and the report the latency from each epoch to the receipt of its last byte. Both
+//! stream: memory is bounded by a chunk and the framer's longest line, not by the file.
 
 use serde::Serialize;
 use std::collections::{BTreeMap, BTreeSet};
 use std::io::Read;
 
-use crate::gnss::{FirstSeen, GnssConfig, GnssDecoder, Located, Message};
+use super::{FirstSeen, GnssConfig, GnssDecoder, Located, Message};
 use crate::msg::{FixQuality, GnssFix};
-use crate::record::{IMU_CSV_HEADER, ImuCsvReader, RawReader, RecordError, is_raw};
+use crate::record::{RawReader, Spread, is_raw};
 use crate::time::Stamp;
-
-/// What kind of file it is, from its first bytes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum FileKind {
-    Pcap,
-    PcapNg,
-    /// `imu.csv` of a recording ([`crate::record::imu_csv`]).
-    ImuCsv,
-    GnssLog,
-}
-
-pub fn detect(head: &[u8]) -> FileKind {
-    match head.get(..4) {
-        Some(
-            [0xd4, 0xc3, 0xb2, 0xa1] | [0xa1, 0xb2, 0xc3, 0xd4] | [0x4d, 0x3c, 0xb2, 0xa1] | [0xa1, 0xb2, 0x3c, 0x4d],
-        ) => FileKind::Pcap,
-        Some([0x0a, 0x0d, 0x0d, 0x0a]) => FileKind::PcapNg,
-        _ if head.starts_with(IMU_CSV_HEADER.as_bytes()) => FileKind::ImuCsv,
-        _ => FileKind::GnssLog,
-    }
-}
 
 /// A run of consecutive fixes of one quality.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -52,21 +30,6 @@ pub struct QualitySpan {
     pub first_receive_s: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub last_receive_s: Option<f64>,
-}
-
-/// Smallest, median and largest of a set of values.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct Spread {
-    pub min: f64,
-    pub median: f64,
-    pub max: f64,
-}
-
-impl Spread {
-    fn of(mut values: Vec<f64>) -> Option<Spread> {
-        values.sort_by(f64::total_cmp);
-        Some(Spread { min: *values.first()?, median: *values.get(values.len() / 2)?, max: *values.last()? })
-    }
 }
 
 /// What the raw-bytes recording itself says (`record::raw`).
@@ -215,16 +178,32 @@ impl<'a> Summariser<'a> {
     }
 }
 
-/// Decodes a GNSS log; every fix also goes to `on_fix` (for `--dump`). A raw-bytes recording
-/// (`record::raw`) is recognised by its magic and read with its receive stamps
+/// Bytes read at a time from a log: the framer bounds a line, so memory stays this and a line.
+const CHUNK_BYTES: usize = 64 * 1024;
+
+/// Decodes a GNSS log as it streams in; every fix also goes to `on_fix` (for `--dump`). A raw-bytes
+/// recording (`record::raw`) is recognised by its magic and read with its receive stamps
 /// ([`inspect_gnss_recording`]).
-pub fn inspect_gnss(bytes: &[u8], config: &GnssConfig, mut on_fix: impl FnMut(&GnssFix)) -> GnssReport {
-    if is_raw(bytes) {
-        return inspect_gnss_recording(bytes, config, on_fix);
+pub fn inspect_gnss(
+    mut input: impl std::io::BufRead,
+    config: &GnssConfig,
+    mut on_fix: impl FnMut(&GnssFix),
+) -> std::io::Result<GnssReport> {
+    if is_raw(input.fill_buf()?) {
+        return Ok(inspect_gnss_recording(input, config, on_fix));
     }
     let mut s = Summariser::new(config, false, None, &mut on_fix);
-    s.feed(Stamp::ZERO, bytes);
-    s.finish(Stamp::ZERO, None)
+    let mut buf = vec![0u8; CHUNK_BYTES];
+    loop {
+        let n = match input.read(&mut buf) {
+            Ok(0) => break,
+            Ok(n) => n,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+            Err(e) => return Err(e),
+        };
+        s.feed(Stamp::ZERO, buf.get(..n).unwrap_or_default());
+    }
+    Ok(s.finish(Stamp::ZERO, None))
 }
 
 /// Decodes a raw-bytes recording of a GNSS receiver, each record at its receive stamp, as the serial
@@ -349,102 +328,9 @@ impl GnssReport {
     }
 }
 
-/// What an `imu.csv` holds.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct ImuReport {
-    pub samples: u64,
-    /// Stamps of the first and last sample (s).
-    pub first_s: f64,
-    pub last_s: f64,
-    /// Sample interval (s).
-    pub interval_s: Option<Spread>,
-    /// Samples whose stamp is not after the one before.
-    pub out_of_order: u64,
-    /// Mean and standard deviation of each axis: gyro (rad/s) x y z, then accelerometer (m/s²) x y z.
-    pub mean: [f64; 6],
-    pub std: [f64; 6],
-}
-
-/// Reads a whole `imu.csv`; the first bad row stops it with its line number.
-pub fn inspect_imu(input: impl std::io::BufRead) -> Result<ImuReport, RecordError> {
-    let mut reader = ImuCsvReader::new(input)?;
-    let (mut n, mut out_of_order) = (0u64, 0u64);
-    let (mut first, mut last) = (None::<Stamp>, None::<Stamp>);
-    let mut intervals = Vec::new();
-    let (mut sum, mut sum_sq) = ([0.0f64; 6], [0.0f64; 6]);
-    while let Some(sample) = reader.next_sample()? {
-        if let Some(prev) = last {
-            if sample.stamp <= prev {
-                out_of_order += 1;
-            } else {
-                intervals.push((sample.stamp.as_nanos() - prev.as_nanos()) as f64 * 1e-9);
-            }
-        }
-        first.get_or_insert(sample.stamp);
-        last = Some(sample.stamp);
-        let values = sample.gyro_radps.iter().chain(&sample.accel_mps2);
-        for ((s, q), v) in sum.iter_mut().zip(sum_sq.iter_mut()).zip(values) {
-            *s += v;
-            *q += v * v;
-        }
-        n += 1;
-    }
-    let count = n.max(1) as f64;
-    let mean = sum.map(|s| s / count);
-    let mut std = [0.0; 6];
-    for ((d, q), m) in std.iter_mut().zip(sum_sq).zip(mean) {
-        *d = (q / count - m * m).max(0.0).sqrt();
-    }
-    Ok(ImuReport {
-        samples: n,
-        first_s: first.map_or(0.0, Stamp::as_secs_f64),
-        last_s: last.map_or(0.0, Stamp::as_secs_f64),
-        interval_s: Spread::of(intervals),
-        out_of_order,
-        mean,
-        std,
-    })
-}
-
-impl ImuReport {
-    pub fn render(&self, name: &str) -> String {
-        let mut s = format!("{name}: IMU samples, {} over {:.3} – {:.3} s\n", self.samples, self.first_s, self.last_s);
-        if let Some(i) = self.interval_s {
-            s += &format!(
-                "interval: min {:.2} ms, median {:.2} ms ({:.1} Hz), max {:.2} ms; {} out of order\n",
-                1e3 * i.min,
-                1e3 * i.median,
-                1.0 / i.median.max(1e-9),
-                1e3 * i.max,
-                self.out_of_order
-            );
-        }
-        let m = self.mean;
-        let d = self.std;
-        s += &format!(
-            "gyro  mean {:+.5} {:+.5} {:+.5} rad/s, std {:.5} {:.5} {:.5}\n",
-            m[0], m[1], m[2], d[0], d[1], d[2]
-        );
-        s += &format!(
-            "accel mean {:+.4} {:+.4} {:+.4} m/s², std {:.4} {:.4} {:.4}\n",
-            m[3], m[4], m[5], d[3], d[4], d[5]
-        );
-        s
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn file_kinds_are_told_by_their_magic() {
-        assert_eq!(detect(&[0xd4, 0xc3, 0xb2, 0xa1, 2, 0]), FileKind::Pcap);
-        assert_eq!(detect(&[0x0a, 0x0d, 0x0d, 0x0a]), FileKind::PcapNg);
-        assert_eq!(detect(b"$GPGGA"), FileKind::GnssLog);
-        assert_eq!(detect(b""), FileKind::GnssLog);
-        assert_eq!(detect(format!("{IMU_CSV_HEADER}\n0,0,0,0,0,0,9.8\n").as_bytes()), FileKind::ImuCsv);
-    }
 
     #[test]
     fn the_timeline_groups_fixes_by_quality() {
@@ -459,7 +345,7 @@ mod tests {
             };
             log.push_str(&g.encode("GN"));
         }
-        let r = inspect_gnss(log.as_bytes(), &GnssConfig::default(), |_| {});
+        let r = inspect_gnss(log.as_bytes(), &GnssConfig::default(), |_| {}).unwrap();
         let q: Vec<_> = r.timeline.iter().map(|s| (s.quality, s.fixes)).collect();
         assert_eq!(
             q,

@@ -1,0 +1,140 @@
+//! `orchard-nav control step-response|track`: the PID path tracker on the kinematic vehicle model.
+
+use serde_json::json;
+
+use orchard_nav::config::Config;
+use orchard_nav::control::orchard::OrchardLayout;
+use orchard_nav::control::pid::PidPreset;
+use orchard_nav::control::waypoints::GeoRoute;
+use orchard_nav::eval::report::{StepResponse, TrackSummary, write_step_response, write_track};
+use orchard_nav::sim::kinematic::{PlantParams, SlipParams, drive_route, step_response};
+
+use super::{outln, print_files};
+use crate::cli::{ControlCommand, Exit, Failure, ModelArg, PresetArg, SlipArgs, Status};
+
+impl SlipArgs {
+    fn params(&self) -> anyhow::Result<SlipParams> {
+        for (name, v) in [("--slip-left", self.slip_left), ("--slip-right", self.slip_right)] {
+            anyhow::ensure!(
+                v.is_finite() && (0.0..0.9).contains(&v),
+                "{name}: found {v}, expected a fraction in [0, 0.9)"
+            );
+        }
+        for (name, v) in [("--slip-noise", self.slip_noise), ("--side-slip", self.side_slip)] {
+            anyhow::ensure!(v.is_finite() && (0.0..=1.0).contains(&v), "{name}: found {v}, expected a value in [0, 1]");
+        }
+        Ok(SlipParams {
+            left: self.slip_left,
+            right: self.slip_right,
+            noise_std: self.slip_noise,
+            side_std_mps: self.side_slip,
+            correlation_time_s: 1.0,
+        })
+    }
+}
+
+fn plant(config: &Config, model: ModelArg, slip: SlipParams) -> PlantParams {
+    let mut p = match model {
+        ModelArg::Ideal => {
+            PlantParams::ideal(config.vehicle.track_centre_distance_m, config.vehicle.max_track_speed_mps)
+        }
+        ModelArg::Vehicle => PlantParams::from_vehicle(&config.vehicle),
+    };
+    p.slip = slip;
+    p
+}
+
+pub fn run(cmd: ControlCommand, mut config: Config) -> Result<(), Failure> {
+    match cmd {
+        ControlCommand::StepResponse { offset, out, duration, preset, model, slip } => {
+            if let Some(p) = preset {
+                config.control.preset = match p {
+                    PresetArg::Tuned => PidPreset::Tuned,
+                    PresetArg::Paper => PidPreset::Paper,
+                };
+            }
+            let ok = offset.is_finite() && offset.abs() <= config.control.off_route_limit_m;
+            if !ok {
+                return Err(anyhow::anyhow!(
+                    "--offset: found {offset}, expected at most control.off_route_limit_m = {} m",
+                    config.control.off_route_limit_m
+                ))
+                .status(Exit::Usage);
+            }
+            if !(duration.is_finite() && duration > 0.0 && duration <= 3600.0) {
+                return Err(anyhow::anyhow!("--duration: found {duration}, expected (0, 3600] s")).status(Exit::Usage);
+            }
+            let slip = slip.params().status(Exit::Usage)?;
+            let samples = step_response(&config, offset, plant(&config, model, slip), duration, 1);
+            let figures = StepResponse::of(&samples);
+            let setup = json!({
+                "offset_m": offset, "duration_s": duration, "period_ms": config.control.period_ms,
+                "speed_mps": config.path.cruise_speed_mps, "gains": config.control.gains(),
+                "preset": config.control.preset, "model": format!("{model:?}").to_lowercase(),
+            });
+            let files = write_step_response(&out, &samples, &figures, &setup).status(Exit::Failed)?;
+            let l = figures.lateral;
+            let opt = |v: Option<f64>| v.map_or("never".to_owned(), |t| format!("{t:.2} s"));
+            outln!(
+                "step response from {offset:+.3} m: rise (10–90 %) {}, lateral overshoot {:.3} m, heading peak {:.3} rad, \
+                 heading overshoot {:.3} rad, settling to ±2 cm {}, steady-state error {:.4} m",
+                opt(l.rise_time_s),
+                l.overshoot,
+                figures.heading_peak_rad,
+                figures.heading_overshoot_rad,
+                opt(l.settling_time_s),
+                l.steady_state
+            );
+            print_files(&files);
+            Ok(())
+        }
+        ControlCommand::Track { route, out, seed, max_duration, slip, model } => {
+            let default_slip =
+                SlipParams { left: 0.02, right: 0.0, noise_std: 0.05, side_std_mps: 0.02, correlation_time_s: 1.0 };
+            let any_slip =
+                slip.slip_left != 0.0 || slip.slip_right != 0.0 || slip.slip_noise != 0.0 || slip.side_slip != 0.0;
+            let slip = if any_slip { slip.params().status(Exit::Usage)? } else { default_slip };
+            let (geo, name) = match &route {
+                Some(path) => (GeoRoute::load(path).status(Exit::BadInput)?, path.display().to_string()),
+                None => {
+                    let (g, _) =
+                        OrchardLayout::paper_experiment().serpentine(config.geo.zone.0).status(Exit::Failed)?;
+                    (g, "the paper's orchard (built in)".to_owned())
+                }
+            };
+            let frame = geo.start_frame(config.geo.zone.0, &name).status(Exit::BadInput)?;
+            let odom_route = geo.to_route(&frame, &name).status(Exit::BadInput)?;
+            tracing::info!("driving {name}: {:.1} m, {} segments", odom_route.length_m(), odom_route.segments());
+            let samples = drive_route(&config, odom_route.clone(), plant(&config, model, slip), seed, max_duration);
+            let summary = TrackSummary::of(&odom_route, &samples);
+            let setup = json!({
+                "route": name, "seed": seed, "period_ms": config.control.period_ms,
+                "speed_mps": config.path.cruise_speed_mps, "gains": config.control.gains(),
+                "model": format!("{model:?}").to_lowercase(),
+                "slip": { "left": slip.left, "right": slip.right, "noise_std": slip.noise_std, "side_std_mps": slip.side_std_mps },
+            });
+            let files = write_track(&out, &odom_route, &samples, &summary, &setup).status(Exit::Failed)?;
+            match &summary.lateral_m {
+                Some(s) => outln!(
+                    "{}: {:.1} of {:.1} m in {:.0} s ({}); lateral deviation max {:.3} m, mean {:.3} m, std {:.3} m, RMSE {:.3} m",
+                    name,
+                    summary.progress_m,
+                    summary.route_length_m,
+                    summary.driven_s,
+                    summary.final_mode,
+                    s.max_abs,
+                    s.mean_abs,
+                    s.std_abs,
+                    s.rmse
+                ),
+                None => outln!("{name}: nothing driven"),
+            }
+            print_files(&files);
+            if summary.final_mode != "arrived" {
+                return Err(anyhow::anyhow!("the route was not completed: {}", summary.final_mode))
+                    .status(Exit::Failed);
+            }
+            Ok(())
+        }
+    }
+}

@@ -1,0 +1,165 @@
+//! `orchard-nav inspect FILE`: what a recording holds. The kind of file is told by its first bytes: a
+//! packet capture (pcap/pcapng) is read as LiDAR packets, an `imu.csv` as IMU samples, anything else
+//! as a GNSS receiver log (bare bytes or a raw-bytes recording). Every reader streams.
+
+use anyhow::Context as _;
+use std::io::{BufRead, BufReader, Write};
+use std::path::Path;
+
+use orchard_nav::config::Config;
+use orchard_nav::gnss::inspect::inspect_gnss;
+use orchard_nav::lidar::ply::{PlyFormat, write_ply};
+use orchard_nav::record::IMU_CSV_HEADER;
+use orchard_nav::record::imu_csv::inspect_imu;
+
+use super::{out, outln};
+use crate::cli::{Exit, Failure, InspectArgs, Status};
+
+/// What kind of file it is, from its first bytes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum FileKind {
+    Pcap,
+    PcapNg,
+    ImuCsv,
+    GnssLog,
+}
+
+fn detect(head: &[u8]) -> FileKind {
+    match head.get(..4) {
+        Some(
+            [0xd4, 0xc3, 0xb2, 0xa1] | [0xa1, 0xb2, 0xc3, 0xd4] | [0x4d, 0x3c, 0xb2, 0xa1] | [0xa1, 0xb2, 0x3c, 0x4d],
+        ) => FileKind::Pcap,
+        Some([0x0a, 0x0d, 0x0d, 0x0a]) => FileKind::PcapNg,
+        _ if head.starts_with(IMU_CSV_HEADER.as_bytes()) => FileKind::ImuCsv,
+        _ => FileKind::GnssLog,
+    }
+}
+
+pub fn run(args: &InspectArgs, config: &Config) -> Result<(), Failure> {
+    let InspectArgs { file, json, dump, scans_out } = args;
+    let (json, dump) = (*json, *dump);
+    let f =
+        std::fs::File::open(file).with_context(|| format!("cannot read {}", file.display())).status(Exit::Failed)?;
+    let mut input = BufReader::with_capacity(1 << 16, f);
+    let head = input.fill_buf().with_context(|| format!("cannot read {}", file.display())).status(Exit::Failed)?;
+    let name = file.display().to_string();
+    match detect(head) {
+        kind @ (FileKind::Pcap | FileKind::PcapNg) => {
+            drop(input);
+            let format = if kind == FileKind::Pcap { "pcap" } else { "pcapng" };
+            lidar(file, format, &name, json, dump, scans_out.as_deref(), config)
+        }
+        FileKind::ImuCsv => {
+            let report = inspect_imu(input).with_context(|| format!("cannot read {name}")).status(Exit::BadInput)?;
+            if json {
+                outln!("{}", serde_json::to_string(&report).status(Exit::Failed)?);
+            } else {
+                out!("{}", report.render(&name));
+            }
+            Ok(())
+        }
+        FileKind::GnssLog => {
+            let mut out = std::io::BufWriter::new(std::io::stdout().lock());
+            let mut write_error = None;
+            let report = inspect_gnss(input, &config.gnss, |fix| {
+                if dump
+                    && write_error.is_none()
+                    && let Err(e) =
+                        serde_json::to_writer(&mut out, fix).map_err(std::io::Error::from).and_then(|()| writeln!(out))
+                {
+                    write_error = Some(e);
+                }
+            })
+            .with_context(|| format!("cannot read {name}"))
+            .status(Exit::Failed)?;
+            if let Some(e) = write_error {
+                return Err(e).context("cannot write the fixes").status(Exit::Failed);
+            }
+            out.flush().status(Exit::Failed)?;
+            drop(out);
+            let text = if json {
+                format!("{}\n", serde_json::to_string(&report).status(Exit::Failed)?)
+            } else {
+                report.render(&name)
+            };
+            if dump {
+                eprint!("{text}");
+            } else {
+                out!("{text}");
+            }
+            if report.counts.is_empty() {
+                return Err(anyhow::anyhow!("{name}: no GNSS sentence or packet found")).status(Exit::BadInput);
+            }
+            Ok(())
+        }
+    }
+}
+
+fn lidar(
+    file: &Path,
+    format: &str,
+    name: &str,
+    json: bool,
+    dump: bool,
+    scans_out: Option<&Path>,
+    config: &Config,
+) -> Result<(), Failure> {
+    let scans_dir = match (dump, scans_out) {
+        (true, Some(dir)) => {
+            std::fs::create_dir_all(dir)
+                .with_context(|| format!("cannot create {}", dir.display()))
+                .status(Exit::Failed)?;
+            Some(dir)
+        }
+        (true, None) => {
+            return Err(anyhow::anyhow!("--dump of a packet capture needs --scans-out DIR")).status(Exit::Usage);
+        }
+        (false, _) => None,
+    };
+    let mut written = 0usize;
+    let mut write_error = None;
+    let report = orchard_nav::lidar::inspect::inspect_file(file, &config.lidar, None, |scan| {
+        let Some(dir) = scans_dir else { return };
+        if write_error.is_some() {
+            return;
+        }
+        let path = dir.join(format!("scan_{written:06}.ply"));
+        let result = std::fs::File::create(&path)
+            .and_then(|f| write_ply(std::io::BufWriter::new(f), scan, PlyFormat::BinaryLittleEndian));
+        match result {
+            Ok(()) => written += 1,
+            Err(e) => write_error = Some(anyhow::Error::from(e).context(format!("cannot write {}", path.display()))),
+        }
+    });
+    let mut report = report.with_context(|| format!("cannot read {name}")).status(Exit::BadInput)?;
+    if let Some(e) = write_error {
+        return Err(e).status(Exit::Failed);
+    }
+    report.format = format.to_owned();
+    if json {
+        outln!("{}", serde_json::to_string(&report).status(Exit::Failed)?);
+    } else {
+        out!("{}", report.render(name));
+    }
+    if let Some(dir) = scans_dir {
+        eprintln!("wrote {written} scans as PLY into {}", dir.display());
+    }
+    if report.counts.is_empty() {
+        return Err(anyhow::anyhow!("{name}: no LiDAR packet found")).status(Exit::BadInput);
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn file_kinds_are_told_by_their_magic() {
+        assert_eq!(detect(&[0xd4, 0xc3, 0xb2, 0xa1, 2, 0]), FileKind::Pcap);
+        assert_eq!(detect(&[0x0a, 0x0d, 0x0d, 0x0a]), FileKind::PcapNg);
+        assert_eq!(detect(b"$GPGGA"), FileKind::GnssLog);
+        assert_eq!(detect(b""), FileKind::GnssLog);
+        assert_eq!(detect(format!("{IMU_CSV_HEADER}\n0,0,0,0,0,0,9.8\n").as_bytes()), FileKind::ImuCsv);
+    }
+}
