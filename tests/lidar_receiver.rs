@@ -2,7 +2,8 @@
 //! receive, malformed datagrams counted and not passed on, a full sink counted as dropped.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
-use orchard_nav::lidar::receiver::{LidarReceiver, Port, ReceiverStats};
+use orchard_nav::lidar::pipeline::{DatagramSource, SourceItem};
+use orchard_nav::lidar::receiver::{LidarReceiver, ReceiverStats, UdpSource};
 use orchard_nav::lidar::rs16::{Difop, Msop};
 use orchard_nav::lidar::{LidarConfig, LidarModel};
 use orchard_nav::time::{Clock, ManualClock, Stamp, SystemClock};
@@ -46,12 +47,20 @@ fn msop_and_difop_arrive_on_their_own_ports_stamped_and_bad_lengths_are_counted(
         }
     }
     assert_eq!(got.len(), 2);
-    assert!(got.iter().any(|r| r.port == Port::Msop && r.payload == msop));
-    assert!(got.iter().any(|r| r.port == Port::Difop && r.payload == difop));
+    assert!(got.iter().any(|r| r.dst_port == msop_port && r.payload == msop));
+    assert!(got.iter().any(|r| r.dst_port == difop_port && r.payload == difop));
+    assert!(got.iter().all(|r| r.src == Some(tx.local_addr().map(|a| match a {
+        std::net::SocketAddr::V4(a) => a,
+        std::net::SocketAddr::V6(_) => unreachable!(),
+    }).unwrap())));
     assert!(got.iter().all(|r| r.stamp == Stamp::from_millis(42)), "stamped with the clock at receive");
     assert_eq!(ReceiverStats::get(&stats.malformed), 2, "100 bytes and 1249 bytes");
-    // nothing more: a timeout is Ok(None)
+    // nothing more: a timeout is Ok(None), and the same socket as a pipeline source is idle
     assert_eq!(rx.receive(&clock, Duration::from_millis(20), &stats).unwrap(), None);
+    let mut source = UdpSource { receiver: &rx, clock: &clock, timeout: Duration::from_millis(20), stats: &stats };
+    assert_eq!(source.next_item().unwrap(), SourceItem::Idle);
+    tx.send_to(&msop, (Ipv4Addr::LOCALHOST, msop_port)).unwrap();
+    assert!(matches!(source.next_item().unwrap(), SourceItem::Datagram(d) if d.payload == msop));
 }
 
 #[test]

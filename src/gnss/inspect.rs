@@ -13,7 +13,8 @@ use std::io::Read;
 
 use super::{FirstSeen, GnssConfig, GnssDecoder, Located, Message};
 use crate::msg::{FixQuality, GnssFix};
-use crate::record::{RawReader, Spread, is_raw};
+use super::source::{ByteSource, Chunk, LogSource};
+use crate::record::{RawReader, RecordError, Spread, is_raw};
 use crate::time::Stamp;
 
 /// A run of consecutive fixes of one quality.
@@ -193,17 +194,16 @@ pub fn inspect_gnss(
         return Ok(inspect_gnss_recording(input, config, on_fix));
     }
     let mut s = Summariser::new(config, false, None, &mut on_fix);
-    let mut buf = vec![0u8; CHUNK_BYTES];
+    let mut source = LogSource::new(input, CHUNK_BYTES);
     loop {
-        let n = match input.read(&mut buf) {
-            Ok(0) => break,
-            Ok(n) => n,
-            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
-            Err(e) => return Err(e),
-        };
-        s.feed(Stamp::ZERO, buf.get(..n).unwrap_or_default());
+        match source.next_chunk() {
+            Ok(Chunk::Bytes(stamp, bytes)) => s.feed(stamp, &bytes),
+            Ok(Chunk::Quiet(_)) => {}
+            Ok(Chunk::End(stamp)) => return Ok(s.finish(stamp, None)),
+            Err(RecordError::Io(e)) => return Err(e),
+            Err(e) => return Err(std::io::Error::other(e)),
+        }
     }
-    Ok(s.finish(Stamp::ZERO, None))
 }
 
 /// Decodes a raw-bytes recording of a GNSS receiver, each record at its receive stamp, as the serial

@@ -14,6 +14,7 @@ pub mod nmea;
 pub mod novatel;
 pub mod reader;
 pub mod sentence;
+pub mod source;
 pub mod sim;
 
 pub use config::{GnssConfig, Parity, Receiver};

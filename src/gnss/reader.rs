@@ -1,6 +1,7 @@
-//! The receiver's serial adapter: open the port, read, stamp each chunk at receive time, decode, hand
-//! each fix to the caller. On a read error or an unplugged adapter it logs, waits
-//! `reconnect_period_ms`, reopens, and counts; it returns only when told to stop.
+//! The receiver's serial adapter: open the port, read, stamp each chunk at receive time (the port as
+//! a [`ByteSource`], [`SerialSource`]), decode, hand each fix to the caller. On a read error or an
+//! unplugged adapter it logs, waits `reconnect_period_ms`, reopens, and counts; it returns only when
+//! told to stop.
 //!
 //! Generic over [`PortOpener`] so that tests open a pseudo-terminal through the same serial code.
 //! When an epoch is complete is the decoder's decision ([`GnssDecoder::poll`], time as input): the
@@ -14,6 +15,8 @@ use std::time::Duration;
 
 use super::config::{GnssConfig, Parity};
 use super::decoder::GnssDecoder;
+use super::source::{ByteSource, Chunk, feed_chunk};
+use crate::record::RecordError;
 use crate::msg::GnssFix;
 use crate::time::Clock;
 
@@ -92,64 +95,124 @@ fn nap(total: Duration, stop: &AtomicBool) {
     }
 }
 
+/// The port as a [`ByteSource`]: bytes stamped at receive, a quiet line when a read times out, the
+/// end of a stream when the port fails or is unplugged — after which it waits
+/// `reconnect_period_ms` and opens the port again. Its stream never ends for good until `stop`.
+pub struct SerialSource<'a, O: PortOpener> {
+    opener: O,
+    port: Option<O::Port>,
+    reconnect: Duration,
+    clock: &'a dyn Clock,
+    stop: &'a AtomicBool,
+    stats: &'a ReaderStats,
+    was_open: bool,
+    buf: Vec<u8>,
+}
+
+impl<'a, O: PortOpener> SerialSource<'a, O> {
+    pub fn new(
+        opener: O,
+        config: &GnssConfig,
+        clock: &'a dyn Clock,
+        stop: &'a AtomicBool,
+        stats: &'a ReaderStats,
+    ) -> SerialSource<'a, O> {
+        SerialSource {
+            opener,
+            port: None,
+            reconnect: Duration::from_millis(config.reconnect_period_ms),
+            clock,
+            stop,
+            stats,
+            was_open: false,
+            buf: vec![0u8; 4096],
+        }
+    }
+
+    fn open(&mut self) -> Option<()> {
+        if self.port.is_some() {
+            return Some(());
+        }
+        match self.opener.open() {
+            Ok(p) => {
+                self.stats.opens.fetch_add(1, Ordering::Relaxed);
+                if self.was_open {
+                    self.stats.reconnects.fetch_add(1, Ordering::Relaxed);
+                }
+                self.was_open = true;
+                tracing::info!("GNSS receiver {}: open", self.opener.name());
+                self.port = Some(p);
+                Some(())
+            }
+            Err(e) => {
+                if self.stats.open_failures.fetch_add(1, Ordering::Relaxed).is_multiple_of(20) {
+                    let (name, r) = (self.opener.name(), self.reconnect);
+                    tracing::warn!("GNSS receiver {name}: cannot open: {e}; retrying every {r:?}");
+                }
+                nap(self.reconnect, self.stop);
+                None
+            }
+        }
+    }
+
+    /// The port closed: the stream ends here, and the port is reopened after the reconnect period.
+    fn close(&mut self) -> Chunk {
+        self.port = None;
+        let end = Chunk::End(self.clock.now());
+        nap(self.reconnect, self.stop);
+        end
+    }
+}
+
+impl<O: PortOpener> ByteSource for SerialSource<'_, O> {
+    fn next_chunk(&mut self) -> Result<Chunk, RecordError> {
+        if self.stop.load(Ordering::Relaxed) || self.open().is_none() {
+            return Ok(Chunk::Quiet(self.clock.now()));
+        }
+        let Some(port) = self.port.as_mut() else { return Ok(Chunk::Quiet(self.clock.now())) };
+        Ok(match port.read(&mut self.buf) {
+            Ok(0) => {
+                tracing::warn!("GNSS receiver {}: end of stream", self.opener.name());
+                self.close()
+            }
+            Ok(n) => {
+                self.stats.bytes.fetch_add(n as u64, Ordering::Relaxed);
+                Chunk::Bytes(self.clock.now(), self.buf.get(..n).unwrap_or_default().to_vec())
+            }
+            Err(e) if e.kind() == ErrorKind::TimedOut || e.kind() == ErrorKind::WouldBlock => {
+                Chunk::Quiet(self.clock.now())
+            }
+            Err(e) if e.kind() == ErrorKind::Interrupted => Chunk::Quiet(self.clock.now()),
+            Err(e) => {
+                self.stats.read_errors.fetch_add(1, Ordering::Relaxed);
+                tracing::warn!("GNSS receiver {}: read error: {e}; reopening", self.opener.name());
+                self.close()
+            }
+        })
+    }
+}
+
 /// Runs until `stop` is set. Each fix goes to `on_fix` as soon as its epoch completes.
 pub fn run<O: PortOpener>(
-    mut opener: O,
+    opener: O,
     config: &GnssConfig,
     clock: &dyn Clock,
     stop: &AtomicBool,
     stats: &Arc<ReaderStats>,
     mut on_fix: impl FnMut(GnssFix),
 ) {
-    let reconnect = Duration::from_millis(config.reconnect_period_ms);
     let mut decoder = GnssDecoder::new(config);
-    let mut was_open = false;
-    let mut buf = [0u8; 4096];
+    let mut source = SerialSource::new(opener, config, clock, stop, stats);
+    let mut emit = |f: GnssFix| {
+        stats.fixes.fetch_add(1, Ordering::Relaxed);
+        on_fix(f)
+    };
     while !stop.load(Ordering::Relaxed) {
-        let mut port = match opener.open() {
-            Ok(p) => p,
-            Err(e) => {
-                if stats.open_failures.fetch_add(1, Ordering::Relaxed).is_multiple_of(20) {
-                    tracing::warn!("GNSS receiver {}: cannot open: {e}; retrying every {reconnect:?}", opener.name());
-                }
-                nap(reconnect, stop);
-                continue;
-            }
-        };
-        stats.opens.fetch_add(1, Ordering::Relaxed);
-        if was_open {
-            stats.reconnects.fetch_add(1, Ordering::Relaxed);
+        // the serial source's errors are counted and survived, never returned
+        if let Ok(chunk) = source.next_chunk() {
+            feed_chunk(&mut decoder, &chunk, &mut emit);
         }
-        was_open = true;
-        tracing::info!("GNSS receiver {}: open", opener.name());
-        let mut emit = |f: GnssFix| {
-            stats.fixes.fetch_add(1, Ordering::Relaxed);
-            on_fix(f)
-        };
-        while !stop.load(Ordering::Relaxed) {
-            match port.read(&mut buf) {
-                Ok(0) => {
-                    tracing::warn!("GNSS receiver {}: end of stream", opener.name());
-                    break;
-                }
-                Ok(n) => {
-                    stats.bytes.fetch_add(n as u64, Ordering::Relaxed);
-                    decoder.feed_fixes(clock.now(), buf.get(..n).unwrap_or_default(), &mut emit);
-                }
-                Err(e) if e.kind() == ErrorKind::TimedOut || e.kind() == ErrorKind::WouldBlock => {
-                    decoder.poll(clock.now(), &mut emit);
-                }
-                Err(e) if e.kind() == ErrorKind::Interrupted => {}
-                Err(e) => {
-                    stats.read_errors.fetch_add(1, Ordering::Relaxed);
-                    tracing::warn!("GNSS receiver {}: read error: {e}; reopening", opener.name());
-                    break;
-                }
-            }
-            stats.decode_errors.store(decoder.counts.error_total(), Ordering::Relaxed);
-        }
-        decoder.flush(clock.now(), &mut |_| {}, &mut emit);
-        drop(port);
-        nap(reconnect, stop);
+        stats.decode_errors.store(decoder.counts.error_total(), Ordering::Relaxed);
     }
+    feed_chunk(&mut decoder, &Chunk::End(clock.now()), &mut emit);
 }

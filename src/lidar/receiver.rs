@@ -2,9 +2,10 @@
 //! first), bound through socket2 with `SO_REUSEADDR` and a large `SO_RCVBUF` (4 MiB by default:
 //! 3 s of RS-LiDAR-16 packets, so a stalled consumer loses packets in the kernel only after that).
 //! The kernel grants at most `net.core.rmem_max` (`receive_buffer_bytes` tells what it gave).
-//! Each datagram is stamped with the clock the moment `recv` returns it — the one place a LiDAR
+//! Each datagram is stamped with the clock the moment `recv` returns it — the one place a live LiDAR
 //! packet gets its [`Stamp`]. Datagrams of the wrong length are counted as malformed and not
 //! passed on; a sink that refuses a packet (its bounded queue full) has it counted as dropped.
+//! [`UdpSource`] makes the sockets a [`DatagramSource`] of the one scan pipeline.
 
 use nix::poll::{PollFd, PollFlags, PollTimeout, poll};
 use socket2::{Domain, Protocol, SockAddr, Socket, Type};
@@ -14,23 +15,10 @@ use std::os::fd::AsFd;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;
 
+use super::pcap::CaptureError;
+use super::pipeline::{Datagram, DatagramSource, SourceItem};
 use super::{LidarConfig, LidarModel, rs16, vlp16};
-use crate::time::{Clock, Stamp};
-
-/// Which socket a datagram came in on.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Port {
-    Msop,
-    Difop,
-}
-
-/// One datagram, stamped at receive.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Received {
-    pub port: Port,
-    pub stamp: Stamp,
-    pub payload: Vec<u8>,
-}
+use crate::time::Clock;
 
 /// Counters, shared with whoever reports them.
 #[derive(Debug, Default)]
@@ -96,7 +84,7 @@ impl LidarReceiver {
 
     /// Waits up to `timeout` for a datagram on either socket. `Ok(None)`: nothing came, or what
     /// came was malformed (counted).
-    pub fn receive(&self, clock: &dyn Clock, timeout: Duration, stats: &ReceiverStats) -> io::Result<Option<Received>> {
+    pub fn receive(&self, clock: &dyn Clock, timeout: Duration, stats: &ReceiverStats) -> io::Result<Option<Datagram>> {
         let mut fds = vec![PollFd::new(self.msop.as_fd(), PollFlags::POLLIN)];
         if let Some(d) = &self.difop {
             fds.push(PollFd::new(d.as_fd(), PollFlags::POLLIN));
@@ -110,14 +98,14 @@ impl LidarReceiver {
         }
         let ready: Vec<bool> = fds.iter().map(|f| f.any().unwrap_or(false)).collect();
         drop(fds);
-        let (socket, port) = match (ready.first(), ready.get(1), &self.difop) {
-            (_, Some(true), Some(d)) => (d, Port::Difop),
-            (Some(true), _, _) => (&self.msop, Port::Msop),
+        let socket = match (ready.first(), ready.get(1), &self.difop) {
+            (_, Some(true), Some(d)) => d,
+            (Some(true), _, _) => &self.msop,
             _ => return Ok(None),
         };
         // one byte more than a packet, so that an oversized datagram shows as such
         let mut buf = vec![0u8; self.packet_len + 1];
-        let len = socket.recv(&mut buf)?;
+        let (len, from) = socket.recv_from(&mut buf)?;
         let stamp = clock.now();
         ReceiverStats::bump(&stats.received);
         if len != self.packet_len {
@@ -125,7 +113,11 @@ impl LidarReceiver {
             return Ok(None);
         }
         buf.truncate(len);
-        Ok(Some(Received { port, stamp, payload: buf }))
+        let src = match from {
+            std::net::SocketAddr::V4(a) => Some(a),
+            std::net::SocketAddr::V6(_) => None,
+        };
+        Ok(Some(Datagram { stamp, src, dst_port: socket.local_addr()?.port(), payload: buf }))
     }
 
     /// Receives until `stop` is set, handing each packet to `sink`; `sink` returns false when it
@@ -136,7 +128,7 @@ impl LidarReceiver {
         stop: &AtomicBool,
         stats: &ReceiverStats,
         poll_interval: Duration,
-        mut sink: impl FnMut(Received) -> bool,
+        mut sink: impl FnMut(Datagram) -> bool,
     ) {
         while !stop.load(Ordering::Acquire) {
             match self.receive(clock, poll_interval, stats) {
@@ -152,5 +144,22 @@ impl LidarReceiver {
                 }
             }
         }
+    }
+}
+
+/// The sockets as a source of the scan pipeline: waits up to `timeout` for each datagram.
+pub struct UdpSource<'a> {
+    pub receiver: &'a LidarReceiver,
+    pub clock: &'a dyn Clock,
+    pub timeout: Duration,
+    pub stats: &'a ReceiverStats,
+}
+
+impl DatagramSource for UdpSource<'_> {
+    fn next_item(&mut self) -> Result<SourceItem, CaptureError> {
+        Ok(match self.receiver.receive(self.clock, self.timeout, self.stats)? {
+            Some(d) => SourceItem::Datagram(d),
+            None => SourceItem::Idle,
+        })
     }
 }

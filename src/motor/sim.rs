@@ -21,7 +21,7 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use super::can::{CanFrame, CanPort, Incoming};
+use super::can::{CanFrame, CanPort, Incoming, PortCounters};
 use super::keya::{
     Channel, Command, DualFaults, Heartbeat, HeartbeatLayout, KeyaError, Query, Reply, SingleFaults, Telemetry,
 };
@@ -576,6 +576,68 @@ impl ZlacTwin {
     }
 }
 
+/// The twin on an in-memory CAN bus, for a simulation on a manual clock: a frame the host sends
+/// reaches the twin at once, the twin's answers (and its heartbeats, as time passes) wait in the port
+/// until the host receives them. `recv` never waits: time is the clock's, moved by the simulation.
+/// The same driver adapter (`driver::Driver` over `link::KeyaLink`) runs on it as on a serial SLCAN
+/// adapter or SocketCAN.
+pub struct TwinCanPort {
+    twin: Arc<Mutex<KeyaTwin>>,
+    clock: Arc<dyn Clock>,
+    inbox: std::collections::VecDeque<CanFrame>,
+    out: Vec<CanFrame>,
+    counters: PortCounters,
+}
+
+/// Answers waiting beyond this many are dropped (a host that never reads cannot grow the port).
+const TWIN_PORT_INBOX: usize = 256;
+
+impl TwinCanPort {
+    pub fn new(twin: Arc<Mutex<KeyaTwin>>, clock: Arc<dyn Clock>) -> TwinCanPort {
+        TwinCanPort {
+            twin,
+            clock,
+            inbox: std::collections::VecDeque::new(),
+            out: Vec::new(),
+            counters: PortCounters::default(),
+        }
+    }
+
+    fn take_out(&mut self) {
+        for f in self.out.drain(..) {
+            if self.inbox.len() >= TWIN_PORT_INBOX {
+                self.inbox.pop_front();
+            }
+            self.inbox.push_back(f);
+        }
+    }
+}
+
+impl CanPort for TwinCanPort {
+    fn send(&mut self, frame: &CanFrame) -> io::Result<()> {
+        lock(&self.twin).on_frame(self.clock.now(), frame, &mut self.out);
+        self.take_out();
+        self.counters.frames_sent += 1;
+        Ok(())
+    }
+
+    fn recv(&mut self, _timeout: Duration) -> io::Result<Incoming<CanFrame>> {
+        lock(&self.twin).tick(self.clock.now(), &mut self.out);
+        self.take_out();
+        Ok(match self.inbox.pop_front() {
+            Some(f) => {
+                self.counters.frames_received += 1;
+                Incoming::Message(f)
+            }
+            None => Incoming::Timeout,
+        })
+    }
+
+    fn counters(&self) -> PortCounters {
+        self.counters
+    }
+}
+
 /// Reads `stream` in 5 ms slices until `stop`; each slice's bytes (maybe none) and the time go to
 /// `step`, and what it writes into the buffer goes back on the stream.
 fn serve_byte_stream<S: ByteStream>(
@@ -798,5 +860,39 @@ mod tests {
         twin.on_bytes(Stamp::ZERO, &frame, &mut out);
         assert!(twin.report().enabled[0]);
         assert_eq!(twin.report().counters.replies_sent, 3);
+    }
+
+    #[test]
+    fn the_driver_adapter_runs_the_twin_on_an_in_memory_bus_on_a_manual_clock() {
+        use crate::motor::driver::Driver;
+        use crate::motor::link::KeyaLink;
+        use crate::motor::machine::{DriveMachine, Timing};
+        use crate::time::ManualClock;
+        let config = MotorConfig::default();
+        let clock = ManualClock::new(Stamp::ZERO);
+        let shared: Arc<dyn Clock> = Arc::new(clock.clone());
+        let twin = Arc::new(Mutex::new(KeyaTwin::new(&config)));
+        let port = TwinCanPort::new(twin.clone(), shared.clone());
+        let link = KeyaLink::new(port, config.node_id, config.keya.speed_encoding);
+        let machine = DriveMachine::new(
+            KeyaProtocol::from_config(&config),
+            Timing::from_config(&config),
+            SpeedScale::from_config(&config),
+            Stamp::ZERO,
+        );
+        let mut driver = Driver::new(machine, link, shared, Duration::from_millis(200));
+        use crate::motor::driver::MotorDrive as _;
+        let wanted = TrackSpeeds { left_mps: 0.3, right_mps: 0.25 };
+        for _ in 0..100 {
+            clock.advance(Duration::from_millis(10));
+            driver.set_command(wanted, clock.now());
+            for _ in 0..8 {
+                driver.turn(Duration::ZERO);
+            }
+        }
+        let r = lock(&twin).report();
+        assert!((r.tracks.left_mps - 0.3).abs() < 1e-3 && (r.tracks.right_mps - 0.25).abs() < 1e-3, "{r:?}");
+        assert_eq!(driver.shutdown().phase, crate::msg::DrivePhase::Stopped);
+        assert_eq!(lock(&twin).report().enabled, [false, false]);
     }
 }
