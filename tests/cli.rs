@@ -99,8 +99,15 @@ fn route_orchard_writes_a_geojson_the_tracker_reads_and_drives() {
         .unwrap();
     assert!(out.status.success(), "{}", text(&out.stderr));
     let geojson: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    let props = &geojson["features"][0]["properties"];
+    let props = &geojson["properties"];
     let expected = 3.0 * 30.0 + 2.0 * std::f64::consts::PI * 1.75;
+    let sections: Vec<String> = geojson["features"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| format!("{}{}", f["properties"]["section"].as_str().unwrap(), f["properties"]["index"]))
+        .collect();
+    assert_eq!(sections, ["lane0", "turn0", "lane1", "turn1", "lane2"], "one feature per lane and turn");
     assert!((props["length_m"].as_f64().unwrap() - expected).abs() < 0.01, "{props}");
     let first = &geojson["features"][0]["geometry"]["coordinates"][0];
     assert!((first[0].as_f64().unwrap() - 116.4497).abs() < 1e-9, "lon first: {first}");

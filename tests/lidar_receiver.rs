@@ -49,10 +49,17 @@ fn msop_and_difop_arrive_on_their_own_ports_stamped_and_bad_lengths_are_counted(
     assert_eq!(got.len(), 2);
     assert!(got.iter().any(|r| r.dst_port == msop_port && r.payload == msop));
     assert!(got.iter().any(|r| r.dst_port == difop_port && r.payload == difop));
-    assert!(got.iter().all(|r| r.src == Some(tx.local_addr().map(|a| match a {
-        std::net::SocketAddr::V4(a) => a,
-        std::net::SocketAddr::V6(_) => unreachable!(),
-    }).unwrap())));
+    assert!(got.iter().all(|r| {
+        r.src
+            == Some(
+                tx.local_addr()
+                    .map(|a| match a {
+                        std::net::SocketAddr::V4(a) => a,
+                        std::net::SocketAddr::V6(_) => unreachable!(),
+                    })
+                    .unwrap(),
+            )
+    }));
     assert!(got.iter().all(|r| r.stamp == Stamp::from_millis(42)), "stamped with the clock at receive");
     assert_eq!(ReceiverStats::get(&stats.malformed), 2, "100 bytes and 1249 bytes");
     // nothing more: a timeout is Ok(None), and the same socket as a pipeline source is idle

@@ -10,6 +10,7 @@ use nalgebra::{Point2, Vector2};
 use serde::Serialize;
 use std::f64::consts::FRAC_PI_2;
 
+use super::route::Section;
 use super::waypoints::{GeoRoute, Waypoint};
 use crate::geo::{GeoError, GeoPoint, OdomFrame, ZoneChoice};
 
@@ -95,8 +96,10 @@ impl OrchardLayout {
         Ok(())
     }
 
-    /// The route in ground metres in the frame at the first pass's start (x along the rows).
-    pub fn local_points(&self) -> Result<Vec<Point2<f64>>, OrchardError> {
+    /// The route in ground metres in the frame at the first pass's start (x along the rows), each
+    /// point with the section of the stretch it starts: pass k is `Lane(k)`, the turn after it
+    /// `Turn(k)`.
+    pub fn local_points(&self) -> Result<Vec<(Point2<f64>, Section)>, OrchardError> {
         self.check()?;
         let lateral = match self.side {
             Side::Left => 1.0,
@@ -106,12 +109,14 @@ impl OrchardLayout {
         let r = self.turn_radius_m.min(self.spacing_m / 2.0);
         let mut pts = Vec::new();
         for pass in 0..self.passes {
+            let k = u32::try_from(pass).unwrap_or(u32::MAX);
             let y = lateral * self.spacing_m * pass as f64;
             let forward = pass % 2 == 0;
             let (x0, x1) = if forward { (0.0, self.length_m) } else { (self.length_m, 0.0) };
-            pts.push(Point2::new(x0, y));
-            pts.push(Point2::new(x1, y));
-            if pass + 1 == self.passes || r == 0.0 {
+            pts.push((Point2::new(x0, y), Section::Lane(k)));
+            let last = pass + 1 == self.passes;
+            pts.push((Point2::new(x1, y), if last { Section::Lane(k) } else { Section::Turn(k) }));
+            if last || r == 0.0 {
                 continue;
             }
             // headland turn beyond the row end: quarter arc, straight across, quarter arc
@@ -120,13 +125,13 @@ impl OrchardLayout {
             let steps = ((r * FRAC_PI_2 / TURN_STEP_M).ceil() as usize).max(8);
             let c1 = p0 + n * r;
             let c2 = p0 + n * (self.spacing_m - r);
-            for k in 1..=steps {
-                let a = FRAC_PI_2 * k as f64 / steps as f64;
-                pts.push(c1 + (-n * a.cos() + d0 * a.sin()) * r);
+            for i in 1..=steps {
+                let a = FRAC_PI_2 * i as f64 / steps as f64;
+                pts.push((c1 + (-n * a.cos() + d0 * a.sin()) * r, Section::Turn(k)));
             }
-            for k in 0..=steps {
-                let a = FRAC_PI_2 * k as f64 / steps as f64;
-                pts.push(c2 + (d0 * a.cos() + n * a.sin()) * r);
+            for i in 0..=steps {
+                let a = FRAC_PI_2 * i as f64 / steps as f64;
+                pts.push((c2 + (d0 * a.cos() + n * a.sin()) * r, Section::Turn(k)));
             }
         }
         Ok(pts)
@@ -137,10 +142,10 @@ impl OrchardLayout {
         let local = self.local_points()?;
         let frame = OdomFrame::at_start(self.start, self.bearing_deg, zone)?;
         let mut waypoints = Vec::with_capacity(local.len());
-        for p in &local {
-            waypoints.push(Waypoint { geo: frame.odom_to_geo(*p)?, speed_mps: None });
+        for (p, section) in &local {
+            waypoints.push(Waypoint { geo: frame.odom_to_geo(*p)?, speed_mps: None, section: *section });
         }
-        let length_m = local.windows(2).map(|w| (w[1] - w[0]).norm()).sum();
+        let length_m = local.windows(2).map(|w| (w[1].0 - w[0].0).norm()).sum();
         Ok((GeoRoute { waypoints }, length_m))
     }
 }
@@ -162,8 +167,8 @@ mod tests {
         }
     }
 
-    fn length(pts: &[Point2<f64>]) -> f64 {
-        pts.windows(2).map(|w| (w[1] - w[0]).norm()).sum()
+    fn length(pts: &[(Point2<f64>, Section)]) -> f64 {
+        pts.windows(2).map(|w| (w[1].0 - w[0].0).norm()).sum()
     }
 
     #[test]
@@ -172,10 +177,18 @@ mod tests {
         let expected = 5.0 * 95.0 + 4.0 * PI * 1.75;
         // sampled arcs are chords: a hair shorter than the arc
         assert!((length(&pts) - expected).abs() < 0.01, "{}", length(&pts));
-        let last = pts.last().unwrap();
+        let last = pts.last().unwrap().0;
         assert!((last.x - 95.0).abs() < 1e-9 && (last.y + 14.0).abs() < 1e-9, "{last}");
         // the turn stays in the headland, never more than R beyond the row end
-        assert!(pts.iter().all(|p| p.x >= -1.75 - 1e-9 && p.x <= 95.0 + 1.75 + 1e-9));
+        assert!(pts.iter().all(|(p, _)| p.x >= -1.75 - 1e-9 && p.x <= 95.0 + 1.75 + 1e-9));
+        // lanes lie on their rows, turns beyond the row ends
+        for (p, s) in &pts {
+            match s {
+                Section::Lane(k) => assert!((p.y + 3.5 * f64::from(*k)).abs() < 1e-9, "{p} {s:?}"),
+                Section::Turn(_) => assert!(p.x <= 1e-9 || p.x >= 95.0 - 1e-9, "{p} {s:?}"),
+                Section::Path => panic!("no path in an orchard route"),
+            }
+        }
     }
 
     #[test]
@@ -193,7 +206,7 @@ mod tests {
         let mut l = layout(1.75);
         l.side = Side::Left;
         let pts = l.local_points().unwrap();
-        assert!((pts.last().unwrap().y - 14.0).abs() < 1e-9);
+        assert!((pts.last().unwrap().0.y - 14.0).abs() < 1e-9);
     }
 
     #[test]
@@ -202,9 +215,14 @@ mod tests {
         let (geo, len) = l.serpentine(ZoneChoice::Auto).unwrap();
         let frame = OdomFrame::at_start(l.start, l.bearing_deg, ZoneChoice::Auto).unwrap();
         let local = l.local_points().unwrap();
-        for (w, p) in geo.waypoints.iter().zip(&local) {
+        for (w, (p, s)) in geo.waypoints.iter().zip(&local) {
             assert!((frame.geo_to_odom(w.geo).unwrap() - p).norm() < 1e-6);
+            assert_eq!(w.section, *s);
         }
+        let route = geo.to_route(&frame, "r").unwrap();
+        let kinds: Vec<_> = route.sections().iter().map(|s| s.0).collect();
+        let expected: Vec<_> = (0..5).flat_map(|k| [Section::Lane(k), Section::Turn(k)]).take(9).collect();
+        assert_eq!(kinds, expected);
         assert!((len - length(&local)).abs() < 1e-9);
     }
 

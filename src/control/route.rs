@@ -10,8 +10,58 @@
 //! [`search window`]: crate::control::config::PathConfig::search_window_m
 
 use nalgebra::{Point2, Vector2};
+use serde::Serialize;
 
 use crate::geo::wrap_pi;
+
+/// What a stretch of route is: a lane between two tree rows (`Lane(k)`, the k-th driven), a headland
+/// turn from lane k to the next (`Turn(k)`), or any other path. The localizer re-anchors at the end
+/// of every lane (a row end), and the reports split lanes from turns.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize)]
+#[serde(tag = "section", content = "index", rename_all = "snake_case")]
+pub enum Section {
+    #[default]
+    Path,
+    Lane(u32),
+    Turn(u32),
+}
+
+impl Section {
+    /// The name of the kind, as route files write it (`section` property).
+    pub fn kind(self) -> &'static str {
+        match self {
+            Section::Path => "path",
+            Section::Lane(_) => "lane",
+            Section::Turn(_) => "turn",
+        }
+    }
+
+    pub fn index(self) -> Option<u32> {
+        match self {
+            Section::Path => None,
+            Section::Lane(k) | Section::Turn(k) => Some(k),
+        }
+    }
+
+    /// The section named `kind` with `index` (a lane or a turn needs one).
+    pub fn from_parts(kind: &str, index: Option<u32>) -> Result<Section, String> {
+        match (kind, index) {
+            ("path", _) => Ok(Section::Path),
+            ("lane", Some(k)) => Ok(Section::Lane(k)),
+            ("turn", Some(k)) => Ok(Section::Turn(k)),
+            ("lane" | "turn", None) => Err(format!("a `{kind}` section needs an `index`")),
+            (other, _) => Err(format!("found `{other}`, expected `lane`, `turn` or `path`")),
+        }
+    }
+}
+
+/// One point of a route: where, the speed and the section of the stretch it starts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RoutePoint {
+    pub p: Point2<f64>,
+    pub speed_mps: Option<f64>,
+    pub section: Section,
+}
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum RouteError {
@@ -34,6 +84,8 @@ pub struct Route {
     yaw_rad: Vec<f64>,
     /// Speed of each segment, from the waypoint that starts it.
     speed_mps: Vec<Option<f64>>,
+    /// What each segment is, from the waypoint that starts it.
+    section: Vec<Section>,
 }
 
 /// Progress along a route: the segment and the distance from the route's start.
@@ -58,12 +110,23 @@ pub struct Projection {
 }
 
 impl Route {
-    /// A route through `points` (each with an optional speed for the segment it starts). Repeated
-    /// points are dropped.
+    /// A route through `points` (each with an optional speed for the segment it starts), every
+    /// segment a [`Section::Path`]. Repeated points are dropped.
     pub fn new(points: &[(Point2<f64>, Option<f64>)]) -> Result<Route, RouteError> {
+        let points: Vec<RoutePoint> =
+            points.iter().map(|&(p, speed_mps)| RoutePoint { p, speed_mps, section: Section::Path }).collect();
+        Route::from_points(&points)
+    }
+
+    /// A route through `points`. A point that repeats the previous one is dropped, and its speed and
+    /// section replace the previous one's: the kept vertex starts the stretch the later point starts
+    /// (a lane's last point, repeated as the first point of the turn after it, starts the turn).
+    pub fn from_points(points: &[RoutePoint]) -> Result<Route, RouteError> {
         let mut vertices: Vec<Point2<f64>> = Vec::with_capacity(points.len());
         let mut speed_mps = Vec::with_capacity(points.len());
-        for (index, (p, speed)) in points.iter().enumerate() {
+        let mut section = Vec::with_capacity(points.len());
+        for (index, &RoutePoint { p, speed_mps: speed, section: kind }) in points.iter().enumerate() {
+            let (p, speed) = (&p, &speed);
             if !p.x.is_finite() || !p.y.is_finite() {
                 return Err(RouteError::NotFinite { index });
             }
@@ -73,15 +136,21 @@ impl Route {
                 return Err(RouteError::BadSpeed { index, speed_mps: v });
             }
             if vertices.last().is_some_and(|last| (p - last).norm() < 1e-6) {
+                if let (Some(s), Some(k)) = (speed_mps.last_mut(), section.last_mut()) {
+                    *s = *speed;
+                    *k = kind;
+                }
                 continue;
             }
             vertices.push(*p);
             speed_mps.push(*speed);
+            section.push(kind);
         }
         if vertices.len() < 2 {
             return Err(RouteError::TooShort { distinct: vertices.len() });
         }
         speed_mps.pop();
+        section.pop();
         let mut s_m = vec![0.0];
         let mut dir = Vec::with_capacity(vertices.len() - 1);
         let mut yaw_rad = Vec::with_capacity(vertices.len() - 1);
@@ -94,7 +163,7 @@ impl Route {
             dir.push(d / len);
             yaw_rad.push(d.y.atan2(d.x));
         }
-        Ok(Route { vertices, s_m, dir, yaw_rad, speed_mps })
+        Ok(Route { vertices, s_m, dir, yaw_rad, speed_mps, section })
     }
 
     pub fn length_m(&self) -> f64 {
@@ -112,6 +181,30 @@ impl Route {
     /// Speed given for the segment, if any.
     pub fn speed_mps(&self, segment: usize) -> Option<f64> {
         self.speed_mps.get(segment).copied().flatten()
+    }
+
+    /// What the segment is.
+    pub fn section(&self, segment: usize) -> Section {
+        self.section.get(segment).copied().unwrap_or_default()
+    }
+
+    /// The route's sections in order, each with the distance along the route where it starts and
+    /// ends; neighbouring segments of the same section are one.
+    pub fn sections(&self) -> Vec<(Section, f64, f64)> {
+        let mut out: Vec<(Section, f64, f64)> = Vec::new();
+        for (i, &k) in self.section.iter().enumerate() {
+            let (s0, s1) = (self.s_m[i], self.s_m[i + 1]);
+            match out.last_mut() {
+                Some(last) if last.0 == k => last.2 = s1,
+                _ => out.push((k, s0, s1)),
+            }
+        }
+        out
+    }
+
+    /// Where the lanes end (the row ends), as distances along the route.
+    pub fn lane_ends_m(&self) -> Vec<f64> {
+        self.sections().into_iter().filter(|(k, _, _)| matches!(k, Section::Lane(_))).map(|(_, _, end)| end).collect()
     }
 
     /// Direction of the route at the start, the pose a vehicle should start in.
@@ -302,5 +395,27 @@ mod tests {
         assert!((r.point_at(21.0) - Point2::new(20.0, 1.0)).norm() < 1e-12);
         assert!((r.yaw_at(30.0) - PI).abs() < 1e-12);
         assert!((r.point_at(99.0) - Point2::new(0.0, 3.5)).norm() < 1e-12);
+    }
+
+    #[test]
+    fn sections_follow_the_points_that_start_them_and_a_repeated_point_hands_over() {
+        let pt = |x: f64, y: f64, section| RoutePoint { p: Point2::new(x, y), speed_mps: None, section };
+        let r = Route::from_points(&[
+            pt(0.0, 0.0, Section::Lane(0)),
+            pt(10.0, 0.0, Section::Lane(0)),
+            pt(10.0, 0.0, Section::Turn(0)),
+            pt(10.0, 3.5, Section::Lane(1)),
+            pt(0.0, 3.5, Section::Lane(1)),
+        ])
+        .unwrap();
+        assert_eq!(r.segments(), 3);
+        assert_eq!((r.section(0), r.section(1), r.section(2)), (Section::Lane(0), Section::Turn(0), Section::Lane(1)));
+        assert_eq!(
+            r.sections(),
+            [(Section::Lane(0), 0.0, 10.0), (Section::Turn(0), 10.0, 13.5), (Section::Lane(1), 13.5, 23.5)]
+        );
+        assert_eq!(r.lane_ends_m(), [10.0, 23.5]);
+        assert_eq!(Section::from_parts("turn", Some(2)), Ok(Section::Turn(2)));
+        assert!(Section::from_parts("lane", None).is_err() && Section::from_parts("row", Some(1)).is_err());
     }
 }

@@ -2,19 +2,32 @@
 //! order; a LineString, a MultiLineString, a Feature or a FeatureCollection of them, in order) or
 //! CSV (`lat,lon[,speed_mps]`, header optional). Errors name the file and the line (CSV) or the
 //! JSON path (GeoJSON) of the offending value.
+//!
+//! A Feature's properties apply to all its waypoints:
+//!
+//! | property | value | meaning |
+//! |---|---|---|
+//! | `speed_mps` | number > 0 | the speed along it |
+//! | `section` | `"lane"`, `"turn"` or `"path"` | a lane between two rows, a headland turn, any other path (the default) |
+//! | `index` | integer ≥ 0 | which lane (the k-th driven) or turn (from lane k to the next); needed by `lane` and `turn` |
+//!
+//! The localizer re-anchors at the end of every `lane` (a row end). `route orchard` writes one
+//! Feature per lane and turn, so does `simulate` for its scenario's route; a file without sections is
+//! one path.
 
 use nalgebra::Point2;
 use serde_json::{Value, json};
 use std::path::Path;
 
-use super::route::{Route, RouteError};
+use super::route::{Route, RouteError, RoutePoint, Section};
 use crate::geo::{GeoError, GeoPoint, OdomFrame, ZoneChoice};
 
-/// One waypoint, with an optional speed for the stretch it starts.
+/// One waypoint, with an optional speed and the section of the stretch it starts.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Waypoint {
     pub geo: GeoPoint,
     pub speed_mps: Option<f64>,
+    pub section: Section,
 }
 
 /// A route in latitude/longitude.
@@ -103,7 +116,7 @@ impl GeoRoute {
             } else {
                 None
             };
-            waypoints.push(Waypoint { geo: GeoPoint::new(lat, lon), speed_mps });
+            waypoints.push(Waypoint { geo: GeoPoint::new(lat, lon), speed_mps, section: Section::Path });
         }
         Ok(GeoRoute { waypoints })
     }
@@ -115,11 +128,13 @@ impl GeoRoute {
         let root: Value = serde_json::from_str(text)
             .map_err(|e| err(&format!("line {} column {}", e.line(), e.column()), e.to_string()))?;
         let mut route = GeoRoute::default();
-        route.read_object(&root, "", None).map_err(|(at, m)| err(if at.is_empty() { "/" } else { &at }, m))?;
+        route
+            .read_object(&root, "", Props::default())
+            .map_err(|(at, m)| err(if at.is_empty() { "/" } else { &at }, m))?;
         Ok(route)
     }
 
-    fn read_object(&mut self, v: &Value, at: &str, speed: Option<f64>) -> Result<(), (String, String)> {
+    fn read_object(&mut self, v: &Value, at: &str, props: Props) -> Result<(), (String, String)> {
         let kind = v
             .get("type")
             .and_then(Value::as_str)
@@ -131,13 +146,13 @@ impl GeoRoute {
                     .and_then(Value::as_array)
                     .ok_or_else(|| (format!("{at}/features"), "expected an array of features".to_owned()))?;
                 for (i, f) in features.iter().enumerate() {
-                    self.read_object(f, &format!("{at}/features/{i}"), speed)?;
+                    self.read_object(f, &format!("{at}/features/{i}"), props)?;
                 }
                 Ok(())
             }
             "Feature" => {
                 let speed = match v.pointer("/properties/speed_mps") {
-                    None | Some(Value::Null) => speed,
+                    None | Some(Value::Null) => props.speed,
                     Some(s) => match s.as_f64() {
                         Some(x) if x.is_finite() && x > 0.0 => Some(x),
                         _ => {
@@ -148,17 +163,32 @@ impl GeoRoute {
                         }
                     },
                 };
+                let section = match v.pointer("/properties/section") {
+                    None | Some(Value::Null) => props.section,
+                    Some(kind) => {
+                        let kind = kind.as_str().ok_or_else(|| {
+                            (format!("{at}/properties/section"), format!("found {kind}, expected a string"))
+                        })?;
+                        let index = match v.pointer("/properties/index") {
+                            None | Some(Value::Null) => None,
+                            Some(i) => Some(i.as_u64().and_then(|i| u32::try_from(i).ok()).ok_or_else(|| {
+                                (format!("{at}/properties/index"), format!("found {i}, expected an integer ≥ 0"))
+                            })?),
+                        };
+                        Section::from_parts(kind, index).map_err(|m| (format!("{at}/properties/section"), m))?
+                    }
+                };
                 let geometry = v.get("geometry").ok_or_else(|| (format!("{at}/geometry"), "missing".to_owned()))?;
-                self.read_object(geometry, &format!("{at}/geometry"), speed)
+                self.read_object(geometry, &format!("{at}/geometry"), Props { speed, section })
             }
-            "LineString" => self.read_line(v.get("coordinates"), &format!("{at}/coordinates"), speed),
+            "LineString" => self.read_line(v.get("coordinates"), &format!("{at}/coordinates"), props),
             "MultiLineString" => {
                 let lines = v
                     .get("coordinates")
                     .and_then(Value::as_array)
                     .ok_or_else(|| (format!("{at}/coordinates"), "expected an array of lines".to_owned()))?;
                 for (i, line) in lines.iter().enumerate() {
-                    self.read_line(Some(line), &format!("{at}/coordinates/{i}"), speed)?;
+                    self.read_line(Some(line), &format!("{at}/coordinates/{i}"), props)?;
                 }
                 Ok(())
             }
@@ -169,7 +199,7 @@ impl GeoRoute {
         }
     }
 
-    fn read_line(&mut self, coords: Option<&Value>, at: &str, speed: Option<f64>) -> Result<(), (String, String)> {
+    fn read_line(&mut self, coords: Option<&Value>, at: &str, props: Props) -> Result<(), (String, String)> {
         let coords = coords
             .and_then(Value::as_array)
             .ok_or_else(|| (at.to_owned(), "expected an array of positions".to_owned()))?;
@@ -180,23 +210,67 @@ impl GeoRoute {
             let (lon, lat) =
                 lon_lat.ok_or_else(|| (here.clone(), format!("found {c}, expected [lon, lat] or [lon, lat, alt]")))?;
             check_lat_lon(lat, lon).map_err(|m| (here.clone(), m))?;
-            self.waypoints.push(Waypoint { geo: GeoPoint::new(lat, lon), speed_mps: speed });
+            self.waypoints.push(Waypoint {
+                geo: GeoPoint::new(lat, lon),
+                speed_mps: props.speed,
+                section: props.section,
+            });
         }
         Ok(())
     }
 
-    /// GeoJSON FeatureCollection with one LineString; `properties` go onto the feature.
+    /// GeoJSON FeatureCollection. A route of one path without speeds is one LineString Feature with
+    /// `properties`; otherwise one Feature per run of waypoints of the same section and speed (each
+    /// ending on the first point of the next, so the lines join), with their `section`, `index` and
+    /// `speed_mps`, and `properties` on the collection.
     pub fn to_geojson(&self, properties: Value) -> String {
-        let coords: Vec<Value> =
-            self.waypoints.iter().map(|w| json!([round9(w.geo.lon_deg), round9(w.geo.lat_deg)])).collect();
-        let doc = json!({
-            "type": "FeatureCollection",
-            "features": [{
-                "type": "Feature",
-                "properties": properties,
-                "geometry": { "type": "LineString", "coordinates": coords },
-            }],
-        });
+        let coord = |w: &Waypoint| json!([round9(w.geo.lon_deg), round9(w.geo.lat_deg)]);
+        let plain = self.waypoints.iter().all(|w| w.section == Section::Path && w.speed_mps.is_none());
+        let doc = if plain {
+            let coords: Vec<Value> = self.waypoints.iter().map(coord).collect();
+            json!({
+                "type": "FeatureCollection",
+                "features": [{
+                    "type": "Feature",
+                    "properties": properties,
+                    "geometry": { "type": "LineString", "coordinates": coords },
+                }],
+            })
+        } else {
+            let mut features = Vec::new();
+            let mut start = 0;
+            while start < self.waypoints.len() {
+                let key = |w: &Waypoint| (w.section, w.speed_mps.map(f64::to_bits));
+                let first = self.waypoints.get(start).map(key);
+                let end = (start..self.waypoints.len())
+                    .find(|&i| self.waypoints.get(i).map(key) != first)
+                    .unwrap_or(self.waypoints.len());
+                // the run's points, and the next run's first point where its stretch ends
+                let stop = (end + 1).min(self.waypoints.len());
+                let coords: Vec<Value> =
+                    self.waypoints.get(start..stop).unwrap_or_default().iter().map(coord).collect();
+                if let Some(w) = self.waypoints.get(start) {
+                    let mut p = serde_json::Map::new();
+                    p.insert("section".into(), json!(w.section.kind()));
+                    if let Some(k) = w.section.index() {
+                        p.insert("index".into(), json!(k));
+                    }
+                    if let Some(v) = w.speed_mps {
+                        p.insert("speed_mps".into(), json!(v));
+                    }
+                    // a last lone point is already the end of the line before it
+                    if coords.len() >= 2 {
+                        features.push(json!({
+                            "type": "Feature",
+                            "properties": p,
+                            "geometry": { "type": "LineString", "coordinates": coords },
+                        }));
+                    }
+                }
+                start = end;
+            }
+            json!({ "type": "FeatureCollection", "properties": properties, "features": features })
+        };
         let mut s = serde_json::to_string_pretty(&doc).unwrap_or_default();
         s.push('\n');
         s
@@ -230,10 +304,17 @@ impl GeoRoute {
                 index,
                 source,
             })?;
-            points.push((p, w.speed_mps));
+            points.push(RoutePoint { p, speed_mps: w.speed_mps, section: w.section });
         }
-        Route::new(&points).map_err(|source| WaypointError::Shape { file: file.to_owned(), source })
+        Route::from_points(&points).map_err(|source| WaypointError::Shape { file: file.to_owned(), source })
     }
+}
+
+/// What a GeoJSON object hands down to the waypoints in it.
+#[derive(Debug, Clone, Copy, Default)]
+struct Props {
+    speed: Option<f64>,
+    section: Section,
 }
 
 /// Nine decimals of a degree are 0.1 mm.
@@ -332,5 +413,37 @@ mod tests {
         assert!(route.vertices()[0].coords.norm() < 1e-9);
         // due north, 0.001° of latitude ≈ 111.0 m straight ahead
         assert!((route.vertices()[1].x - 111.03).abs() < 0.05 && route.vertices()[1].y.abs() < 1e-4);
+    }
+
+    #[test]
+    fn sections_and_speeds_survive_a_round_trip_through_geojson() {
+        let w = |lat: f64, speed_mps, section| Waypoint { geo: GeoPoint::new(lat, 116.0), speed_mps, section };
+        let r = GeoRoute {
+            waypoints: vec![
+                w(40.0, Some(0.3), Section::Lane(0)),
+                w(40.001, Some(0.3), Section::Lane(0)),
+                w(40.002, Some(0.3), Section::Turn(0)),
+                w(40.003, Some(0.2), Section::Lane(1)),
+                w(40.004, Some(0.2), Section::Lane(1)),
+            ],
+        };
+        let text = r.to_geojson(json!({"name": "x"}));
+        let v: Value = serde_json::from_str(&text).unwrap();
+        assert_eq!(v["features"].as_array().unwrap().len(), 3);
+        assert_eq!(v["features"][1]["properties"], json!({"section": "turn", "index": 0, "speed_mps": 0.3}));
+        assert_eq!(
+            v["features"][0]["geometry"]["coordinates"].as_array().unwrap().len(),
+            3,
+            "ends where the turn starts"
+        );
+        let back = GeoRoute::from_geojson(&text, "r").unwrap();
+        let frame = back.start_frame(ZoneChoice::Auto, "r").unwrap();
+        let route = back.to_route(&frame, "r").unwrap();
+        let kinds: Vec<_> = route.sections().iter().map(|s| s.0).collect();
+        assert_eq!(kinds, [Section::Lane(0), Section::Turn(0), Section::Lane(1)]);
+        assert_eq!(route.speed_mps(3), Some(0.2));
+        let bad = text.replace("\"turn\"", "\"row\"");
+        let e = GeoRoute::from_geojson(&bad, "r").unwrap_err().to_string();
+        assert!(e.contains("/features/1/properties/section") && e.contains("expected `lane`, `turn` or `path`"), "{e}");
     }
 }

@@ -11,9 +11,9 @@ use serde::Serialize;
 use std::collections::{BTreeMap, BTreeSet};
 use std::io::Read;
 
+use super::source::{ByteSource, Chunk, LogSource};
 use super::{FirstSeen, GnssConfig, GnssDecoder, Located, Message};
 use crate::msg::{FixQuality, GnssFix};
-use super::source::{ByteSource, Chunk, LogSource};
 use crate::record::{RawReader, RecordError, Spread, is_raw};
 use crate::time::Stamp;
 

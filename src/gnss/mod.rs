@@ -14,8 +14,8 @@ pub mod nmea;
 pub mod novatel;
 pub mod reader;
 pub mod sentence;
-pub mod source;
 pub mod sim;
+pub mod source;
 
 pub use config::{GnssConfig, Parity, Receiver};
 pub use decoder::{DecoderCounts, FirstSeen, GnssDecoder, Located};

@@ -16,8 +16,8 @@ use std::time::Duration;
 use super::config::{GnssConfig, Parity};
 use super::decoder::GnssDecoder;
 use super::source::{ByteSource, Chunk, feed_chunk};
-use crate::record::RecordError;
 use crate::msg::GnssFix;
+use crate::record::RecordError;
 use crate::time::Clock;
 
 /// Opens the byte source, again after each failure.

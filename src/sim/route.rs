@@ -6,7 +6,7 @@ use nalgebra::{Point2, Vector2};
 use super::scenario::Scenario;
 use super::world::World;
 use crate::control::orchard::{OrchardError, OrchardLayout, Side};
-use crate::control::route::{Route, RouteError};
+use crate::control::route::{Route, RouteError, RoutePoint, Section};
 use crate::control::waypoints::{GeoRoute, Waypoint};
 use crate::geo::GeoError;
 
@@ -37,12 +37,22 @@ pub fn scenario_route(s: &Scenario, world: &World) -> Result<(Route, GeoRoute), 
     };
     // the layout's local frame has the orchard frame's axes, origin at the first lane's start
     let offset = Vector2::new(start.x, start.y);
-    let local = layout.local_points()?;
-    let points: Vec<_> = local.iter().map(|p| (p + offset, Some(r.speed_mps))).collect();
-    let route = Route::new(&points)?;
+    // sections by the orchard's lane numbers: the layout's pass k is lane first_lane + k
+    let lane0 = u32::try_from(r.first_lane).unwrap_or(u32::MAX);
+    let renumber = |s: Section| match s {
+        Section::Lane(k) => Section::Lane(lane0.saturating_add(k)),
+        Section::Turn(k) => Section::Turn(lane0.saturating_add(k)),
+        Section::Path => Section::Path,
+    };
+    let points: Vec<RoutePoint> = layout
+        .local_points()?
+        .into_iter()
+        .map(|(p, s)| RoutePoint { p: p + offset, speed_mps: Some(r.speed_mps), section: renumber(s) })
+        .collect();
+    let route = Route::from_points(&points)?;
     let mut waypoints = Vec::with_capacity(points.len());
-    for (p, speed) in &points {
-        waypoints.push(Waypoint { geo: world.to_geo(p.x, p.y)?, speed_mps: *speed });
+    for pt in &points {
+        waypoints.push(Waypoint { geo: world.to_geo(pt.p.x, pt.p.y)?, speed_mps: pt.speed_mps, section: pt.section });
     }
     Ok((route, GeoRoute { waypoints }))
 }
