@@ -20,7 +20,7 @@ use crate::lidar::LidarConfig;
 use crate::motor::MotorConfig;
 use crate::odometry::OdometryConfig;
 pub use crate::validate::ConfigError;
-use crate::validate::{Invalid, check_with, parse_validated, read_text};
+use crate::validate::{Invalid, check_with, locate_error, parse_validated, read_text};
 pub use crate::vehicle::VehicleConfig;
 
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
@@ -106,14 +106,21 @@ impl Config {
         e
     }
 
-    /// Reads, parses and validates a configuration file.
+    /// Reads, parses and validates a configuration file, and the files it names.
     pub fn load(path: &Path) -> Result<Config, ConfigError> {
         Config::from_toml(&read_text(path)?, path)
     }
 
-    /// Parses and validates `text`; `file` names it in errors.
+    /// Parses and validates `text`, and reads the files it names (the LiDAR angle file); `file`
+    /// names it in errors.
     pub fn from_toml(text: &str, file: &Path) -> Result<Config, ConfigError> {
-        parse_validated(text, file, Config::validate)
+        let mut config: Config = parse_validated(text, file, Config::validate)?;
+        if let Err(message) = config.lidar.read_angles_file() {
+            let found = format!("\"{}\"", config.lidar.angles_file);
+            let inv = Invalid { key: "lidar.angles_file", found, expected: format!("a readable angle file ({message})"), related: None };
+            return Err(locate_error(text, file, inv));
+        }
+        Ok(config)
     }
 }
 
@@ -149,5 +156,36 @@ mod tests {
         let paper = PidPreset::Paper.gains();
         assert_eq!(c.control.gains().ki_mps_per_m_s, 0.0);
         assert_eq!(c.control.gains().kp_lateral_mps_per_m, paper.kp_lateral_mps_per_m);
+    }
+
+    #[test]
+    fn lidar_keys_parse_and_are_checked() {
+        let c = Config::from_toml(
+            "[lidar]\nmodel = \"vlp16\"\nmsop_port = 2368\ndistance_resolution_m = 0.01\nreturn_mode = \"dual\"\n",
+            Path::new("x"),
+        )
+        .unwrap();
+        assert_eq!(c.lidar.model, crate::lidar::LidarModel::Vlp16);
+        assert_eq!(c.lidar.decoder_options().distance_resolution_m, Some(0.01));
+        let err = |t: &str| Config::from_toml(t, Path::new("x")).unwrap_err().to_string();
+        assert!(err("[lidar]\nmin_range_m = 5.0\nmax_range_m = 2.0\n").contains("lidar.max_range_m"));
+        assert!(err("[lidar]\ndistance_resolution_m = \"fine\"\n").contains("\"auto\" or a distance resolution"));
+        assert!(err("[lidar]\nmodel = \"hdl32\"\n").contains("unknown variant"));
+        assert!(err("[lidar]\ndifop_port = 6699\n").contains("other than lidar.msop_port"));
+        assert!(err("[lidar]\nsplit_azimuth_deg = 360.0\n").contains("[0, 360)"));
+    }
+
+    #[test]
+    fn a_missing_or_bad_angle_file_is_a_configuration_error_at_its_key() {
+        let e = err("[lidar]\nangles_file = \"/nonexistent/angles.csv\"\n");
+        assert_eq!((e.line, e.key.as_deref()), (2, Some("lidar.angles_file")));
+        assert!(e.message.contains("cannot read"), "{e}");
+        let dir = std::env::temp_dir().join(format!("orchard-angles-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let bad = dir.join("bad.csv");
+        std::fs::write(&bad, "1,2\n").unwrap();
+        let e = err(&format!("[lidar]\nangles_file = \"{}\"\n", bad.display()));
+        assert_eq!(e.key.as_deref(), Some("lidar.angles_file"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

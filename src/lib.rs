@@ -3,14 +3,72 @@
 //! The crate is a pure core inside a thin shell. Everything that decides is synchronous and takes
 //! time as an input; I/O lives in small adapters at the edge.
 //!
+//! ```text
+//!  serial bytes ─► gnss::source ─► GnssDecoder ──── GnssFix ───┐
+//!  UDP / pcap   ─► lidar::pipeline (ScanPipeline) ─ Scan ─► odometry (Odometer, its worker thread) ─ OdomPose ─┤
+//!  imu.csv / twin ──────────────────────────────── ImuSample ──┤                                              │
+//!                                                              ▼                                              ▼
+//!                                                   (the localizer: GNSS and odometer in one pose)  ◄──────────┘
+//!                                                              │ NavPose
+//!                                                              ▼
+//!                        control::tracker (PID, 4 Hz) ─ TrackSpeeds ─► motor::machine / driver ─► CAN (SLCAN, SocketCAN, twin)
+//! ```
+//!
+//! - [`time`]: stamps, the one time base of a run, the clocks (system, manual).
 //! - [`geo`]: Gauss–Krüger 6° projection, meridian convergence, the unified odometer frame (eq. 1–12).
-//! - [`config`]: the vehicle's TOML configuration, validated, with errors that point into the file.
-//! - [`control`]: track kinematics (eq. 20–24), routes and cross-track geometry, the PID tracker
-//!   (eq. 25–28), serpentine orchard routes, and a kinematic closed loop for tuning and demos.
-//! - [`eval`]: the paper's metrics and the plots of the reports.
-//! - [`time`]: monotonic stamps and the clocks (system, manual).
-//! - [`odometry`]: GICP scan registration (eq. 13–19): voxel grid, KD-tree, covariances, cloud readers.
-//! - [`gnss`], [`lidar`], [`motor`]: the devices — a pure codec per protocol and a thin adapter.
+//! - [`validate`]: reading and checking configuration files, errors that point into the file.
+//! - [`msg`]: the messages that cross modules and threads.
+//! - [`vehicle`]: `[vehicle]`, the chassis and where its sensors sit.
+//! - [`record`]: recordings (raw bytes with receive stamps, `imu.csv`, the manifest with the time base).
+//! - [`gnss`], [`lidar`], [`motor`]: the devices — a pure codec per protocol, the pipeline that
+//!   any byte source feeds, a thin adapter, and the twin's "truth sample → bytes" half.
+//! - [`odometry`]: GICP scan registration (eq. 13–19) and the odometer, on its own thread.
+//! - [`control`]: kinematics (eq. 20–24), routes with their lanes and turns, the PID tracker (eq. 25–28).
+//! - [`eval`]: the paper's metrics, report files and plots.
+//! - [`config`]: the vehicle's configuration, assembled from each module's section.
+//! - [`sim`]: the simulated orchard — world, vehicle, and what the device twins see of them.
+//!
+//! # Layering
+//!
+//! A module may use the modules its row lists, nothing else (`tests/layering.rs` reads this table
+//! and every `crate::` path in `src/`, and fails on any other; the binary — `main.rs`, `cli.rs`,
+//! `cmd/` — may use everything):
+//!
+//! | module | may use |
+//! |---|---|
+//! | `time` | — |
+//! | `geo` | — |
+//! | `validate` | — |
+//! | `msg` | time, geo |
+//! | `vehicle` | validate |
+//! | `record` | time, msg |
+//! | `gnss` | time, geo, validate, msg, record |
+//! | `lidar` | time, validate, msg, record |
+//! | `motor` | time, validate, msg |
+//! | `odometry` | time, validate, msg |
+//! | `control` | time, geo, validate, msg, vehicle |
+//! | `eval` | time, geo, msg, control |
+//! | `config` | geo, validate, vehicle, gnss, lidar, motor, odometry, control |
+//! | `sim` | time, geo, validate, msg, vehicle, record, gnss, lidar, motor, odometry, control, eval, config |
+//!
+//! The core — the codecs, the odometer, the localizer, the tracker, everything in `geo`, `msg`,
+//! `vehicle`, `gnss`, `lidar`, `motor`, `odometry` and `control` — opens no file, port or socket,
+//! reads no clock, sleeps and spawns nothing. These adapter files are the exceptions, each the
+//! thin edge of its device (the same test holds it):
+//!
+//! | adapter | what it does |
+//! |---|---|
+//! | `gnss/reader.rs` | the receiver's serial port, reconnects |
+//! | `lidar/receiver.rs` | the LiDAR's UDP sockets |
+//! | `lidar/files.rs` | capture and angle files by path |
+//! | `motor/driver.rs` | the driver adapter on its transport and clock |
+//! | `motor/link.rs` | request/answer over a transport, with its read deadline |
+//! | `motor/port.rs` | serial ports, SLCAN, the dry-run logger |
+//! | `motor/socketcan.rs` | SocketCAN |
+//! | `motor/sim.rs` | the driver twin's pseudo-terminal server |
+//! | `odometry/worker.rs` | the odometer's thread |
+//! | `odometry/files.rs` | cloud files by path |
+//! | `control/files.rs` | route files by path |
 
 pub mod config;
 pub mod control;

@@ -2,7 +2,7 @@
 //! resolutions), replay pacing on a manual clock, and the inspect report with its PLY dump.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
-use orchard_nav::lidar::inspect::inspect_file;
+use orchard_nav::lidar::files::inspect_file;
 use orchard_nav::lidar::pcap::{Captured, Pace, Pacer, Packets};
 use orchard_nav::lidar::ply::{PlyFormat, write_ply};
 use orchard_nav::lidar::{LidarConfig, LidarModel};

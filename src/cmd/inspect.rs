@@ -118,7 +118,7 @@ fn lidar(
     };
     let mut written = 0usize;
     let mut write_error = None;
-    let report = orchard_nav::lidar::inspect::inspect_file(file, &config.lidar, None, |scan| {
+    let report = orchard_nav::lidar::files::inspect_file(file, &config.lidar, None, |scan| {
         let Some(dir) = scans_dir else { return };
         if write_error.is_some() {
             return;

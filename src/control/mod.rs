@@ -2,6 +2,7 @@
 //! kinematic closed loop that tunes and demonstrates it is the simulator's (`sim::kinematic`).
 
 pub mod config;
+pub mod files;
 pub mod kinematics;
 pub mod orchard;
 pub mod pid;

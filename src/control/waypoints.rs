@@ -17,7 +17,6 @@
 
 use nalgebra::Point2;
 use serde_json::{Value, json};
-use std::path::Path;
 
 use super::route::{Route, RouteError, RoutePoint, Section};
 use crate::geo::{GeoError, GeoPoint, OdomFrame, ZoneChoice};
@@ -61,14 +60,6 @@ fn check_lat_lon(lat: f64, lon: f64) -> Result<(), String> {
 }
 
 impl GeoRoute {
-    /// Reads a route file; the format follows the extension (`.csv`, otherwise GeoJSON).
-    pub fn load(path: &Path) -> Result<GeoRoute, WaypointError> {
-        let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| WaypointError::Io { file: file.clone(), source })?;
-        let is_csv = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("csv"));
-        if is_csv { GeoRoute::from_csv(&text, &file) } else { GeoRoute::from_geojson(&text, &file) }
-    }
-
     /// Parses CSV `lat,lon[,speed_mps]`. A first line that is not numeric is a header and must name
     /// those columns. Blank lines and lines starting with `#` are skipped.
     pub fn from_csv(text: &str, file: &str) -> Result<GeoRoute, WaypointError> {

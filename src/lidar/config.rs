@@ -111,6 +111,10 @@ pub struct LidarConfig {
     /// RoboSense angle file (`elevation,horizontal offset` per laser, degrees) that overrides the
     /// DIFOP's table; empty for none.
     pub angles_file: String,
+    /// The angle file's table (elevation, horizontal offset per laser, 0.01°), read with the
+    /// configuration ([`LidarConfig::read_angles_file`]): the decoder itself reads no file.
+    #[serde(skip)]
+    pub angles_cdeg: Option<[(i32, i32); 16]>,
 }
 
 impl Default for LidarConfig {
@@ -127,6 +131,7 @@ impl Default for LidarConfig {
             max_range_m: 200.0,
             split_azimuth_deg: 0.0,
             angles_file: String::new(),
+            angles_cdeg: None,
         }
     }
 }
@@ -201,28 +206,5 @@ impl LidarConfig {
     /// The split azimuth in 0.01°.
     pub fn split_azimuth_cdeg(&self) -> u16 {
         ((self.split_azimuth_deg * 100.0).round() as i64).rem_euclid(36_000) as u16
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use crate::config::Config;
-    use std::path::Path;
-
-    #[test]
-    fn lidar_keys_parse_and_are_checked() {
-        let c = Config::from_toml(
-            "[lidar]\nmodel = \"vlp16\"\nmsop_port = 2368\ndistance_resolution_m = 0.01\nreturn_mode = \"dual\"\n",
-            Path::new("x"),
-        )
-        .unwrap();
-        assert_eq!(c.lidar.model, super::LidarModel::Vlp16);
-        assert_eq!(c.lidar.decoder_options().distance_resolution_m, Some(0.01));
-        let err = |t: &str| Config::from_toml(t, Path::new("x")).unwrap_err().to_string();
-        assert!(err("[lidar]\nmin_range_m = 5.0\nmax_range_m = 2.0\n").contains("lidar.max_range_m"));
-        assert!(err("[lidar]\ndistance_resolution_m = \"fine\"\n").contains("\"auto\" or a distance resolution"));
-        assert!(err("[lidar]\nmodel = \"hdl32\"\n").contains("unknown variant"));
-        assert!(err("[lidar]\ndifop_port = 6699\n").contains("other than lidar.msop_port"));
-        assert!(err("[lidar]\nsplit_azimuth_deg = 360.0\n").contains("[0, 360)"));
     }
 }

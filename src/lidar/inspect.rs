@@ -7,8 +7,7 @@
 use serde::Serialize;
 use std::collections::BTreeMap;
 
-use super::pcap::{CaptureError, Packets};
-use super::pipeline::{DatagramSource, FirstPacket, PcapSource, ScanPipeline, SourceItem};
+use super::pipeline::{FirstPacket, ScanPipeline, SourceItem};
 use super::scan::ScanCounts;
 use super::{LidarConfig, LidarModel};
 use crate::msg::Scan;
@@ -195,34 +194,3 @@ impl LidarReport {
     }
 }
 
-/// Inspects a whole capture file, handing each scan to `on_scan`. A capture inside a recording
-/// folder is read on the recording's time base.
-pub fn inspect_file(
-    path: &std::path::Path,
-    config: &LidarConfig,
-    model: Option<LidarModel>,
-    mut on_scan: impl FnMut(&Scan),
-) -> Result<LidarReport, CaptureError> {
-    let mut inspector = Inspector::new(config, model).map_err(CaptureError::Format)?;
-    let base = path
-        .parent()
-        .and_then(|dir| crate::record::Recording::open(dir).ok())
-        .filter(|r| r.stream("lidar").is_some_and(|p| p.file_name() == path.file_name()))
-        .map(|r| r.time_base());
-    let mut source = PcapSource::new(Packets::open(path)?, base);
-    loop {
-        let item = source.next_item()?;
-        if item == SourceItem::End {
-            break;
-        }
-        if let Some(scan) = inspector.push(&item) {
-            on_scan(&scan);
-        }
-    }
-    if let Some(scan) = inspector.finish() {
-        on_scan(&scan);
-    }
-    let mut report = inspector.report();
-    report.time_base = source.time_base();
-    Ok(report)
-}

@@ -24,6 +24,7 @@
 //! `(r cosω cosα, −r cosω sinα, r sinω)` (plus the RoboSense lens offset, see [`rs16`]).
 
 mod config;
+pub mod files;
 pub mod helios16p;
 pub mod inspect;
 pub mod pcap;
@@ -328,16 +329,17 @@ impl PacketDecoder {
         }
     }
 
-    /// The decoder `config` describes, with its angle file read if it names one.
+    /// The decoder `config` describes, with the table of its angle file (read with the
+    /// configuration) if it names one.
     pub fn from_config(config: &LidarConfig) -> Result<PacketDecoder, String> {
         let decoder = PacketDecoder::new(config.model, config.decoder_options());
-        if config.angles_file.is_empty() {
-            return Ok(decoder);
-        }
-        let text = std::fs::read_to_string(&config.angles_file)
-            .map_err(|e| format!("lidar.angles_file {}: {e}", config.angles_file))?;
-        let angles =
-            helios16p::parse_angle_csv(&text).map_err(|e| format!("lidar.angles_file {}: {e}", config.angles_file))?;
+        let Some(angles) = config.angles_cdeg else {
+            return if config.angles_file.is_empty() {
+                Ok(decoder)
+            } else {
+                Err(format!("lidar.angles_file `{}` was not read with the configuration", config.angles_file))
+            };
+        };
         Ok(match decoder {
             PacketDecoder::Rs16(d) => {
                 PacketDecoder::Rs16(d.with_elevations_deg(&angles.map(|(v, _)| f64::from(v) * 0.01)))

@@ -86,12 +86,6 @@ pub struct Packets<R: Read> {
     failed: bool,
 }
 
-impl Packets<io::BufReader<std::fs::File>> {
-    pub fn open(path: &std::path::Path) -> Result<Self, CaptureError> {
-        Packets::new(io::BufReader::new(std::fs::File::open(path)?))
-    }
-}
-
 impl<R: Read> Packets<R> {
     /// Reads the file header; the format is told by its magic number.
     pub fn new(mut reader: R) -> Result<Packets<R>, CaptureError> {

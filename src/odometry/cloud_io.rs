@@ -7,7 +7,6 @@
 //! included: the registration rejects those with the index of the point).
 
 use std::fmt;
-use std::path::Path;
 
 /// Why a cloud file cannot be read.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -73,17 +72,7 @@ impl Ctx<'_> {
     }
 }
 
-/// Reads a cloud, choosing the format by content: `ply` magic, a PCD header, otherwise `x y z` text.
-pub fn read_cloud(path: &Path) -> Result<Vec<[f64; 3]>, CloudReadError> {
-    let name = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|e| CloudReadError {
-        file: name.clone(),
-        line: None,
-        field: None,
-        kind: CloudReadErrorKind::Io(e.to_string()),
-    })?;
-    parse_cloud(&bytes, &name)
-}
+pub use super::files::read_cloud;
 
 /// [`read_cloud`] on bytes; `name` names them in errors.
 pub fn parse_cloud(bytes: &[u8], name: &str) -> Result<Vec<[f64; 3]>, CloudReadError> {

@@ -13,6 +13,7 @@ pub mod cloud_io;
 pub mod config;
 pub mod covariance;
 pub mod deskew;
+pub mod files;
 pub mod gicp;
 pub mod ground;
 pub mod kdtree;

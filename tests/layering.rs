@@ -1,0 +1,194 @@
+//! The layering of `src/lib.rs`, held: every `crate::` path in `src/` goes to a module its module may
+//! use, and the core's files open no file, port or socket, read no clock, sleep and spawn nothing,
+//! but for the adapters the table names. The checks are plain functions so that a planted import
+//! shows them failing.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+fn src() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("src")
+}
+
+/// The rows of the first table after `marker` in `lib.rs`'s docs: first cell → second cell.
+fn table(lib: &str, marker: &str) -> Vec<(String, String)> {
+    let mut rows = Vec::new();
+    let mut seen = false;
+    for line in lib.lines() {
+        let Some(doc) = line.strip_prefix("//!") else { continue };
+        if doc.contains(marker) {
+            seen = true;
+            continue;
+        }
+        let doc = doc.trim();
+        if !seen || !doc.starts_with('|') {
+            if seen && !rows.is_empty() {
+                break;
+            }
+            continue;
+        }
+        let cells: Vec<&str> = doc.trim_matches('|').split('|').map(str::trim).collect();
+        if cells.len() < 2 || cells[0].starts_with("---") || cells[0] == "module" || cells[0] == "adapter" {
+            continue;
+        }
+        rows.push((cells[0].trim_matches('`').to_owned(), cells[1].to_owned()));
+    }
+    rows
+}
+
+fn allowed(lib: &str) -> BTreeMap<String, BTreeSet<String>> {
+    table(lib, "| module | may use |")
+        .into_iter()
+        .map(|(m, uses)| {
+            let set = uses.split(',').map(str::trim).filter(|u| !u.is_empty() && *u != "—").map(str::to_owned).collect();
+            (m, set)
+        })
+        .collect()
+}
+
+fn adapters(lib: &str) -> BTreeSet<String> {
+    table(lib, "| adapter | what it does |").into_iter().map(|(f, _)| f).collect()
+}
+
+/// The code lines of a file: comments dropped, the test module at the end cut off.
+fn code_lines(text: &str) -> Vec<(usize, &str)> {
+    let mut out = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let t = line.trim_start();
+        if t.starts_with("#[cfg(test)]") {
+            break;
+        }
+        if t.starts_with("//") {
+            continue;
+        }
+        out.push((i + 1, line));
+    }
+    out
+}
+
+/// `crate::x` paths in `text` that `module` may not use.
+fn bad_imports(allowed: &BTreeMap<String, BTreeSet<String>>, module: &str, file: &str, text: &str) -> Vec<String> {
+    let mut bad = Vec::new();
+    let uses = allowed.get(module);
+    for (n, line) in code_lines(text) {
+        let mut rest = line;
+        while let Some(at) = rest.find("crate::") {
+            let after = &rest[at + "crate::".len()..];
+            let name: String = after.chars().take_while(|c| c.is_ascii_alphanumeric() || *c == '_').collect();
+            rest = &after[name.len()..];
+            // a brace list: `crate::{a, b::c}`
+            let names: Vec<String> = if name.is_empty() && after.starts_with('{') {
+                let inner = after[1..].split('}').next().unwrap_or("");
+                inner.split(',').map(|p| p.trim().split("::").next().unwrap_or("").to_owned()).collect()
+            } else {
+                vec![name]
+            };
+            for name in names.into_iter().filter(|n| !n.is_empty() && n != module) {
+                if !uses.is_some_and(|u| u.contains(&name)) {
+                    bad.push(format!("{file}:{n}: `{module}` may not use `{name}`: {}", line.trim()));
+                }
+            }
+        }
+    }
+    bad
+}
+
+/// What a core file may not contain: I/O, clocks, sleeps, threads.
+const FORBIDDEN_IN_CORE: [&str; 11] = [
+    "std::fs",
+    "File::open",
+    "File::create",
+    "UdpSocket",
+    "TcpStream",
+    "TcpListener",
+    "Instant::now",
+    "SystemTime::now",
+    "thread::spawn",
+    "thread::sleep",
+    "thread::scope",
+];
+const CORE: [&str; 8] = ["geo", "msg", "vehicle", "gnss", "lidar", "motor", "odometry", "control"];
+
+fn impure(file: &str, text: &str) -> Vec<String> {
+    let mut bad = Vec::new();
+    for (n, line) in code_lines(text) {
+        for f in FORBIDDEN_IN_CORE.iter().filter(|f| line.contains(*f)) {
+            bad.push(format!("{file}:{n}: `{f}` in the core: {}", line.trim()));
+        }
+    }
+    bad
+}
+
+fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.is_dir() {
+            rust_files(&p, out);
+        } else if p.extension().is_some_and(|x| x == "rs") {
+            out.push(p);
+        }
+    }
+}
+
+/// (relative path, top-level module) of every library file.
+fn library_files() -> Vec<(String, String, String)> {
+    let mut files = Vec::new();
+    rust_files(&src(), &mut files);
+    files.sort();
+    let mut out = Vec::new();
+    for p in files {
+        let rel = p.strip_prefix(src()).unwrap().to_string_lossy().replace('\\', "/");
+        let first = rel.split('/').next().unwrap().trim_end_matches(".rs").to_owned();
+        if ["main", "cli", "cmd", "lib"].contains(&first.as_str()) {
+            continue;
+        }
+        out.push((rel, first, std::fs::read_to_string(&p).unwrap()));
+    }
+    out
+}
+
+#[test]
+fn every_module_uses_only_what_the_table_allows() {
+    let lib = std::fs::read_to_string(src().join("lib.rs")).unwrap();
+    let allowed = allowed(&lib);
+    assert!(allowed.len() >= 14, "the table was not found: {allowed:?}");
+    let mut bad = Vec::new();
+    for (rel, module, text) in library_files() {
+        assert!(allowed.contains_key(&module), "src/{rel}: module `{module}` is not in lib.rs's table");
+        bad.extend(bad_imports(&allowed, &module, &rel, &text));
+    }
+    assert!(bad.is_empty(), "imports the layering does not allow:\n{}", bad.join("\n"));
+}
+
+#[test]
+fn the_core_touches_no_io_clock_or_thread_but_in_its_adapters() {
+    let lib = std::fs::read_to_string(src().join("lib.rs")).unwrap();
+    let adapters = adapters(&lib);
+    assert!(adapters.contains("gnss/reader.rs"), "the adapter table was not found: {adapters:?}");
+    let files = library_files();
+    for a in &adapters {
+        assert!(files.iter().any(|(rel, _, _)| rel == a), "lib.rs names an adapter that does not exist: {a}");
+    }
+    let mut bad = Vec::new();
+    for (rel, module, text) in files {
+        if CORE.contains(&module.as_str()) && !adapters.contains(&rel) {
+            bad.extend(impure(&rel, &text));
+        }
+    }
+    assert!(bad.is_empty(), "the core does I/O:\n{}", bad.join("\n"));
+}
+
+#[test]
+fn the_checks_fail_on_a_planted_upward_import_and_a_planted_clock() {
+    let lib = std::fs::read_to_string(src().join("lib.rs")).unwrap();
+    let allowed = allowed(&lib);
+    let planted = "use crate::msg::GnssFix;\nuse crate::sim::world::World;\nfn f() { let _ = crate::{time::Stamp, control::route::Route}; }\n";
+    let bad = bad_imports(&allowed, "gnss", "gnss/planted.rs", planted);
+    assert_eq!(bad.len(), 2, "{bad:?}");
+    assert!(bad[0].contains("may not use `sim`") && bad[1].contains("may not use `control`"), "{bad:?}");
+    // comments and the test module do not count
+    assert!(bad_imports(&allowed, "gnss", "x", "// crate::sim\n#[cfg(test)]\nuse crate::sim::x;\n").is_empty());
+    let bad = impure("odometry/planted.rs", "fn now() { let t = std::time::Instant::now(); std::thread::sleep(d); }\n");
+    assert_eq!(bad.len(), 2, "{bad:?}");
+}
