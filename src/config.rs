@@ -117,7 +117,12 @@ impl Config {
         let mut config: Config = parse_validated(text, file, Config::validate)?;
         if let Err(message) = config.lidar.read_angles_file() {
             let found = format!("\"{}\"", config.lidar.angles_file);
-            let inv = Invalid { key: "lidar.angles_file", found, expected: format!("a readable angle file ({message})"), related: None };
+            let inv = Invalid {
+                key: "lidar.angles_file",
+                found,
+                expected: format!("a readable angle file ({message})"),
+                related: None,
+            };
             return Err(locate_error(text, file, inv));
         }
         Ok(config)

@@ -41,7 +41,8 @@ fn allowed(lib: &str) -> BTreeMap<String, BTreeSet<String>> {
     table(lib, "| module | may use |")
         .into_iter()
         .map(|(m, uses)| {
-            let set = uses.split(',').map(str::trim).filter(|u| !u.is_empty() && *u != "—").map(str::to_owned).collect();
+            let set =
+                uses.split(',').map(str::trim).filter(|u| !u.is_empty() && *u != "—").map(str::to_owned).collect();
             (m, set)
         })
         .collect()

@@ -60,7 +60,8 @@ impl LidarConfig {
         if self.model == LidarModel::Vlp16 {
             return Err("an angle file applies to RoboSense models only".into());
         }
-        let text = std::fs::read_to_string(&self.angles_file).map_err(|e| format!("cannot read `{}`: {e}", self.angles_file))?;
+        let text = std::fs::read_to_string(&self.angles_file)
+            .map_err(|e| format!("cannot read `{}`: {e}", self.angles_file))?;
         let angles = super::helios16p::parse_angle_csv(&text).map_err(|e| format!("`{}`: {e}", self.angles_file))?;
         self.angles_cdeg = Some(angles);
         Ok(())

@@ -193,4 +193,3 @@ impl LidarReport {
         s
     }
 }
-
