@@ -113,7 +113,7 @@ pub enum GeoCommand {
     Forward {
         /// Project every row into this zone (1..=60) instead of the zone holding it, e.g. for a field
         /// that straddles a zone edge. Default: [geo] zone of the configuration ("auto").
-        #[arg(long, value_name = "N")]
+        #[arg(long, value_name = "N", value_parser = zone)]
         zone: Option<i64>,
     },
     /// zone,northing,easting → lat,lon (degrees, 10 decimals).
@@ -122,28 +122,33 @@ pub enum GeoCommand {
 
 #[derive(Debug, Subcommand)]
 pub enum RouteCommand {
-    /// A serpentine route through parallel rows, joined by headland U-turns, as GeoJSON on stdout.
+    /// A serpentine route through the lanes between parallel tree rows, joined by headland U-turns,
+    /// as GeoJSON on stdout: one Feature per lane and turn.
     ///
-    /// Example: orchard-nav route orchard --rows 5 --spacing 3.5 --length 95 --start 40.1786,116.4497
-    /// --bearing 12 > route.geojson
+    /// Example (the paper's orchard: 5 rows, 4 lanes): orchard-nav route orchard --rows 5 --spacing 3.5
+    /// --length 95 --start 40.1786,116.4497 --bearing 12 > route.geojson
     Orchard {
-        /// Number of passes (lanes driven).
-        #[arg(long)]
-        rows: usize,
-        /// Distance between neighbouring passes (m).
-        #[arg(long)]
+        /// Number of tree rows (2..=201): the route drives the lanes between them, one fewer.
+        #[arg(long, value_parser = tree_rows, required_unless_present = "lanes", conflicts_with = "lanes")]
+        rows: Option<usize>,
+        /// Number of lanes to drive (1..=200), instead of --rows.
+        #[arg(long, value_parser = lanes)]
+        lanes: Option<usize>,
+        /// Distance between neighbouring rows (m, 0.5..=20).
+        #[arg(long, value_parser = row_spacing_m)]
         spacing: f64,
-        /// Length of each pass (m).
-        #[arg(long)]
+        /// Length of each lane (m, 1..=2000).
+        #[arg(long, value_parser = row_length_m)]
         length: f64,
         /// Start of the first pass, LAT,LON in degrees.
         #[arg(long, value_parser = parse_lat_lon, value_name = "LAT,LON", allow_hyphen_values = true)]
         start: GeoPoint,
-        /// Direction of the first pass, degrees clockwise from true north.
-        #[arg(long, allow_hyphen_values = true)]
+        /// Direction of the first lane, degrees clockwise from true north.
+        #[arg(long, allow_hyphen_values = true, value_parser = bearing_deg)]
         bearing: f64,
-        /// Radius of the headland turns (m); 0 for pivot turns on the spot. Default: half the spacing.
-        #[arg(long)]
+        /// Radius of the headland turns (m, at most half the spacing); 0 for pivot turns on the spot.
+        /// Default: half the spacing.
+        #[arg(long, value_parser = turn_radius_m)]
         turn_radius: Option<f64>,
         /// Side of the first pass on which the following passes lie, looking along the bearing.
         #[arg(long, value_enum, default_value_t = SideArg::Right)]
@@ -174,18 +179,18 @@ pub enum ModelArg {
 /// Slip of the kinematic model.
 #[derive(Debug, Args)]
 pub struct SlipArgs {
-    /// Mean slip of the left track (fraction of its speed lost).
-    #[arg(long, default_value_t = 0.0)]
-    pub slip_left: f64,
+    /// Mean slip of the left track (fraction of its speed lost, [0, 0.9)).
+    #[arg(long, value_parser = slip_fraction)]
+    pub slip_left: Option<f64>,
     /// Mean slip of the right track.
-    #[arg(long, default_value_t = 0.0)]
-    pub slip_right: f64,
-    /// Standard deviation of the random slip of each track (fraction; correlation time 1 s).
-    #[arg(long, default_value_t = 0.0)]
-    pub slip_noise: f64,
-    /// Standard deviation of the sideways slip velocity (m/s; correlation time 1 s).
-    #[arg(long, default_value_t = 0.0)]
-    pub side_slip: f64,
+    #[arg(long, value_parser = slip_fraction)]
+    pub slip_right: Option<f64>,
+    /// Standard deviation of the random slip of each track (fraction, [0, 1]; correlation time 1 s).
+    #[arg(long, value_parser = slip_noise)]
+    pub slip_noise: Option<f64>,
+    /// Standard deviation of the sideways slip velocity (m/s, [0, 1]; correlation time 1 s).
+    #[arg(long, value_parser = side_slip)]
+    pub side_slip: Option<f64>,
 }
 
 #[derive(Debug, Subcommand)]
@@ -193,14 +198,14 @@ pub enum ControlCommand {
     /// The step response of the paper's Figure 11: start beside a straight route and let the tracker
     /// bring the vehicle onto it. Writes step_response.csv, step_response.svg and summary.json.
     StepResponse {
-        /// Initial lateral offset (m, positive: left of the route).
-        #[arg(long, default_value_t = 0.1, allow_hyphen_values = true)]
+        /// Initial lateral offset (m, positive: left of the route; at most control.off_route_limit_m).
+        #[arg(long, default_value_t = 0.1, allow_hyphen_values = true, value_parser = offset_m)]
         offset: f64,
         /// Output folder.
         #[arg(long)]
         out: PathBuf,
-        /// Simulated time (s).
-        #[arg(long, default_value_t = 10.0)]
+        /// Simulated time (s, (0, 3600]).
+        #[arg(long, default_value_t = 10.0, value_parser = step_seconds)]
         duration: f64,
         /// Gain set; default: [control] preset of the configuration.
         #[arg(long, value_enum)]
@@ -226,10 +231,11 @@ pub enum ControlCommand {
         /// Seed of the random slip.
         #[arg(long, default_value_t = 1)]
         seed: u64,
-        /// Give up after this much simulated time (s).
-        #[arg(long, default_value_t = 7200.0)]
+        /// Give up after this much simulated time (s, (0, 86400]).
+        #[arg(long, default_value_t = 7200.0, value_parser = track_seconds)]
         max_duration: f64,
-        /// Slip of the vehicle model; without any of these flags, the default slip above.
+        /// Slip of the vehicle model; without any of these flags, the default slip above; with any,
+        /// the others are 0.
         #[command(flatten)]
         slip: SlipArgs,
         #[arg(long, value_enum, default_value_t = ModelArg::Vehicle)]
@@ -263,8 +269,8 @@ pub struct SimulateArgs {
     /// Override the scenario's seed.
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Override the scenario's duration (s); 0 runs until the route is driven.
-    #[arg(long)]
+    /// Override the scenario's duration (s, [0, 86400]); 0 runs until the route is driven.
+    #[arg(long, value_parser = simulated_seconds)]
     pub duration: Option<f64>,
 }
 
@@ -273,14 +279,15 @@ pub struct SimVehicleArgs {
     /// Scenario file; default: the paper's orchard.
     #[arg(long)]
     pub scenario: Option<PathBuf>,
-    /// Where the MSOP datagrams go.
-    #[arg(long, default_value = "127.0.0.1:6699")]
+    /// Where the MSOP datagrams go (an IPv4 unicast or loopback address and port).
+    #[arg(long, default_value = "127.0.0.1:6699", value_parser = destination)]
     pub msop: std::net::SocketAddr,
     /// Where the DIFOP datagrams go.
-    #[arg(long, default_value = "127.0.0.1:7788")]
+    #[arg(long, default_value = "127.0.0.1:7788", value_parser = destination)]
     pub difop: std::net::SocketAddr,
-    /// Stop after this many seconds (default: run until stopped).
-    #[arg(long)]
+    /// Stop after this many seconds of driving (counted once the world is built; default: run
+    /// until stopped).
+    #[arg(long, value_parser = seconds_above_zero)]
     pub duration: Option<f64>,
 }
 
@@ -292,19 +299,19 @@ pub struct AlignArgs {
     /// Source cloud, registered onto the target.
     pub source: PathBuf,
     /// Voxel-grid leaf size (m). Default: `odometry.voxel_m` of the configuration.
-    #[arg(long)]
+    #[arg(long, value_parser = voxel_m)]
     pub voxel: Option<f64>,
-    /// Neighbours of each covariance. Default: `odometry.neighbors` of the configuration.
-    #[arg(long)]
+    /// Neighbours of each covariance (3..=100). Default: `odometry.neighbors` of the configuration.
+    #[arg(long, value_parser = neighbors)]
     pub neighbors: Option<usize>,
     /// Maximum correspondence distance (m). Default: `odometry.max_correspondence_m` of the configuration.
-    #[arg(long)]
+    #[arg(long, value_parser = correspondence_m)]
     pub max_corr: Option<f64>,
-    /// Threads. Default: `odometry.threads` of the configuration.
-    #[arg(long)]
+    /// Threads (1..=16). Default: `odometry.threads` of the configuration.
+    #[arg(long, value_parser = threads)]
     pub threads: Option<usize>,
-    /// Timed runs of each kind; the medians are printed.
-    #[arg(long, default_value_t = 7)]
+    /// Timed runs of each kind (1..=1000); the medians are printed.
+    #[arg(long, default_value_t = 7, value_parser = runs)]
     pub runs: usize,
     /// Print one JSON line instead of text.
     #[arg(long)]
@@ -327,11 +334,11 @@ pub struct OdometryArgs {
     /// yaw registered without it; z, roll, pitch with it). Default: [odometry] ground.
     #[arg(long, value_parser = parse_ground, value_name = "keep|remove|sparse|split")]
     pub ground: Option<GroundHandling>,
-    /// Threads of covariances and registration. Default: [odometry] threads.
-    #[arg(long)]
+    /// Threads of covariances and registration (1..=16). Default: [odometry] threads.
+    #[arg(long, value_parser = threads)]
     pub threads: Option<usize>,
-    /// Stop after this many scans.
-    #[arg(long)]
+    /// Stop after this many scans (at least 1).
+    #[arg(long, value_parser = scans)]
     pub max_scans: Option<u64>,
     /// Skip this many scans at the start.
     #[arg(long, default_value_t = 0)]
@@ -351,12 +358,147 @@ pub struct EvaluateArgs {
     pub truth: PathBuf,
     /// The estimate (TUM), in its own frame.
     pub estimate: PathBuf,
-    /// Segment length of the relative error (m).
-    #[arg(long, default_value_t = 10.0)]
+    /// Segment length of the relative error (m, above 0).
+    #[arg(long, default_value_t = 10.0, value_parser = segment_m)]
     pub segment: f64,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
+}
+
+// ---- one parser per kind of number: every numeric option of every command goes through these,
+// so that nan, inf, 1e300, negative or zero values are refused (exit 2) where they make no sense
+
+/// A finite number in `lo..=hi`.
+fn number(s: &str, lo: f64, hi: f64, unit: &str) -> Result<f64, String> {
+    let v: f64 = s.trim().parse().map_err(|_| format!("`{}` is not a number", excerpt(s)))?;
+    if v.is_finite() && v >= lo && v <= hi { Ok(v) } else { Err(format!("found {v}, expected {unit} in [{lo}, {hi}]")) }
+}
+
+/// A finite number in `(lo, hi]`.
+fn above(s: &str, lo: f64, hi: f64, unit: &str) -> Result<f64, String> {
+    let v = number(s, lo, hi, unit)?;
+    if v > lo { Ok(v) } else { Err(format!("found {v}, expected {unit} in ({lo}, {hi}]")) }
+}
+
+/// A whole number in `lo..=hi`.
+fn count(s: &str, lo: u64, hi: u64) -> Result<u64, String> {
+    let v: u64 = s.trim().parse().map_err(|_| format!("`{}` is not a whole number ≥ 0", excerpt(s)))?;
+    if (lo..=hi).contains(&v) { Ok(v) } else { Err(format!("found {v}, expected a whole number in {lo}..={hi}")) }
+}
+
+/// At most 40 characters of `s`, escaped, for an error message.
+fn excerpt(s: &str) -> String {
+    orchard_nav::validate::excerpt(s)
+}
+
+/// A time a run lasts: (0 s, one year].
+fn seconds_above_zero(s: &str) -> Result<f64, String> {
+    above(s, 0.0, 365.0 * 86_400.0, "seconds")
+}
+
+/// A simulated duration: 0 (to the end of the route) to a day.
+fn simulated_seconds(s: &str) -> Result<f64, String> {
+    number(s, 0.0, 86_400.0, "seconds")
+}
+
+fn step_seconds(s: &str) -> Result<f64, String> {
+    above(s, 0.0, 3600.0, "seconds")
+}
+
+fn track_seconds(s: &str) -> Result<f64, String> {
+    above(s, 0.0, 86_400.0, "seconds")
+}
+
+fn slip_fraction(s: &str) -> Result<f64, String> {
+    let v = number(s, 0.0, 0.9, "a fraction")?;
+    if v < 0.9 { Ok(v) } else { Err(format!("found {v}, expected a fraction in [0, 0.9)")) }
+}
+
+fn slip_noise(s: &str) -> Result<f64, String> {
+    number(s, 0.0, 1.0, "a fraction")
+}
+
+fn side_slip(s: &str) -> Result<f64, String> {
+    number(s, 0.0, 1.0, "m/s")
+}
+
+fn offset_m(s: &str) -> Result<f64, String> {
+    number(s, -100.0, 100.0, "metres")
+}
+
+/// Tree rows of an orchard route: 2 (one lane) to 201.
+fn tree_rows(s: &str) -> Result<usize, String> {
+    count(s, 2, 201).map(|v| v as usize)
+}
+
+fn lanes(s: &str) -> Result<usize, String> {
+    count(s, 1, 200).map(|v| v as usize)
+}
+
+/// Distance between rows: what an orchard's rows are (0.5 m to 20 m).
+fn row_spacing_m(s: &str) -> Result<f64, String> {
+    number(s, 0.5, 20.0, "metres")
+}
+
+/// Length of a row: 1 m to 2 km.
+fn row_length_m(s: &str) -> Result<f64, String> {
+    number(s, 1.0, 2000.0, "metres")
+}
+
+fn turn_radius_m(s: &str) -> Result<f64, String> {
+    number(s, 0.0, 10.0, "metres")
+}
+
+fn bearing_deg(s: &str) -> Result<f64, String> {
+    number(s, -360.0, 360.0, "degrees")
+}
+
+fn voxel_m(s: &str) -> Result<f64, String> {
+    above(s, 0.0, 10.0, "metres")
+}
+
+fn correspondence_m(s: &str) -> Result<f64, String> {
+    above(s, 0.0, 100.0, "metres")
+}
+
+fn segment_m(s: &str) -> Result<f64, String> {
+    above(s, 0.0, 1e6, "metres")
+}
+
+fn neighbors(s: &str) -> Result<usize, String> {
+    count(s, 3, 100).map(|v| v as usize)
+}
+
+fn threads(s: &str) -> Result<usize, String> {
+    count(s, 1, 16).map(|v| v as usize)
+}
+
+fn runs(s: &str) -> Result<usize, String> {
+    count(s, 1, 1000).map(|v| v as usize)
+}
+
+fn scans(s: &str) -> Result<u64, String> {
+    count(s, 1, u64::MAX)
+}
+
+fn zone(s: &str) -> Result<i64, String> {
+    count(s, 1, 60).map(|v| v as i64)
+}
+
+/// Where the LiDAR twin sends: an IPv4 host (unicast or loopback) and a port other than 0.
+fn destination(s: &str) -> Result<std::net::SocketAddr, String> {
+    let a: std::net::SocketAddr = s.parse().map_err(|_| format!("`{}` is not an address HOST:PORT", excerpt(s)))?;
+    match a {
+        std::net::SocketAddr::V6(_) => Err(format!("{a}: the LiDAR sends IPv4 datagrams; give an IPv4 address")),
+        std::net::SocketAddr::V4(v4) if v4.port() == 0 => Err(format!("{a}: port 0 is no destination")),
+        std::net::SocketAddr::V4(v4)
+            if v4.ip().is_broadcast() || v4.ip().is_multicast() || v4.ip().is_unspecified() =>
+        {
+            Err(format!("{a}: not a unicast address (broadcast, multicast and 0.0.0.0 are refused)"))
+        }
+        ok => Ok(ok),
+    }
 }
 
 fn parse_ground(s: &str) -> Result<GroundHandling, String> {
@@ -407,10 +549,27 @@ pub fn main() -> ExitCode {
     match dispatch(cli) {
         Ok(()) => ExitCode::from(Exit::Ok.code()),
         Err(f) => {
-            eprintln!("error: {:#}", f.error);
+            eprintln!("error: {}", describe(&f.error));
             ExitCode::from(f.status.code())
         }
     }
+}
+
+/// An error and its causes, each said once: a cause whose text the message already holds (an error
+/// that prints its source, wrapped by one that does too) is not repeated.
+pub fn describe(error: &anyhow::Error) -> String {
+    let mut text = String::new();
+    for cause in error.chain() {
+        let c = cause.to_string();
+        if text.contains(&c) {
+            continue;
+        }
+        if !text.is_empty() {
+            text.push_str(": ");
+        }
+        text.push_str(&c);
+    }
+    text
 }
 
 fn dispatch(cli: Cli) -> Result<(), Failure> {
@@ -437,6 +596,16 @@ mod tests {
     #[test]
     fn the_command_line_definition_is_consistent() {
         Cli::command().debug_assert();
+    }
+
+    #[test]
+    fn an_error_chain_says_each_cause_once() {
+        #[derive(Debug, thiserror::Error)]
+        #[error("row 2: {0}")]
+        struct Row(#[source] std::io::Error);
+        let e = anyhow::Error::from(Row(std::io::Error::other("latitude 91° is outside [-90°, 90°]")))
+            .context("cannot read x.csv");
+        assert_eq!(describe(&e), "cannot read x.csv: row 2: latitude 91° is outside [-90°, 90°]");
     }
 
     #[test]

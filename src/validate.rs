@@ -166,9 +166,31 @@ fn key_path_at(text: &str, offset: usize) -> Option<String> {
     walk(doc.get_ref(), offset, "")
 }
 
+/// Longest excerpt of input data an error message quotes.
+pub const EXCERPT_CHARS: usize = 40;
+
+/// At most [`EXCERPT_CHARS`] characters of `s`, escaped (control characters, quotes and non-printing
+/// characters as `\u{…}` escapes), with `…` and the full length when it was cut: what an error
+/// message quotes of bad data, however long the data.
+pub fn excerpt(s: &str) -> String {
+    let n = s.chars().count();
+    let head: String = s.chars().take(EXCERPT_CHARS).collect();
+    let escaped: String = head.escape_debug().collect();
+    if n > EXCERPT_CHARS { format!("{escaped}… ({n} characters)") } else { escaped }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_excerpt_is_short_and_escaped() {
+        assert_eq!(excerpt("40.5"), "40.5");
+        assert_eq!(excerpt("a\0b\n"), "a\\0b\\n");
+        let long = "x".repeat(100_000_000);
+        let e = excerpt(&long);
+        assert!(e.len() < 80 && e.ends_with("(100000000 characters)"), "{e}");
+    }
 
     #[test]
     fn line_and_column_count_characters_from_one() {

@@ -10,7 +10,7 @@ use orchard_nav::motor::driver;
 use orchard_nav::motor::{MotorConfig, port::open_serial};
 use orchard_nav::msg::FixQuality;
 use orchard_nav::msg::TrackSpeeds;
-use orchard_nav::sim::live::{Endpoints, run_live};
+use orchard_nav::sim::live::{Endpoints, LiveProgress, run_live};
 use orchard_nav::sim::scenario::Scenario;
 use orchard_nav::time::{Clock, Stamp, SystemClock};
 use std::io::Read;
@@ -32,7 +32,10 @@ fn the_live_vehicle_talks_on_its_ports_and_moves_when_commanded() {
         let stop = stop.clone();
         std::thread::spawn(move || {
             let s = Scenario::default();
-            run_live(&s, &MotorConfig::default(), msop, difop, &stop, &mut |e| ready_tx.send(e.clone()).unwrap())
+            let progress = LiveProgress::default();
+            run_live(&s, &MotorConfig::default(), msop, difop, None, &stop, &progress, &mut |e| {
+                ready_tx.send(e.clone()).unwrap()
+            })
         })
     };
     let endpoints = ready_rx.recv_timeout(Duration::from_secs(60)).expect("sim-vehicle never became ready");
@@ -93,4 +96,67 @@ fn the_live_vehicle_talks_on_its_ports_and_moves_when_commanded() {
     assert!(summary.driven_m > 0.2 && summary.driven_m < 0.7, "driven {:.3} m", summary.driven_m);
     println!("{summary:?}");
     assert!(summary.gnss_epochs >= 30 && summary.lidar_packets > 2000, "{summary:?}");
+}
+
+/// The hostile host of the hardening issue: it enables the drive and commands 0.3 m/s, floods the
+/// driver with a megabyte of status queries, and never reads an answer; then it falls silent. The
+/// twin's I/O thread must survive (answers nobody reads are dropped) and the driver's 1 s watchdog,
+/// run by the simulation loop itself, must stop the vehicle.
+#[test]
+fn a_host_that_never_reads_cannot_make_the_vehicle_run_away() {
+    use orchard_nav::motor::can::CanPort;
+    use orchard_nav::motor::keya::{Channel, Command, Query};
+    use orchard_nav::motor::port::SlcanPort;
+    use orchard_nav::motor::slcan::Bitrate;
+    let stop = Arc::new(AtomicBool::new(false));
+    let progress = Arc::new(LiveProgress::default());
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel::<Endpoints>();
+    let live = {
+        let (stop, progress) = (stop.clone(), progress.clone());
+        std::thread::spawn(move || {
+            let s = Scenario::default();
+            let (msop, difop) = ("127.0.0.1:9".parse().unwrap(), "127.0.0.1:9".parse().unwrap());
+            run_live(&s, &MotorConfig::default(), msop, difop, None, &stop, &progress, &mut |e| {
+                ready_tx.send(e.clone()).unwrap()
+            })
+        })
+    };
+    let endpoints = ready_rx.recv_timeout(Duration::from_secs(60)).expect("sim-vehicle never became ready");
+    let config = MotorConfig::default();
+    let frame = |c: Command| c.to_frame(config.node_id, config.keya.speed_encoding);
+    let mut port = SlcanPort::new(open_serial(&endpoints.motor_tty, 115_200).unwrap());
+    port.open(Bitrate::K500).unwrap();
+    let start = Instant::now();
+    let mut burst_sent = 0usize;
+    while start.elapsed() < Duration::from_secs(3) {
+        for c in [Command::Enable(Channel::A), Command::Enable(Channel::B)] {
+            let _ = port.send(&frame(c));
+        }
+        // 0.3 m/s is ~860 rpm of 3000 rated: 2865 of ±10 000; the right side is mirrored
+        let _ = port.send(&frame(Command::SetSpeed(Channel::A, 2865)));
+        let _ = port.send(&frame(Command::SetSpeed(Channel::B, -2865)));
+        // the first second commands alone, then the flood begins
+        if start.elapsed() > Duration::from_secs(1) && burst_sent < 1_000_000 {
+            for _ in 0..2000 {
+                if port.send(&frame(Command::Query(Query::Faults))).is_ok() {
+                    burst_sent += 27;
+                }
+            }
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let moved = progress.driven_m();
+    assert!(moved > 0.2, "the drive never moved: {moved:.3} m");
+    assert!(!live.is_finished(), "the live loop ended while the host was writing");
+    // silence: within the watchdog's second (and the motors' lag) the vehicle must stop
+    std::thread::sleep(Duration::from_millis(1800));
+    let at_stop = progress.driven_m();
+    std::thread::sleep(Duration::from_millis(1000));
+    let later = progress.driven_m();
+    assert!(at_stop - moved < 0.6, "drove on {:.3} m after the commands stopped", at_stop - moved);
+    assert!(later - at_stop < 0.005, "still moving: {:.4} m in the last second", later - at_stop);
+    assert!(!live.is_finished(), "the live loop ended");
+    stop.store(true, Ordering::Relaxed);
+    let summary = live.join().unwrap().unwrap();
+    println!("{summary:?}, burst {burst_sent} bytes");
 }

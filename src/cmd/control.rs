@@ -13,21 +13,15 @@ use super::{outln, print_files};
 use crate::cli::{ControlCommand, Exit, Failure, ModelArg, PresetArg, SlipArgs, Status};
 
 impl SlipArgs {
-    fn params(&self) -> anyhow::Result<SlipParams> {
-        for (name, v) in [("--slip-left", self.slip_left), ("--slip-right", self.slip_right)] {
-            anyhow::ensure!(
-                v.is_finite() && (0.0..0.9).contains(&v),
-                "{name}: found {v}, expected a fraction in [0, 0.9)"
-            );
-        }
-        for (name, v) in [("--slip-noise", self.slip_noise), ("--side-slip", self.side_slip)] {
-            anyhow::ensure!(v.is_finite() && (0.0..=1.0).contains(&v), "{name}: found {v}, expected a value in [0, 1]");
-        }
-        Ok(SlipParams {
-            left: self.slip_left,
-            right: self.slip_right,
-            noise_std: self.slip_noise,
-            side_std_mps: self.side_slip,
+    /// The slip the flags ask for (each in range already), the ones not given 0; `None` when no
+    /// flag is given.
+    fn params(&self) -> Option<SlipParams> {
+        let given = [self.slip_left, self.slip_right, self.slip_noise, self.side_slip];
+        given.iter().any(Option::is_some).then(|| SlipParams {
+            left: self.slip_left.unwrap_or(0.0),
+            right: self.slip_right.unwrap_or(0.0),
+            noise_std: self.slip_noise.unwrap_or(0.0),
+            side_std_mps: self.side_slip.unwrap_or(0.0),
             correlation_time_s: 1.0,
         })
     }
@@ -61,10 +55,7 @@ pub fn run(cmd: ControlCommand, mut config: Config) -> Result<(), Failure> {
                 ))
                 .status(Exit::Usage);
             }
-            if !(duration.is_finite() && duration > 0.0 && duration <= 3600.0) {
-                return Err(anyhow::anyhow!("--duration: found {duration}, expected (0, 3600] s")).status(Exit::Usage);
-            }
-            let slip = slip.params().status(Exit::Usage)?;
+            let slip = slip.params().unwrap_or_default();
             let samples = step_response(&config, offset, plant(&config, model, slip), duration, 1);
             let figures = StepResponse::of(&samples);
             let setup = json!({
@@ -91,9 +82,7 @@ pub fn run(cmd: ControlCommand, mut config: Config) -> Result<(), Failure> {
         ControlCommand::Track { route, out, seed, max_duration, slip, model } => {
             let default_slip =
                 SlipParams { left: 0.02, right: 0.0, noise_std: 0.05, side_std_mps: 0.02, correlation_time_s: 1.0 };
-            let any_slip =
-                slip.slip_left != 0.0 || slip.slip_right != 0.0 || slip.slip_noise != 0.0 || slip.side_slip != 0.0;
-            let slip = if any_slip { slip.params().status(Exit::Usage)? } else { default_slip };
+            let slip = slip.params().unwrap_or(default_slip);
             let (geo, name) = match &route {
                 Some(path) => (GeoRoute::load(path).status(Exit::BadInput)?, path.display().to_string()),
                 None => {

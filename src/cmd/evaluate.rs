@@ -19,9 +19,6 @@ fn read(p: &Path) -> Result<Vec<tum::TumPose>, Failure> {
 pub fn run(args: &EvaluateArgs) -> Result<(), Failure> {
     let EvaluateArgs { truth, estimate, segment, json } = args;
     let segment = *segment;
-    if !(segment.is_finite() && segment > 0.0) {
-        return Err(anyhow::anyhow!("--segment {segment}: expected a length in metres above 0")).status(Exit::Usage);
-    }
     let (t, e) = (read(truth)?, read(estimate)?);
     let f = trajectory::compare(&t, &e, segment)
         .ok_or_else(|| {

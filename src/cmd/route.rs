@@ -9,9 +9,11 @@ use orchard_nav::geo::ZoneChoice;
 use crate::cli::{Exit, Failure, RouteCommand, SideArg, Status};
 
 pub fn run(cmd: RouteCommand) -> Result<(), Failure> {
-    let RouteCommand::Orchard { rows, spacing, length, start, bearing, turn_radius, side } = cmd;
+    let RouteCommand::Orchard { rows, lanes, spacing, length, start, bearing, turn_radius, side } = cmd;
+    // tree rows bound the lanes: n rows, n − 1 lanes between them
+    let passes = lanes.or(rows.map(|r| r.saturating_sub(1))).unwrap_or(1);
     let layout = OrchardLayout {
-        passes: rows,
+        passes,
         spacing_m: spacing,
         length_m: length,
         start,

@@ -2,9 +2,10 @@
 
 use anyhow::Context as _;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 
 use orchard_nav::config::Config;
+use orchard_nav::sim::live::{LiveProgress, run_live};
 
 use super::{load_scenario, outln};
 use crate::cli::{Exit, Failure, SimVehicleArgs, Status};
@@ -12,17 +13,13 @@ use crate::cli::{Exit, Failure, SimVehicleArgs, Status};
 pub fn run(args: &SimVehicleArgs, config: &Config) -> Result<(), Failure> {
     let s = load_scenario(args.scenario.as_deref())?;
     let stop = Arc::new(AtomicBool::new(false));
-    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(signal, stop.clone()).context("cannot watch for Ctrl-C").status(Exit::Failed)?;
+    // Ctrl-C, a service stop and a closed terminal all end the run with its summary
+    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM, signal_hook::consts::SIGHUP] {
+        signal_hook::flag::register(signal, stop.clone()).context("cannot watch for signals").status(Exit::Failed)?;
     }
-    if let Some(d) = args.duration {
-        let stop = stop.clone();
-        std::thread::spawn(move || {
-            std::thread::sleep(std::time::Duration::from_secs_f64(d.max(0.0)));
-            stop.store(true, Ordering::Relaxed);
-        });
-    }
-    let summary = orchard_nav::sim::live::run_live(&s, &config.motor, args.msop, args.difop, &stop, &mut |e| {
+    let duration = args.duration.map(std::time::Duration::from_secs_f64);
+    let progress = LiveProgress::default();
+    let summary = run_live(&s, &config.motor, args.msop, args.difop, duration, &stop, &progress, &mut |e| {
         outln!("sim-vehicle: \"{}\" running in real time", s.name);
         outln!("  GNSS receiver ([gnss] port):  {}", e.gnss_tty);
         outln!("  motor driver  ([motor] port): {}  (KEYA over SLCAN)", e.motor_tty);

@@ -11,9 +11,6 @@ pub fn run(args: &SimulateArgs) -> Result<(), Failure> {
         s.seed = seed;
     }
     if let Some(d) = args.duration {
-        if !(d.is_finite() && (0.0..=86_400.0).contains(&d)) {
-            return Err(anyhow::anyhow!("--duration: found {d}, expected seconds in [0, 86400]")).status(Exit::Usage);
-        }
         s.duration_s = d;
     }
     let out = &args.out;

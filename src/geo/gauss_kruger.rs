@@ -34,6 +34,15 @@ const K0: f64 = 1.0;
 pub enum GeoError {
     #[error("latitude {lat_deg}° is outside [-90°, 90°]")]
     LatitudeOutOfRange { lat_deg: f64 },
+    #[error("longitude {lon_deg}° is outside [-180°, 180°]")]
+    LongitudeOutOfRange { lon_deg: f64 },
+    #[error("northing {northing_m} m lies beyond the pole (|northing| ≤ {pole_m:.3} m, the meridian's quarter)")]
+    BeyondPole { northing_m: f64, pole_m: f64 },
+    #[error(
+        "easting {easting_m} m is {distance_deg:.3}° from the central meridian of zone {zone} \
+         (at most {MAX_MERIDIAN_DISTANCE_DEG}° allowed)"
+    )]
+    EastingTooFar { easting_m: f64, zone: u8, distance_deg: f64 },
     #[error("{what} is not a finite number")]
     NotFinite { what: &'static str },
     #[error("zone {zone} does not exist (zones are 1..=60)")]
@@ -63,6 +72,9 @@ impl Zone {
     pub fn containing(lon_deg: f64) -> Result<Self, GeoError> {
         if !lon_deg.is_finite() {
             return Err(GeoError::NotFinite { what: "longitude" });
+        }
+        if lon_deg.abs() > 180.0 {
+            return Err(GeoError::LongitudeOutOfRange { lon_deg });
         }
         let east_deg = lon_deg.rem_euclid(360.0);
         // rem_euclid can round up to exactly 360.0 for tiny negative inputs
@@ -223,6 +235,9 @@ fn check_lat_lon(p: GeoPoint) -> Result<(), GeoError> {
     if p.lat_deg.abs() > 90.0 {
         return Err(GeoError::LatitudeOutOfRange { lat_deg: p.lat_deg });
     }
+    if p.lon_deg.abs() > 180.0 {
+        return Err(GeoError::LongitudeOutOfRange { lon_deg: p.lon_deg });
+    }
     Ok(())
 }
 
@@ -287,8 +302,17 @@ pub fn inverse(g: GridPoint) -> Result<GeoPoint, GeoError> {
         return Err(GeoError::NotFinite { what: "easting" });
     }
     let s = series();
+    let pole_m = s.k0_a_rect * std::f64::consts::FRAC_PI_2;
+    if g.northing_m.abs() > pole_m {
+        return Err(GeoError::BeyondPole { northing_m: g.northing_m, pole_m });
+    }
     let xi = g.northing_m / s.k0_a_rect;
     let eta = (g.easting_m - FALSE_EASTING_M) / s.k0_a_rect;
+    // η = 3 is already ~84° from the meridian (and sinh overflows far beyond): refused at once; the
+    // zone's useful width is far narrower, and a point beyond it is refused after inversion (below)
+    if eta.is_nan() || eta.abs() >= 3.0 {
+        return Err(GeoError::EastingTooFar { easting_m: g.easting_m, zone: g.zone.number(), distance_deg: 90.0 });
+    }
     let (mut xi_p, mut eta_p) = (xi, eta);
     for (j, beta) in (1..=6).zip(s.beta) {
         let k = 2.0 * f64::from(j);
@@ -306,9 +330,9 @@ pub fn inverse(g: GridPoint) -> Result<GeoPoint, GeoError> {
     if !lat_deg.is_finite() || !lon_deg.is_finite() {
         return Err(GeoError::NotFinite { what: "unprojected position" });
     }
-    let dlon_deg = meridian_distance_deg(lon_deg, g.zone);
-    if dlon_deg.abs() > MAX_MERIDIAN_DISTANCE_DEG {
-        return Err(GeoError::TooFarFromMeridian { lon_deg, zone: g.zone.number(), distance_deg: dlon_deg.abs() });
+    let distance_deg = meridian_distance_deg(lon_deg, g.zone).abs();
+    if distance_deg > MAX_MERIDIAN_DISTANCE_DEG {
+        return Err(GeoError::EastingTooFar { easting_m: g.easting_m, zone: g.zone.number(), distance_deg });
     }
     Ok(GeoPoint { lat_deg, lon_deg })
 }
@@ -423,5 +447,23 @@ mod tests {
         assert_eq!(z.number(), 60);
         let back = inverse(forward(p, z).unwrap()).unwrap();
         assert!((back.lon_deg - p.lon_deg).abs() < 1e-11);
+    }
+
+    #[test]
+    fn points_outside_the_projections_domain_are_refused_with_the_reason() {
+        let zone = Zone::new(20).unwrap();
+        let beyond = inverse(GridPoint { zone, northing_m: 1e12, easting_m: 500_000.0 }).unwrap_err();
+        assert!(matches!(beyond, GeoError::BeyondPole { .. }), "{beyond}");
+        assert!(inverse(GridPoint { zone, northing_m: -1.1e7, easting_m: 500_000.0 }).is_err());
+        assert!(inverse(GridPoint { zone, northing_m: 9_999_000.0, easting_m: 500_000.0 }).is_ok(), "near the pole");
+        let wide = inverse(GridPoint { zone, northing_m: 4_000_000.0, easting_m: 2_500_000.0 }).unwrap_err();
+        assert!(matches!(wide, GeoError::EastingTooFar { .. }), "{wide}");
+        let wide = inverse(GridPoint { zone, northing_m: 4_000_000.0, easting_m: -1e300 }).unwrap_err();
+        assert!(matches!(wide, GeoError::EastingTooFar { .. }), "{wide}");
+        for lon in [181.0, 1e300, -1e6, -180.5] {
+            let e = forward(GeoPoint::new(40.0, lon), Zone::containing(117.0).unwrap()).unwrap_err();
+            assert!(matches!(e, GeoError::LongitudeOutOfRange { .. }), "{lon}: {e}");
+        }
+        assert!(Zone::containing(181.0).is_err());
     }
 }

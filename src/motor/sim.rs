@@ -55,6 +55,8 @@ pub struct TwinCounters {
     /// Frames for other nodes.
     pub ignored: u64,
     pub watchdog_trips: u64,
+    /// Bytes of answers thrown away because the host did not read them (its buffer was full).
+    pub output_dropped_bytes: u64,
 }
 
 #[derive(Debug, Clone, Copy, Default)]
@@ -255,8 +257,10 @@ impl KeyaTwin {
         }
     }
 
-    /// Time passing: the watchdog, and heartbeats into `out`.
-    pub fn tick(&mut self, now: Stamp, out: &mut Vec<CanFrame>) {
+    /// The driver's 1 s command watchdog at `now`: no host frame for longer disables the channels.
+    /// The simulation loop calls it on every step, whatever happens to the thread that moves the
+    /// twin's bytes, so the vehicle stops even if that thread is stuck or dead.
+    pub fn watchdog(&mut self, now: Stamp) {
         let quiet = self.last_command.is_none_or(|t| now.saturating_since(t) > self.watchdog);
         if quiet && self.channels.iter().any(|c| c.enabled) {
             tracing::info!("motor twin: no command for {:?}, watchdog disables the channels", self.watchdog);
@@ -267,6 +271,16 @@ impl KeyaTwin {
             self.watchdog_tripped = true;
             self.counters.watchdog_trips += 1;
         }
+    }
+
+    /// Counts answers the host never read.
+    pub fn note_dropped(&mut self, bytes: usize) {
+        self.counters.output_dropped_bytes += bytes as u64;
+    }
+
+    /// Time passing: the watchdog, and heartbeats into `out`.
+    pub fn tick(&mut self, now: Stamp, out: &mut Vec<CanFrame>) {
+        self.watchdog(now);
         if now >= self.next_heartbeat {
             self.next_heartbeat = now.saturating_add(self.heartbeat_period);
             let hb = match self.protocol.layout {
@@ -559,6 +573,16 @@ impl ZlacTwin {
     }
 
     /// Time passing: latch present faults, and the communication-offline stop.
+    /// The communication-offline watchdog at `now` (see [`KeyaTwin::watchdog`]).
+    pub fn watchdog(&mut self, now: Stamp) {
+        self.tick(now);
+    }
+
+    /// Counts answers the host never read.
+    pub fn note_dropped(&mut self, bytes: usize) {
+        self.counters.output_dropped_bytes += bytes as u64;
+    }
+
     pub fn tick(&mut self, now: Stamp) {
         for (l, c) in self.latched.iter_mut().zip(self.condition) {
             *l |= c;
@@ -638,13 +662,39 @@ impl CanPort for TwinCanPort {
     }
 }
 
+/// How long a write to the host may wait for room before the rest of the answer is dropped.
+const WRITE_WAIT: Duration = Duration::from_millis(5);
+
+/// Writes what the host has room for within [`WRITE_WAIT`]; returns the bytes that did not fit. A
+/// host that does not read must not stop the twin: a real adapter drops what its host leaves unread.
+fn write_or_drop<S: ByteStream>(stream: &mut S, mut bytes: &[u8]) -> io::Result<usize> {
+    let deadline = Instant::now() + WRITE_WAIT;
+    while !bytes.is_empty() {
+        match stream.write(bytes) {
+            Ok(0) => break,
+            Ok(n) => bytes = bytes.get(n..).unwrap_or_default(),
+            Err(e) if matches!(e.kind(), io::ErrorKind::TimedOut | io::ErrorKind::WouldBlock) => {}
+            Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+            // the host's end closed: nobody to answer
+            Err(e) if e.raw_os_error() == Some(nix::libc::EIO) => break,
+            Err(e) => return Err(e),
+        }
+        if Instant::now() >= deadline {
+            break;
+        }
+    }
+    Ok(bytes.len())
+}
+
 /// Reads `stream` in 5 ms slices until `stop`; each slice's bytes (maybe none) and the time go to
-/// `step`, and what it writes into the buffer goes back on the stream.
+/// `step`, and what it writes into the buffer goes back on the stream, as far as the host reads it
+/// (the rest is handed to `dropped`).
 fn serve_byte_stream<S: ByteStream>(
     mut stream: S,
     clock: &dyn Clock,
     stop: &AtomicBool,
     mut step: impl FnMut(Stamp, &[u8], &mut Vec<u8>),
+    mut dropped: impl FnMut(usize),
 ) -> io::Result<()> {
     let mut buf = [0u8; 512];
     let mut out = Vec::with_capacity(512);
@@ -661,8 +711,10 @@ fn serve_byte_stream<S: ByteStream>(
         out.clear();
         step(clock.now(), buf.get(..n).unwrap_or(&[]), &mut out);
         if !out.is_empty() {
-            stream.write_all(&out)?;
-            stream.flush()?;
+            let left = write_or_drop(&mut stream, &out)?;
+            if left > 0 {
+                dropped(left);
+            }
         }
     }
     Ok(())
@@ -676,11 +728,17 @@ pub fn serve_keya_slcan<S: ByteStream>(
     clock: &dyn Clock,
     stop: &AtomicBool,
 ) -> io::Result<()> {
-    serve_byte_stream(stream, clock, stop, |now, bytes, out| {
-        let mut t = lock(twin);
-        adapter.on_bytes(now, bytes, &mut t, out);
-        adapter.tick(now, &mut t, out);
-    })
+    serve_byte_stream(
+        stream,
+        clock,
+        stop,
+        |now, bytes, out| {
+            let mut t = lock(twin);
+            adapter.on_bytes(now, bytes, &mut t, out);
+            adapter.tick(now, &mut t, out);
+        },
+        |n| lock(twin).note_dropped(n),
+    )
 }
 
 /// Serves a KEYA twin on a CAN port (SocketCAN) until `stop`.
@@ -716,11 +774,17 @@ pub fn serve_zlac<S: ByteStream>(
     clock: &dyn Clock,
     stop: &AtomicBool,
 ) -> io::Result<()> {
-    serve_byte_stream(stream, clock, stop, |now, bytes, out| {
-        let mut t = lock(twin);
-        t.on_bytes(now, bytes, out);
-        t.tick(now);
-    })
+    serve_byte_stream(
+        stream,
+        clock,
+        stop,
+        |now, bytes, out| {
+            let mut t = lock(twin);
+            t.on_bytes(now, bytes, out);
+            t.tick(now);
+        },
+        |n| lock(twin).note_dropped(n),
+    )
 }
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
@@ -746,6 +810,20 @@ impl<T> TwinHandle<T> {
     /// Runs `f` on the twin (inject a fault, fall silent, read the report).
     pub fn with<R>(&self, f: impl FnOnce(&mut T) -> R) -> R {
         f(&mut lock(&self.twin))
+    }
+
+    /// `Ok` while the twin's I/O thread runs; once it has ended (an I/O error, a panic), the reason.
+    pub fn check(&mut self) -> io::Result<()> {
+        if self.thread.as_ref().is_some_and(|t| !t.is_finished()) {
+            return Ok(());
+        }
+        let why = match self.thread.take().map(JoinHandle::join) {
+            Some(Ok(Ok(()))) => "it stopped".to_owned(),
+            Some(Ok(Err(e))) => e.to_string(),
+            Some(Err(_)) => "it panicked".to_owned(),
+            None => "it had ended before".to_owned(),
+        };
+        Err(io::Error::other(format!("the motor twin's I/O thread has ended: {why}")))
     }
 
     /// Stops the thread and returns how it ended.

@@ -5,11 +5,16 @@
 //! still while nobody does.
 //!
 //! Same world, vehicle and twins as `simulate`, paced by the system clock at 100 Hz.
+//!
+//! The motor driver's fail-safe does not depend on the thread that moves the twin's bytes: this
+//! loop runs the driver's 1 s command watchdog itself on every step, and a twin thread that has
+//! ended ends the run with an error. (A host that writes and never reads cannot stop that thread
+//! either: answers it leaves unread are dropped, as a USB adapter drops them.)
 
 use std::io::Write;
 use std::net::{SocketAddr, UdpSocket};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use super::gnss::EpochOutput;
@@ -47,14 +52,36 @@ pub struct LiveSummary {
     pub late_steps: u64,
 }
 
-/// Runs until `stop` is set. `motor` describes the driver the twin plays (its bit rate, scale and
-/// mirrored side must match the daemon's `[motor]`).
+/// What a running loop has done so far, for whoever watches it (tests, a progress line).
+#[derive(Debug, Default)]
+pub struct LiveProgress {
+    /// Distance driven (m) and simulated time (s), as f64 bits.
+    driven_m_bits: AtomicU64,
+    seconds_bits: AtomicU64,
+}
+
+impl LiveProgress {
+    pub fn driven_m(&self) -> f64 {
+        f64::from_bits(self.driven_m_bits.load(Ordering::Relaxed))
+    }
+
+    pub fn seconds(&self) -> f64 {
+        f64::from_bits(self.seconds_bits.load(Ordering::Relaxed))
+    }
+}
+
+/// Runs until `stop` is set or `duration` of simulated time has passed (counted from the first
+/// step, after the world is built). `motor` describes the driver the twin plays (its bit rate, scale
+/// and mirrored side must match the daemon's `[motor]`).
+#[allow(clippy::too_many_arguments)]
 pub fn run_live(
     s: &Scenario,
     motor: &MotorConfig,
     msop: SocketAddr,
     difop: SocketAddr,
+    duration: Option<Duration>,
     stop: &AtomicBool,
+    progress: &LiveProgress,
     on_ready: &mut dyn FnMut(&Endpoints),
 ) -> Result<LiveSummary, SimError> {
     let io = |what: &str| {
@@ -74,7 +101,7 @@ pub fn run_live(
     // is full, the epoch is lost instead of the loop waiting
     serialport::SerialPort::set_timeout(&mut gnss_master, Duration::from_millis(1))
         .map_err(|e| SimError::Io { path: gnss_tty.clone().into(), source: std::io::Error::from(e) })?;
-    let twin = spawn_keya_pty(motor, clock.clone()).map_err(io("motor pseudo-terminal"))?;
+    let mut twin = spawn_keya_pty(motor, clock.clone()).map_err(io("motor pseudo-terminal"))?;
     let socket = UdpSocket::bind(("0.0.0.0", 0)).map_err(io("UDP socket"))?;
     on_ready(&Endpoints { gnss_tty, motor_tty: twin.path().to_owned(), msop, difop });
 
@@ -99,7 +126,15 @@ pub fn run_live(
         }
         next += STEP;
         let t = Stamp(k * STEP.as_nanos() as u64);
-        let command = twin.with(|tw| tw.report().tracks);
+        if duration.is_some_and(|d| t.saturating_since(Stamp::ZERO) > d) {
+            break;
+        }
+        twin.check().map_err(io("motor twin"))?;
+        let now = clock.now();
+        let command = twin.with(|tw| {
+            tw.watchdog(now);
+            tw.report().tracks
+        });
         let before = vehicle.pose().position;
         let pose = vehicle.step(&world, command, STEP.as_secs_f64());
         summary.driven_m += (pose.position - before).xy().norm();
@@ -127,6 +162,8 @@ pub fn run_live(
             tracing::warn!("LiDAR datagrams: {e}");
         }
         summary.seconds = t.as_secs_f64();
+        progress.driven_m_bits.store(summary.driven_m.to_bits(), Ordering::Relaxed);
+        progress.seconds_bits.store(summary.seconds.to_bits(), Ordering::Relaxed);
     }
     drop(gnss_slave);
     let _ = twin.stop();
