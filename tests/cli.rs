@@ -93,7 +93,7 @@ fn geo_forward_stops_at_a_bad_row_with_its_line_number_and_exits_3() {
 #[test]
 fn route_orchard_writes_a_geojson_the_tracker_reads_and_drives() {
     let out = bin()
-        .args(["route", "orchard", "--rows", "3", "--spacing", "3.5", "--length", "30", "--start", "40.1786,116.4497"])
+        .args(["route", "orchard", "--rows", "4", "--spacing", "3.5", "--length", "30", "--start", "40.1786,116.4497"])
         .args(["--bearing", "-8", "--turn-radius", "1.75"])
         .output()
         .unwrap();
