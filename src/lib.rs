@@ -47,7 +47,7 @@
 //! | `motor` | time, validate, msg |
 //! | `odometry` | time, validate, msg |
 //! | `control` | time, geo, validate, msg, vehicle |
-//! | `eval` | time, geo, msg, control |
+//! | `eval` | time, geo, msg, record, control |
 //! | `config` | geo, validate, vehicle, gnss, lidar, motor, odometry, control |
 //! | `sim` | time, geo, validate, msg, vehicle, record, gnss, lidar, motor, odometry, control, eval, config |
 //!

@@ -10,6 +10,7 @@ use orchard_nav::config::Config;
 use orchard_nav::gnss::inspect::inspect_gnss;
 use orchard_nav::lidar::ply::{PlyFormat, write_ply};
 use orchard_nav::record::IMU_CSV_HEADER;
+use orchard_nav::record::atomic::AtomicFile;
 use orchard_nav::record::imu_csv::inspect_imu;
 
 use super::{out, outln};
@@ -124,11 +125,13 @@ fn lidar(
             return;
         }
         let path = dir.join(format!("scan_{written:06}.ply"));
-        let result = std::fs::File::create(&path)
-            .and_then(|f| write_ply(std::io::BufWriter::new(f), scan, PlyFormat::BinaryLittleEndian));
+        let result = AtomicFile::create(&path).map_err(anyhow::Error::from).and_then(|mut f| {
+            write_ply(&mut f, scan, PlyFormat::BinaryLittleEndian)?;
+            Ok(f.commit()?)
+        });
         match result {
             Ok(()) => written += 1,
-            Err(e) => write_error = Some(anyhow::Error::from(e).context(format!("cannot write {}", path.display()))),
+            Err(e) => write_error = Some(e.context(format!("cannot write {}", path.display()))),
         }
     });
     let mut report = report.with_context(|| format!("cannot read {name}")).status(Exit::BadInput)?;
@@ -144,8 +147,11 @@ fn lidar(
     if let Some(dir) = scans_dir {
         eprintln!("wrote {written} scans as PLY into {}", dir.display());
     }
-    if report.counts.is_empty() {
-        return Err(anyhow::anyhow!("{name}: no LiDAR packet found")).status(Exit::BadInput);
+    if let Some(e) = &report.error {
+        return Err(anyhow::anyhow!("{name}: {e}")).status(Exit::BadInput);
+    }
+    if report.points == 0 && report.device_info_packets == 0 {
+        return Err(anyhow::anyhow!("{name}: no decodable LiDAR packet")).status(Exit::BadInput);
     }
     Ok(())
 }

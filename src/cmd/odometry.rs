@@ -7,7 +7,12 @@
 //! no deskew). The TUM poses are the sensor's, in the odometer frame (the first scan's sensor frame),
 //! at each scan's last point in UTC seconds (time base + stamp; a capture inside a recording folder
 //! is read on the recording's time base, so they line up with its `truth_lidar.tum`). Progress goes
-//! to stderr.
+//! to stderr; at the end, the stream's counts (packets lost, reordered, duplicated) and the scans
+//! that gave no pose.
+//!
+//! Outputs are checked against the inputs before anything is opened, and written beside their place
+//! and renamed into it when complete. A capture cut short gives the poses of the scans before the
+//! cut, says where it was cut, and exits 3; so does a run where most scans gave no registered pose.
 
 use nalgebra::Isometry3;
 use std::io::Write;
@@ -19,20 +24,24 @@ use orchard_nav::eval::tum::{TumPose, line as tum_line};
 use orchard_nav::lidar::LidarConfig;
 use orchard_nav::lidar::pcap::{CaptureError, Packets};
 use orchard_nav::lidar::pipeline::{DatagramSource, PcapSource, ScanPipeline, SourceItem};
+use orchard_nav::lidar::scan::ScanCounts;
 use orchard_nav::msg::{OdomPose, Scan, ScanPoint};
 use orchard_nav::odometry::cloud_io::{CloudReadError, read_cloud};
 use orchard_nav::odometry::odometer::{Odometer, OdometerCounts, OdometerParams, OdometryError};
 use orchard_nav::odometry::{OdometryConfig, RegistrationError};
 use orchard_nav::record::Recording;
+use orchard_nav::record::atomic::{AtomicFile, OutputError, check_outputs};
 use orchard_nav::time::{Stamp, TimeBase};
 
 use super::outln;
-use crate::cli::{Exit, Failure, OdometryArgs};
+use crate::cli::{Exit, Failure, OdometryArgs, Status};
 
 #[derive(Debug, thiserror::Error)]
 enum OdometryCmdError {
     #[error("{}: {source}", path.display())]
     Io { path: PathBuf, source: std::io::Error },
+    #[error(transparent)]
+    Output(#[from] OutputError),
     #[error(transparent)]
     Read(#[from] CloudReadError),
     #[error("{}: {source}", path.display())]
@@ -41,6 +50,8 @@ enum OdometryCmdError {
     Config(#[from] RegistrationError),
     #[error("{}: no scan to run over", path.display())]
     Empty { path: PathBuf },
+    #[error("{}: not a folder of scans", path.display())]
+    NotAFolder { path: PathBuf },
 }
 
 impl OdometryCmdError {
@@ -49,21 +60,31 @@ impl OdometryCmdError {
             OdometryCmdError::Read(_) | OdometryCmdError::Capture { .. } | OdometryCmdError::Empty { .. } => {
                 Exit::BadInput
             }
+            OdometryCmdError::Output(OutputError::IsAnInput { .. } | OutputError::SameOutput { .. })
+            | OdometryCmdError::NotAFolder { .. } => Exit::Usage,
             _ => Exit::Failed,
         }
     }
 }
 
 /// What a run did.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default)]
 struct OdometryRun {
+    /// Scans read, the first `--skip` of them included.
     scans: u64,
+    /// Scans run over (after `--skip`, up to `--max-scans`).
+    run_over: u64,
     poses: u64,
-    skipped_scans: u64,
+    /// Scans the odometer gave no pose for (too few points, a registration error).
+    no_pose: u64,
     counts: OdometerCounts,
     median_ms: f64,
     max_ms: f64,
     path_length_m: f64,
+    /// The capture's packet counts, for a capture.
+    stream: Option<ScanCounts>,
+    /// Why reading stopped before the end of the input.
+    cut: Option<String>,
 }
 
 /// The odometer's parameters from `[odometry]` and the command line.
@@ -81,19 +102,45 @@ fn params_from(config: &OdometryConfig, args: &OdometryArgs) -> OdometerParams {
 pub fn run(args: &OdometryArgs, config: &Config) -> Result<(), Failure> {
     let run =
         odometry(args, &config.odometry, &config.lidar).map_err(|e| Failure { status: e.exit(), error: e.into() })?;
+    let skipped = if args.skip > 0 { format!(" after skipping {}", args.skip.min(run.scans)) } else { String::new() };
     outln!(
-        "odometry: {} poses from {} scans ({} skipped), {:.1} m travelled; {} keyframes, {} degenerate, {} failed; {:.1} ms/scan median, {:.1} max; poses in {}",
+        "odometry: {} poses from {} scans{skipped} ({} without a pose, {} on the prediction alone), {:.1} m travelled; {} keyframes, {} degenerate; {:.1} ms/scan median, {:.1} max; poses in {}",
         run.poses,
-        run.scans,
-        run.skipped_scans,
+        run.run_over,
+        run.no_pose,
+        run.counts.failed,
         run.path_length_m,
         run.counts.keyframes,
         run.counts.degenerate,
-        run.counts.failed,
         run.median_ms,
         run.max_ms,
         args.out.display()
     );
+    if let Some(c) = &run.stream {
+        outln!(
+            "capture: {} packets, {} lost, {} reordered, {} duplicate, {} late and dropped, {} stream breaks; {} scans ({} incomplete)",
+            c.packets,
+            c.lost_packets,
+            c.reordered_packets,
+            c.duplicate_packets,
+            c.late_packets_dropped,
+            c.stream_breaks,
+            c.scans,
+            c.incomplete_scans
+        );
+    }
+    if let Some(cut) = &run.cut {
+        return Err(anyhow::anyhow!("{cut}: the poses of the scans before it are written")).status(Exit::BadInput);
+    }
+    // a run where most scans gave no pose, or only the motion model's prediction, is no trajectory
+    let bad = run.no_pose + run.counts.failed;
+    if run.run_over > 0 && 2 * bad > run.run_over {
+        return Err(anyhow::anyhow!(
+            "{bad} of {} scans gave no registered pose: not a recording the odometer can follow",
+            run.run_over
+        ))
+        .status(Exit::BadInput);
+    }
     Ok(())
 }
 
@@ -107,10 +154,19 @@ fn odometry(
         let path = path.to_owned();
         move |source| OdometryCmdError::Io { path: path.clone(), source }
     };
-    let file = std::fs::File::create(&args.out).map_err(io(&args.out))?;
-    let mut out = std::io::BufWriter::new(file);
+    let input = args.pcap.as_deref().or(args.scans_dir.as_deref()).unwrap_or(Path::new(""));
+    if let Some(dir) = &args.scans_dir
+        && !dir.is_dir()
+    {
+        return Err(OdometryCmdError::NotAFolder { path: dir.clone() });
+    }
+    let mut outputs: Vec<&Path> = vec![&args.out];
+    outputs.extend(args.log.as_deref());
+    outputs.extend(args.scans_out.as_deref());
+    check_outputs(&[input], &outputs)?;
+    let mut out = AtomicFile::create(&args.out)?;
     let mut log = match &args.log {
-        Some(p) => Some(std::io::BufWriter::new(std::fs::File::create(p).map_err(io(p))?)),
+        Some(p) => Some(AtomicFile::create(p)?),
         None => None,
     };
     if let Some(dir) = &args.scans_out {
@@ -130,17 +186,16 @@ fn odometry(
         if args.max_scans.is_some_and(|m| run.scans - args.skip > m) {
             return false;
         }
+        run.run_over += 1;
         if let Some(dir) = &args.scans_out {
             let path = dir.join(format!("{:.6}.ply", base.unix_s(scan.end)));
-            let written = std::fs::File::create(&path).and_then(|f| {
-                orchard_nav::lidar::ply::write_ply(
-                    std::io::BufWriter::new(f),
-                    scan,
-                    orchard_nav::lidar::ply::PlyFormat::BinaryFloats,
-                )
+            let written = AtomicFile::create(&path).map_err(OdometryCmdError::from).and_then(|mut f| {
+                orchard_nav::lidar::ply::write_ply(&mut f, scan, orchard_nav::lidar::ply::PlyFormat::BinaryFloats)
+                    .map_err(|source| OdometryCmdError::Io { path: path.clone(), source })?;
+                f.commit().map_err(OdometryCmdError::from)
             });
             if let Err(e) = written {
-                write_error.get_or_insert(OdometryCmdError::Io { path, source: e });
+                write_error.get_or_insert(e);
                 return false;
             }
         }
@@ -171,11 +226,11 @@ fn odometry(
                 }
             }
             Err(OdometryError::TooFewPoints { found, needed }) => {
-                run.skipped_scans += 1;
-                tracing::warn!("scan {}: {found} usable points (needs {needed}), skipped", run.scans);
+                run.no_pose += 1;
+                tracing::warn!("scan {}: {found} usable points (needs {needed}), no pose", run.scans);
             }
             Err(OdometryError::Registration(e)) => {
-                run.skipped_scans += 1;
+                run.no_pose += 1;
                 tracing::warn!("scan {}: {e}", run.scans);
             }
         }
@@ -194,22 +249,25 @@ fn odometry(
         }
         true
     };
+    let (mut stream, mut cut) = (None, None);
     if let Some(pcap) = &args.pcap {
-        read_capture(pcap, lidar, &mut step)?;
+        let (counts, stopped) = read_capture(pcap, lidar, &mut step)?;
+        (stream, cut) = (Some(counts), stopped);
     } else if let Some(dir) = &args.scans_dir {
         read_scans_dir(dir, &mut step)?;
     }
     if let Some(e) = write_error {
         return Err(e);
     }
-    out.flush().map_err(io(&args.out))?;
-    if let Some(mut l) = log {
-        l.flush().map_err(io(args.log.as_deref().unwrap_or(Path::new(""))))?;
-    }
     if run.poses == 0 {
-        let path = args.pcap.clone().or_else(|| args.scans_dir.clone()).unwrap_or_default();
-        return Err(OdometryCmdError::Empty { path });
+        return Err(OdometryCmdError::Empty { path: input.to_owned() });
     }
+    out.commit()?;
+    if let Some(l) = log {
+        l.commit()?;
+    }
+    run.stream = stream;
+    run.cut = cut.map(|e| format!("{}: {e}", input.display()));
     run.counts = odometer.counts();
     run.median_ms = median(&mut times_ms);
     run.max_ms = times_ms.iter().copied().fold(0.0, f64::max);
@@ -242,34 +300,39 @@ fn median(v: &mut [f64]) -> f64 {
     v.get(v.len() / 2).copied().unwrap_or(0.0)
 }
 
-/// Hands each complete scan of a capture to `step` until it returns false.
+/// Hands each complete scan of a capture to `step` until it returns false; returns the stream's
+/// counts and, for a damaged file, where reading stopped.
 fn read_capture(
     path: &Path,
     lidar: &LidarConfig,
     step: &mut dyn FnMut(&Scan, TimeBase) -> bool,
-) -> Result<(), OdometryCmdError> {
+) -> Result<(ScanCounts, Option<CaptureError>), OdometryCmdError> {
     let capture = |source| OdometryCmdError::Capture { path: path.to_owned(), source };
     let mut pipeline = ScanPipeline::new(lidar, None).map_err(|e| capture(CaptureError::Format(e)))?;
     let base = path.parent().and_then(|dir| Recording::open(dir).ok()).map(|r| r.time_base());
     let mut source = PcapSource::new(Packets::open(path).map_err(capture)?, base);
-    loop {
-        let scan = match source.next_item().map_err(capture)? {
-            SourceItem::Datagram(d) => pipeline.push(&d),
-            SourceItem::NotUdp(e) => {
+    let stopped = loop {
+        let scan = match source.next_item() {
+            Ok(SourceItem::Datagram(d)) => pipeline.push(&d),
+            Ok(SourceItem::NotUdp(e)) => {
                 pipeline.not_udp(&e);
                 None
             }
-            SourceItem::Idle => None,
-            SourceItem::End => return Ok(()),
+            Ok(SourceItem::Idle) => None,
+            Ok(SourceItem::End) => break None,
+            Err(e @ CaptureError::Record { .. }) => break Some(e),
+            Err(e) => return Err(capture(e)),
         };
         let base = source.time_base().unwrap_or(TimeBase { unix_ns_at_zero: 0 });
         if let Some(scan) = scan
             && scan.complete
             && !step(&scan, base)
         {
-            return Ok(());
+            break None;
         }
-    }
+    };
+    pipeline.finish();
+    Ok((pipeline.counts().scans, stopped))
 }
 
 /// Hands each scan file of `dir` (sorted by name) to `step` until it returns false.

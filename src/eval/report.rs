@@ -11,6 +11,7 @@ use crate::control::route::Route;
 use crate::control::tracker::TrackerMode;
 use crate::control::tracker::TrackerOutput;
 use crate::geo::Pose2;
+use crate::record::atomic::{OutputError, write_atomic};
 
 /// One control period of a closed-loop run.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -53,7 +54,10 @@ pub struct ReportError {
 fn write(dir: &Path, name: &str, contents: &str) -> Result<PathBuf, ReportError> {
     let path = dir.join(name);
     std::fs::create_dir_all(dir).map_err(|source| ReportError { path: dir.to_owned(), source })?;
-    std::fs::write(&path, contents).map_err(|source| ReportError { path: path.clone(), source })?;
+    write_atomic(&path, contents.as_bytes()).map_err(|e| match e {
+        OutputError::Io { path, source } => ReportError { path, source },
+        other => ReportError { path: path.clone(), source: std::io::Error::other(other.to_string()) },
+    })?;
     Ok(path)
 }
 

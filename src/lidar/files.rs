@@ -31,11 +31,18 @@ pub fn inspect_file(
         .filter(|r| r.stream("lidar").is_some_and(|p| p.file_name() == path.file_name()))
         .map(|r| r.time_base());
     let mut source = PcapSource::new(Packets::open(path)?, base);
+    let mut stopped = None;
     loop {
-        let item = source.next_item()?;
-        if item == SourceItem::End {
-            break;
-        }
+        let item = match source.next_item() {
+            Ok(SourceItem::End) => break,
+            Ok(item) => item,
+            // a damaged record: the file cannot be read on, what came before stands
+            Err(e @ CaptureError::Record { .. }) => {
+                stopped = Some(e.to_string());
+                break;
+            }
+            Err(e) => return Err(e),
+        };
         if let Some(scan) = inspector.push(&item) {
             on_scan(&scan);
         }
@@ -45,6 +52,7 @@ pub fn inspect_file(
     }
     let mut report = inspector.report();
     report.time_base = source.time_base();
+    report.error = stopped;
     Ok(report)
 }
 

@@ -52,6 +52,9 @@ pub struct LidarReport {
     /// Stamps of the first and last datagram.
     pub first_capture: Option<Stamp>,
     pub last_capture: Option<Stamp>,
+    /// Why reading stopped before the end of the file (everything before it is in the report).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
 }
 
 /// The pipeline with what `inspect` adds to it: ports, time span, one summary per scan.
@@ -133,6 +136,7 @@ impl Inspector {
             time_base: None,
             first_capture: self.first,
             last_capture: self.last,
+            error: None,
         }
     }
 }
@@ -146,6 +150,9 @@ impl LidarReport {
             _ => 0.0,
         };
         let mut s = format!("{name}: LiDAR capture ({model}), {} records over {span:.3} s\n", self.records);
+        if let Some(e) = &self.error {
+            s.push_str(&format!("capture: {e}; the report covers the records before it\n"));
+        }
         s.push_str("packets:\n");
         for (k, v) in &self.packets {
             s.push_str(&format!("  {k:<22} {v:>8}\n"));

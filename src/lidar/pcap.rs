@@ -10,7 +10,6 @@
 
 use pcap_file::pcap::PcapReader;
 use pcap_file::pcapng::PcapNgReader;
-use pcap_file::pcapng::blocks::Block;
 use pcap_file::pcapng::blocks::interface_description::InterfaceDescriptionOption;
 use std::io::{self, Read};
 use std::net::{Ipv4Addr, SocketAddrV4};
@@ -27,7 +26,7 @@ pub struct Datagram {
 }
 
 /// Why a capture record is not a datagram we can use.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum NotUdp {
     #[error("link type {0} is not Ethernet, Linux cooked, raw IP or loopback")]
     LinkType(u32),
@@ -39,6 +38,8 @@ pub enum NotUdp {
     Fragment,
     #[error("truncated or inconsistent headers")]
     Truncated,
+    #[error("{0}")]
+    BadTimestamp(String),
 }
 
 /// One record of a capture: its number (0-based), capture time (since the Unix epoch) and datagram.
@@ -49,7 +50,7 @@ pub struct Captured {
     pub datagram: Result<Datagram, NotUdp>,
 }
 
-/// A capture file that cannot be read.
+/// A capture file that cannot be read (on), with where.
 #[derive(Debug, thiserror::Error)]
 pub enum CaptureError {
     #[error("cannot read the capture: {0}")]
@@ -58,6 +59,9 @@ pub enum CaptureError {
     NotACapture([u8; 4]),
     #[error("bad capture file: {0}")]
     Format(String),
+    /// The file cannot be read past this record; everything before it was read.
+    #[error("record {record} at byte {offset}: {message}")]
+    Record { record: u64, offset: u64, message: String },
 }
 
 impl From<pcap_file::PcapError> for CaptureError {
@@ -69,20 +73,29 @@ impl From<pcap_file::PcapError> for CaptureError {
     }
 }
 
-type Source<R> = io::Chain<io::Cursor<[u8; 4]>, R>;
+type Source<R> = io::Chain<io::Cursor<Vec<u8>>, R>;
 
 /// Capture time, link type, frame bytes.
 type Frame = (Duration, u32, Vec<u8>);
 
+/// Longest record accepted (a jumbo frame is 9 kB; this is the largest snap length tools write).
+pub const MAX_RECORD_BYTES: u32 = 262_144;
+/// Bytes of a classic pcap's file header and record header.
+const PCAP_HEADER_BYTES: u64 = 24;
+const PCAP_RECORD_HEADER_BYTES: u64 = 16;
+
 enum Inner<R: Read> {
-    Pcap(PcapReader<Source<R>>, u32),
+    Pcap { reader: PcapReader<Source<R>>, link: u32, snaplen: u32, nanos: bool },
     PcapNg(PcapNgReader<Source<R>>),
 }
 
-/// The records of a pcap or pcapng capture, in file order.
+/// The records of a pcap or pcapng capture, in file order. Each keeps its number and the byte offset
+/// where it starts, so an error says where the file went wrong; after such an error the iterator
+/// ends (what came before it stands).
 pub struct Packets<R: Read> {
     inner: Inner<R>,
     index: u64,
+    offset: u64,
     failed: bool,
 }
 
@@ -91,61 +104,141 @@ impl<R: Read> Packets<R> {
     pub fn new(mut reader: R) -> Result<Packets<R>, CaptureError> {
         let mut magic = [0u8; 4];
         reader.read_exact(&mut magic)?;
-        let source = io::Cursor::new(magic).chain(reader);
-        let inner = match magic {
-            [0x0A, 0x0D, 0x0D, 0x0A] => Inner::PcapNg(PcapNgReader::new(source)?),
+        let mut head = magic.to_vec();
+        let mut shb_len = 0;
+        if magic == [0x0A, 0x0D, 0x0D, 0x0A] {
+            // the section header block's length, in the byte order its byte-order magic says
+            let mut more = [0u8; 8];
+            reader.read_exact(&mut more)?;
+            let (len, order) = more.split_at(4);
+            let len: [u8; 4] = len.try_into().unwrap_or_default();
+            shb_len = if order == [0x4D, 0x3C, 0x2B, 0x1A] { u32::from_le_bytes(len) } else { u32::from_be_bytes(len) };
+            head.extend_from_slice(&more);
+        }
+        let source = io::Cursor::new(head).chain(reader);
+        let (inner, offset) = match magic {
+            [0x0A, 0x0D, 0x0D, 0x0A] => (Inner::PcapNg(PcapNgReader::new(source)?), u64::from(shb_len)),
             [0xD4, 0xC3, 0xB2, 0xA1]
             | [0xA1, 0xB2, 0xC3, 0xD4]
             | [0x4D, 0x3C, 0xB2, 0xA1]
             | [0xA1, 0xB2, 0x3C, 0x4D] => {
                 let reader = PcapReader::new(source)?;
-                let link = u32::from(reader.header().datalink);
-                Inner::Pcap(reader, link)
+                let h = reader.header();
+                let nanos = h.ts_resolution == pcap_file::TsResolution::NanoSecond;
+                let inner = Inner::Pcap { link: u32::from(h.datalink), snaplen: h.snaplen, nanos, reader };
+                (inner, PCAP_HEADER_BYTES)
             }
             other => return Err(CaptureError::NotACapture(other)),
         };
-        Ok(Packets { inner, index: 0, failed: false })
+        Ok(Packets { inner, index: 0, offset, failed: false })
     }
 
-    fn next_record(&mut self) -> Option<Result<Frame, CaptureError>> {
+    /// The record number (0-based) and byte offset of the next record.
+    pub fn position(&self) -> (u64, u64) {
+        (self.index, self.offset)
+    }
+
+    fn at(&self, message: impl Into<String>) -> CaptureError {
+        CaptureError::Record { record: self.index + 1, offset: self.offset, message: message.into() }
+    }
+
+    fn failure(&self, e: pcap_file::PcapError) -> CaptureError {
+        match e {
+            pcap_file::PcapError::IncompleteBuffer => self.at("the file ends inside it (cut short?)"),
+            pcap_file::PcapError::IoError(io) if io.kind() == io::ErrorKind::UnexpectedEof => {
+                self.at("the file ends inside it (cut short?)")
+            }
+            pcap_file::PcapError::IoError(io) => self.at(format!("cannot read it: {io}")),
+            other => self.at(other.to_string()),
+        }
+    }
+
+    /// The next frame: `Ok(Some(Ok(frame)))`, a record with a bad timestamp as `Ok(Some(Err(..)))`
+    /// (skipped, the file goes on), the end as `Ok(None)`.
+    fn next_record(&mut self) -> Result<Option<Result<Frame, String>>, CaptureError> {
         match &mut self.inner {
-            Inner::Pcap(r, link) => {
-                let link = *link;
-                r.next_packet().map(|p| p.map(|p| (p.timestamp, link, p.data.into_owned())).map_err(Into::into))
+            Inner::Pcap { reader, link, snaplen, nanos } => {
+                let (link, snaplen, nanos) = (*link, *snaplen, *nanos);
+                let raw = match reader.next_raw_packet() {
+                    None => return Ok(None),
+                    Some(Ok(raw)) => raw,
+                    Some(Err(e)) => return Err(self.failure(e)),
+                };
+                let (ts_sec, ts_frac, incl) = (raw.ts_sec, raw.ts_frac, raw.incl_len);
+                let data = raw.data.into_owned();
+                if incl > MAX_RECORD_BYTES || (snaplen > 0 && incl > snaplen.max(MAX_RECORD_BYTES)) {
+                    return Err(self.at(format!("captured length {incl} is more than {MAX_RECORD_BYTES} bytes")));
+                }
+                let frac_limit = if nanos { 1_000_000_000 } else { 1_000_000 };
+                self.offset += PCAP_RECORD_HEADER_BYTES + data.len() as u64;
+                if ts_frac >= frac_limit {
+                    return Ok(Some(Err(format!(
+                        "timestamp fraction {ts_frac} is not below one second ({frac_limit} {})",
+                        if nanos { "ns" } else { "µs" }
+                    ))));
+                }
+                let time = Duration::new(u64::from(ts_sec), if nanos { ts_frac } else { ts_frac * 1000 });
+                Ok(Some(Ok((time, link, data))))
             }
             Inner::PcapNg(r) => loop {
-                let block = match r.next_block()? {
-                    Ok(b) => b,
-                    Err(e) => return Some(Err(e.into())),
+                // a packet block is in the byte order of the section it follows
+                let little = r.section().endianness == pcap_file::Endianness::Little;
+                let (block_len, frame) = match r.next_raw_block() {
+                    None => return Ok(None),
+                    Some(Ok(raw)) => (u64::from(raw.initial_len), ng_packet(raw.type_, &raw.body, little)),
+                    Some(Err(e)) => return Err(self.failure(e)),
                 };
-                let (interface, raw_time, data) = match block {
-                    Block::EnhancedPacket(p) => (p.interface_id as usize, Some(p.timestamp), p.data.into_owned()),
-                    Block::SimplePacket(p) => (0, None, p.data.into_owned()),
-                    _ => continue,
+                self.offset += block_len;
+                let Some((interface, ticks, data)) = frame else { continue };
+                let Some(i) = r.interfaces().get(interface as usize) else {
+                    return Err(self.at(format!("a packet of interface {interface}, which was never declared")));
                 };
-                let Some(i) = r.interfaces().get(interface) else {
-                    return Some(Err(CaptureError::Format("a packet of an undeclared interface".into())));
-                };
-                let time = raw_time.map_or(Duration::ZERO, |t| scale_pcapng_time(t, &i.options));
-                return Some(Ok((time, u32::from(i.linktype), data)));
+                let time = ticks.map_or(Duration::ZERO, |t| scale_pcapng_time(Duration::from_nanos(t), &i.options));
+                return Ok(Some(Ok((time, u32::from(i.linktype), data))));
             },
         }
+    }
+}
+
+/// An enhanced (type 6) or simple (type 3) packet block's interface, raw timestamp and data.
+fn ng_packet(type_: u32, body: &[u8], little: bool) -> Option<(u32, Option<u64>, Vec<u8>)> {
+    let u32_at = |at: usize| -> Option<u32> {
+        let b: [u8; 4] = body.get(at..at + 4)?.try_into().ok()?;
+        Some(if little { u32::from_le_bytes(b) } else { u32::from_be_bytes(b) })
+    };
+    match type_ {
+        6 => {
+            let (interface, high, low, captured) = (u32_at(0)?, u32_at(4)?, u32_at(8)?, u32_at(12)?);
+            let data = body.get(20..20 + captured as usize)?.to_vec();
+            Some((interface, Some((u64::from(high) << 32) | u64::from(low)), data))
+        }
+        3 => Some((0, None, body.get(4..)?.to_vec())),
+        _ => None,
     }
 }
 
 impl<R: Read> Iterator for Packets<R> {
     type Item = Result<Captured, CaptureError>;
 
-    /// The next record; after an error (a damaged file) the iterator ends.
+    /// The next record; after an error (a damaged file) the iterator ends. A record whose timestamp
+    /// is not a time comes through as [`NotUdp::BadTimestamp`], and the file goes on.
     fn next(&mut self) -> Option<Self::Item> {
         if self.failed {
             return None;
         }
-        match self.next_record()? {
-            Ok((capture_time, link, data)) => {
+        match self.next_record() {
+            Ok(None) => None,
+            Ok(Some(frame)) => {
                 let index = self.index;
                 self.index += 1;
-                Some(Ok(Captured { index, capture_time, datagram: udp_of_frame(link, &data) }))
+                Some(Ok(match frame {
+                    Ok((capture_time, link, data)) => {
+                        Captured { index, capture_time, datagram: udp_of_frame(link, &data) }
+                    }
+                    Err(why) => {
+                        Captured { index, capture_time: Duration::ZERO, datagram: Err(NotUdp::BadTimestamp(why)) }
+                    }
+                }))
             }
             Err(e) => {
                 self.failed = true;

@@ -216,11 +216,15 @@ impl ScanPipeline {
         }
     }
 
-    /// A capture record that is not a datagram.
+    /// A capture record that is not a datagram (or whose timestamp is not a time).
     pub fn not_udp(&mut self, error: &NotUdp) {
         self.counts.records += 1;
         let record = self.counts.records;
-        self.error(ErrorKind::NotUdp.name(), record, error.to_string());
+        let kind = match error {
+            NotUdp::BadTimestamp(_) => "bad timestamp",
+            _ => ErrorKind::NotUdp.name(),
+        };
+        self.error(kind, record, error.to_string());
     }
 
     /// Ends the stream: the scan in progress, if any.

@@ -30,6 +30,7 @@
 //! Little-endian binary records keep a 10 Hz receiver's overhead at 12 bytes an epoch; the text
 //! header keeps the file identifiable with `head -2`.
 
+pub mod atomic;
 pub mod imu_csv;
 pub mod manifest;
 pub mod raw;

@@ -24,8 +24,7 @@
 
 use serde::Serialize;
 use std::collections::BTreeMap;
-use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
@@ -46,6 +45,7 @@ use crate::geo::Pose2;
 use crate::lidar::sim::{LidarPacket, LidarPcapWriter, LidarSimError};
 use crate::msg::FixQuality;
 use crate::msg::TrackSpeeds;
+use crate::record::atomic::{AtomicFile, OutputError, write_atomic};
 use crate::record::{ImuCsvWriter, MANIFEST, Manifest, RawHeader, RawWriter, RecordError};
 use crate::sim::imu::{ImuOutput, ImuSimError, ImuTwin};
 use crate::time::{Stamp, TimeBase};
@@ -82,6 +82,8 @@ pub enum SimError {
     Io { path: PathBuf, source: std::io::Error },
     #[error("{}: {source}", path.display())]
     Record { path: PathBuf, source: RecordError },
+    #[error(transparent)]
+    Output(#[from] OutputError),
     #[error("the scripted driver left the route at {x_m:.2}, {y_m:.2} (t = {t_s:.1} s)")]
     OffRoute { t_s: f64, x_m: f64, y_m: f64 },
 }
@@ -127,9 +129,9 @@ pub struct Progress {
     pub route_length_m: f64,
 }
 
-fn create(dir: &Path, name: &str) -> Result<BufWriter<File>, SimError> {
-    let path = dir.join(name);
-    File::create(&path).map(|f| BufWriter::with_capacity(1 << 20, f)).map_err(|source| SimError::Io { path, source })
+/// A file of the recording, written beside its place and renamed there once complete.
+fn create(dir: &Path, name: &str) -> Result<AtomicFile, SimError> {
+    AtomicFile::create(&dir.join(name)).map_err(SimError::Output)
 }
 
 /// The vehicle's configuration for the vehicle of a scenario: its chassis, its sensors' mounting
@@ -315,13 +317,11 @@ pub fn simulate(s: &Scenario, out: &Path, progress: &mut dyn FnMut(&Progress)) -
         counts.simulated_s = (t.as_secs_f64() * 1e3).round() / 1e3;
     }
 
-    pcap.into_inner()
-        .into_inner()
-        .map_err(|e| SimError::Io { path: out.join("lidar.pcap"), source: e.into_error() })?;
-    raw.finish().map_err(record_err("gnss.raw"))?;
-    imu_csv.finish().map_err(record_err("imu.csv"))?;
-    for (w, name) in [(truth_tum, "truth.tum"), (truth_lidar_tum, "truth_lidar.tum"), (gnss_truth, "gnss_truth.csv")] {
-        w.into_inner().map_err(|e| SimError::Io { path: out.join(name), source: e.into_error() })?;
+    pcap.into_inner().commit()?;
+    raw.finish().map_err(record_err("gnss.raw"))?.commit()?;
+    imu_csv.finish().map_err(record_err("imu.csv"))?.commit()?;
+    for w in [truth_tum, truth_lidar_tum, gnss_truth] {
+        w.commit()?;
     }
     let mut as_run = s.clone();
     as_run.duration_s = counts.simulated_s;
@@ -331,7 +331,7 @@ pub fn simulate(s: &Scenario, out: &Path, progress: &mut dyn FnMut(&Progress)) -
         ("map.svg", map_svg(&world, &route, &driven, &format!("{} — driven path by GNSS quality", s.name))),
     ];
     for (name, text) in files {
-        std::fs::write(out.join(name), text).map_err(|source| SimError::Io { path: out.join(name), source })?;
+        write_atomic(&out.join(name), text.as_bytes())?;
     }
     counts.wall_s = wall.elapsed().as_secs_f64();
     for name in RECORDING_FILES {
@@ -346,10 +346,8 @@ pub fn simulate(s: &Scenario, out: &Path, progress: &mut dyn FnMut(&Progress)) -
         format!("orchard-nav simulate ({}, seed {})", s.name, s.seed),
         &[("lidar", "lidar.pcap"), ("gnss", "gnss.raw"), ("imu", "imu.csv")],
     );
-    std::fs::write(out.join(MANIFEST), manifest.to_json())
-        .map_err(|source| SimError::Io { path: out.join(MANIFEST), source })?;
+    write_atomic(&out.join(MANIFEST), manifest.to_json().as_bytes())?;
     let summary = serde_json::to_string_pretty(&counts).unwrap_or_default();
-    std::fs::write(out.join("summary.json"), summary + "\n")
-        .map_err(|source| SimError::Io { path: out.join("summary.json"), source })?;
+    write_atomic(&out.join("summary.json"), (summary + "\n").as_bytes())?;
     Ok(counts)
 }

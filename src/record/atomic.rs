@@ -1,0 +1,147 @@
+//! Writing results so that nothing is lost: an output is written to a temporary file beside it and
+//! renamed into place once complete ([`AtomicFile`]), so a run that fails or is killed leaves the
+//! old file (or none), never half of one; and no output is opened before it is checked not to be
+//! one of the inputs ([`check_outputs`]), through another path or a link included.
+
+use std::fs::File;
+use std::io::{self, BufWriter, Write};
+use std::os::unix::fs::MetadataExt;
+use std::path::{Path, PathBuf};
+
+/// Why an output cannot be written where asked.
+#[derive(Debug, thiserror::Error)]
+pub enum OutputError {
+    #[error("{}: the output is the input {} (the input would be lost)", output.display(), input.display())]
+    IsAnInput { output: PathBuf, input: PathBuf },
+    #[error("{} and {} are the same file: two outputs cannot share it", a.display(), b.display())]
+    SameOutput { a: PathBuf, b: PathBuf },
+    #[error("{}: {source}", path.display())]
+    Io { path: PathBuf, source: io::Error },
+}
+
+/// Whether `a` and `b` name the same file: the same device and inode when both exist (links and
+/// other spellings of the path included), else the same absolute path.
+pub fn same_file(a: &Path, b: &Path) -> bool {
+    match (std::fs::metadata(a), std::fs::metadata(b)) {
+        (Ok(x), Ok(y)) => x.dev() == y.dev() && x.ino() == y.ino(),
+        _ => absolute(a) == absolute(b),
+    }
+}
+
+/// `p` made absolute and its parent resolved (the file itself may not exist yet).
+fn absolute(p: &Path) -> PathBuf {
+    let parent = p.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let dir = std::fs::canonicalize(parent).unwrap_or_else(|_| parent.to_owned());
+    match p.file_name() {
+        Some(name) => dir.join(name),
+        None => dir,
+    }
+}
+
+/// Checks, before anything is opened, that no output is an input and no two outputs are one file.
+pub fn check_outputs(inputs: &[&Path], outputs: &[&Path]) -> Result<(), OutputError> {
+    for (i, out) in outputs.iter().enumerate() {
+        if let Some(input) = inputs.iter().find(|input| same_file(input, out)) {
+            return Err(OutputError::IsAnInput { output: out.to_path_buf(), input: input.to_path_buf() });
+        }
+        if let Some(other) = outputs.iter().skip(i + 1).find(|o| same_file(o, out)) {
+            return Err(OutputError::SameOutput { a: out.to_path_buf(), b: other.to_path_buf() });
+        }
+    }
+    Ok(())
+}
+
+/// A file written under a temporary name beside its place and renamed there by [`AtomicFile::commit`];
+/// dropped without a commit, the temporary file is removed and the place is untouched.
+pub struct AtomicFile {
+    path: PathBuf,
+    tmp: PathBuf,
+    out: Option<BufWriter<File>>,
+}
+
+impl AtomicFile {
+    pub fn create(path: &Path) -> Result<AtomicFile, OutputError> {
+        let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        let tmp = path.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
+        let io = |source| OutputError::Io { path: path.to_owned(), source };
+        let file = File::create(&tmp).map_err(io)?;
+        Ok(AtomicFile { path: path.to_owned(), tmp, out: Some(BufWriter::with_capacity(1 << 20, file)) })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Flushes, and renames the file into place (atomic for any process that looks at the folder,
+    /// the run itself included if it dies; not a disk sync).
+    pub fn commit(mut self) -> Result<(), OutputError> {
+        let io = |source| OutputError::Io { path: self.path.clone(), source };
+        if let Some(out) = self.out.take() {
+            out.into_inner().map_err(|e| io(e.into_error()))?;
+        }
+        std::fs::rename(&self.tmp, &self.path).map_err(io)
+    }
+}
+
+impl Write for AtomicFile {
+    fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+        self.out.as_mut().map_or(Err(io::Error::other("already committed")), |o| o.write(buf))
+    }
+
+    fn flush(&mut self) -> io::Result<()> {
+        self.out.as_mut().map_or(Ok(()), Write::flush)
+    }
+}
+
+impl Drop for AtomicFile {
+    fn drop(&mut self) {
+        if self.out.take().is_some() {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+    }
+}
+
+/// Writes `bytes` to `path` through an [`AtomicFile`].
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
+    let mut f = AtomicFile::create(path)?;
+    f.write_all(bytes).map_err(|source| OutputError::Io { path: path.to_owned(), source })?;
+    f.commit()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_file_appears_only_when_committed_and_never_half() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("out.txt");
+        std::fs::write(&p, "old").unwrap();
+        {
+            let mut f = AtomicFile::create(&p).unwrap();
+            f.write_all(b"half").unwrap();
+            // dropped: a failed run
+        }
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "old");
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1, "no temporary file left");
+        write_atomic(&p, b"new").unwrap();
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "new");
+    }
+
+    #[test]
+    fn an_output_that_is_an_input_by_another_path_or_a_link_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let input = dir.path().join("in.pcap");
+        std::fs::write(&input, "capture").unwrap();
+        let link = dir.path().join("link.pcap");
+        std::os::unix::fs::symlink(&input, &link).unwrap();
+        let dotted = dir.path().join(".").join("in.pcap");
+        for out in [&input, &link, &dotted] {
+            assert!(matches!(check_outputs(&[&input], &[out]), Err(OutputError::IsAnInput { .. })), "{out:?}");
+        }
+        let (a, b) = (dir.path().join("a.tum"), dir.path().join("./a.tum"));
+        assert!(matches!(check_outputs(&[&input], &[&a, &b]), Err(OutputError::SameOutput { .. })));
+        assert!(check_outputs(&[&input], &[&a, &dir.path().join("b.tum")]).is_ok());
+        assert_eq!(std::fs::read_to_string(&input).unwrap(), "capture");
+    }
+}
