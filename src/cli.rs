@@ -506,9 +506,9 @@ fn parse_ground(s: &str) -> Result<GroundHandling, String> {
 }
 
 fn parse_lat_lon(s: &str) -> Result<GeoPoint, String> {
-    let (lat, lon) = s.split_once(',').ok_or_else(|| format!("found `{s}`, expected LAT,LON"))?;
-    let lat: f64 = lat.trim().parse().map_err(|_| format!("latitude `{lat}` is not a number"))?;
-    let lon: f64 = lon.trim().parse().map_err(|_| format!("longitude `{lon}` is not a number"))?;
+    let (lat, lon) = s.split_once(',').ok_or_else(|| format!("found `{}`, expected LAT,LON", excerpt(s)))?;
+    let lat: f64 = lat.trim().parse().map_err(|_| format!("latitude `{}` is not a number", excerpt(lat)))?;
+    let lon: f64 = lon.trim().parse().map_err(|_| format!("longitude `{}` is not a number", excerpt(lon)))?;
     if !(lat.abs() <= 90.0 && lon.abs() <= 180.0) {
         return Err(format!("{lat},{lon} is not a latitude,longitude in degrees"));
     }

@@ -37,19 +37,20 @@
 //! | module | may use |
 //! |---|---|
 //! | `time` | — |
-//! | `geo` | — |
-//! | `validate` | — |
+//! | `geo` | text |
+//! | `text` | — |
+//! | `validate` | text |
 //! | `msg` | time, geo |
-//! | `vehicle` | validate |
-//! | `record` | time, msg |
-//! | `gnss` | time, geo, validate, msg, record |
-//! | `lidar` | time, validate, msg, record |
-//! | `motor` | time, validate, msg |
-//! | `odometry` | time, validate, msg |
-//! | `control` | time, geo, validate, msg, vehicle |
-//! | `eval` | time, geo, msg, record, control |
-//! | `config` | geo, validate, vehicle, gnss, lidar, motor, odometry, control |
-//! | `sim` | time, geo, validate, msg, vehicle, record, gnss, lidar, motor, odometry, control, eval, config |
+//! | `vehicle` | text, validate |
+//! | `record` | time, text, msg |
+//! | `gnss` | time, geo, text, validate, msg, record |
+//! | `lidar` | time, text, validate, msg, record |
+//! | `motor` | time, text, validate, msg |
+//! | `odometry` | time, text, validate, msg |
+//! | `control` | time, geo, text, validate, msg, vehicle |
+//! | `eval` | time, geo, text, msg, record, control |
+//! | `config` | geo, text, validate, vehicle, gnss, lidar, motor, odometry, control |
+//! | `sim` | time, geo, text, validate, msg, vehicle, record, gnss, lidar, motor, odometry, control, eval, config |
 //!
 //! The core — the codecs, the odometer, the localizer, the tracker, everything in `geo`, `msg`,
 //! `vehicle`, `gnss`, `lidar`, `motor`, `odometry` and `control` — opens no file, port or socket,
@@ -81,6 +82,7 @@ pub mod msg;
 pub mod odometry;
 pub mod record;
 pub mod sim;
+pub mod text;
 pub mod time;
 pub mod validate;
 pub mod vehicle;

@@ -72,13 +72,93 @@ pub fn in_range(errors: &mut Vec<Invalid>, key: &'static str, v: f64, lo: f64, h
 
 /// The text of a TOML file, or an error naming it.
 pub fn read_text(path: &Path) -> Result<String, ConfigError> {
-    std::fs::read_to_string(path).map_err(|e| ConfigError {
-        file: path.to_owned(),
-        line: 0,
-        column: 0,
-        key: None,
-        message: format!("cannot read: {e}"),
-    })
+    let err = |line, column, message: String| ConfigError { file: path.to_owned(), line, column, key: None, message };
+    let meta = std::fs::metadata(path).map_err(|e| err(0, 0, format!("cannot read: {e}")))?;
+    if meta.len() > MAX_FILE_BYTES {
+        return Err(err(0, 0, format!("{} bytes: a configuration is at most {MAX_FILE_BYTES}", meta.len())));
+    }
+    let bytes = std::fs::read(path).map_err(|e| err(0, 0, format!("cannot read: {e}")))?;
+    let text = String::from_utf8(bytes).map_err(|e| {
+        let ok = e.utf8_error().valid_up_to();
+        let head = String::from_utf8_lossy(e.as_bytes().get(..ok).unwrap_or_default()).into_owned();
+        let (line, column) = line_column(&head, ok);
+        err(line, column, "not UTF-8 text (TOML files are UTF-8)".into())
+    })?;
+    check_characters(&text).map_err(|(line, column, message)| err(line, column, message))?;
+    Ok(text)
+}
+
+/// Longest configuration or scenario file read (the shipped ones are a few kB).
+const MAX_FILE_BYTES: u64 = 1 << 20;
+
+/// TOML allows no control character but tab, newline and carriage return: the first other one, with
+/// where it is.
+fn check_characters(text: &str) -> Result<(), (usize, usize, String)> {
+    for (offset, c) in text.char_indices() {
+        if (c.is_control() && !matches!(c, '\t' | '\n' | '\r')) || c == '\u{feff}' && offset > 0 {
+            let (line, column) = line_column(text, offset);
+            return Err((line, column, format!("a control character (U+{:04X}) is not allowed in TOML", u32::from(c))));
+        }
+    }
+    Ok(())
+}
+
+/// toml's and serde's words for what was expected, in the file's words.
+fn plain(message: &str) -> String {
+    let mut m = message.replace(" as i128", "").replace(" as u128", "");
+    for (rust, plain) in [
+        ("f64", "a number"),
+        ("f32", "a number"),
+        ("usize", "a whole number ≥ 0"),
+        ("u64", "a whole number ≥ 0"),
+        ("u32", "a whole number ≥ 0"),
+        ("u16", "a whole number ≥ 0"),
+        ("u8", "a whole number ≥ 0"),
+        ("i64", "a whole number"),
+        ("i32", "a whole number"),
+        ("i16", "a whole number"),
+        ("i8", "a whole number"),
+    ] {
+        let from = format!("expected {rust}");
+        if let Some(i) = m.find(&from)
+            && !m[i + from.len()..].starts_with(|c: char| c.is_ascii_alphanumeric())
+        {
+            m.replace_range(i..i + from.len(), &format!("expected {plain}"));
+        }
+    }
+    if let Some(i) = m.find("expected struct ") {
+        m.truncate(i);
+        m.push_str("expected a table");
+    }
+    if let Some(i) = m.find("expected a sequence") {
+        m.replace_range(i..i + "expected a sequence".len(), "expected an array");
+    }
+    let m = m.replacen("invalid type: ", "found ", 1).replacen("invalid value: ", "found ", 1);
+    shorten_quoted(&m)
+}
+
+/// Every `…` or "…" stretch of `m` cut to an excerpt: a 100 MB string in a file is not repeated.
+fn shorten_quoted(m: &str) -> String {
+    let mut out = String::with_capacity(m.len().min(400));
+    let mut rest = m;
+    while let Some(i) = rest.find(['`', '"']) {
+        let q = rest[i..].chars().next().unwrap_or('"');
+        out.push_str(&rest[..=i]);
+        let after = &rest[i + 1..];
+        match after.find(q) {
+            Some(j) => {
+                out.push_str(&crate::text::excerpt(&after[..j]));
+                out.push(q);
+                rest = &after[j + 1..];
+            }
+            None => {
+                out.push_str(&crate::text::excerpt(after));
+                rest = "";
+            }
+        }
+    }
+    out.push_str(rest);
+    out
 }
 
 /// Parses `text` into a `T` and validates it; the first problem becomes an error located in `file`.
@@ -97,13 +177,35 @@ pub fn parse_validated<T: serde::de::DeserializeOwned>(
 /// A TOML or serde error of `text`, located in the file with the key it belongs to.
 pub fn toml_error(text: &str, file: &Path, err: &toml::de::Error) -> ConfigError {
     let (line, column) = err.span().map_or((0, 0), |s| line_column(text, s.start));
-    ConfigError {
-        file: file.to_owned(),
-        line,
-        column,
-        key: err.span().and_then(|s| key_path_at(text, s.start)),
-        message: err.message().trim().to_owned(),
+    let message = err.message().trim();
+    let mut key = err.span().and_then(|s| key_path_at(text, s.start));
+    // a file that does not parse has no key paths: name the duplicate from the text itself
+    if key.is_none() && message.starts_with("duplicate key") {
+        key = err.span().and_then(|s| key_written_at(text, s.start));
     }
+    ConfigError { file: file.to_owned(), line, column, key, message: plain(message) }
+}
+
+/// The dotted path of the key written at byte `offset` (`a = 1` under `[t]`: `t.a`), read from the
+/// text alone.
+fn key_written_at(text: &str, offset: usize) -> Option<String> {
+    let rest = text.get(offset..)?;
+    let name: String =
+        rest.trim_start().chars().take_while(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.')).collect();
+    if name.is_empty() {
+        return None;
+    }
+    let before = text.get(..offset)?;
+    let table = before
+        .lines()
+        .rev()
+        .map(str::trim)
+        .find(|l| l.starts_with('[') && !l.starts_with("[["))
+        .map(|l| l.trim_matches(|c| c == '[' || c == ']').trim().to_owned());
+    Some(match table {
+        Some(t) if !t.is_empty() => format!("{t}.{name}"),
+        _ => name,
+    })
 }
 
 /// A validation error, located at its key in `text` (or at the key it conflicts with, when the file
@@ -166,31 +268,11 @@ fn key_path_at(text: &str, offset: usize) -> Option<String> {
     walk(doc.get_ref(), offset, "")
 }
 
-/// Longest excerpt of input data an error message quotes.
-pub const EXCERPT_CHARS: usize = 40;
-
-/// At most [`EXCERPT_CHARS`] characters of `s`, escaped (control characters, quotes and non-printing
-/// characters as `\u{…}` escapes), with `…` and the full length when it was cut: what an error
-/// message quotes of bad data, however long the data.
-pub fn excerpt(s: &str) -> String {
-    let n = s.chars().count();
-    let head: String = s.chars().take(EXCERPT_CHARS).collect();
-    let escaped: String = head.escape_debug().collect();
-    if n > EXCERPT_CHARS { format!("{escaped}… ({n} characters)") } else { escaped }
-}
+pub use crate::text::excerpt;
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn an_excerpt_is_short_and_escaped() {
-        assert_eq!(excerpt("40.5"), "40.5");
-        assert_eq!(excerpt("a\0b\n"), "a\\0b\\n");
-        let long = "x".repeat(100_000_000);
-        let e = excerpt(&long);
-        assert!(e.len() < 80 && e.ends_with("(100000000 characters)"), "{e}");
-    }
 
     #[test]
     fn line_and_column_count_characters_from_one() {
@@ -198,5 +280,34 @@ mod tests {
         assert_eq!(line_column("ab\ncd", 4), (2, 2));
         assert_eq!(line_column("é\nx", 3), (2, 1));
         assert_eq!(line_column("x", 99), (1, 2));
+    }
+
+    #[test]
+    fn toml_and_serde_words_become_the_files_words() {
+        assert_eq!(plain("invalid type: string \"wide\", expected f64"), "found string \"wide\", expected a number");
+        assert_eq!(
+            plain("invalid value: integer `-5`, expected u64"),
+            "found integer `-5`, expected a whole number ≥ 0"
+        );
+        assert_eq!(
+            plain("invalid type: integer `99999999999999999999` as i128, expected u64"),
+            "found integer `99999999999999999999`, expected a whole number ≥ 0"
+        );
+        assert_eq!(
+            plain("invalid type: integer `5`, expected struct VehicleConfig"),
+            "found integer `5`, expected a table"
+        );
+        let long = format!("invalid type: string \"{}\", expected f64", "x".repeat(10_000));
+        assert!(plain(&long).len() < 150, "{}", plain(&long));
+    }
+
+    #[test]
+    fn a_duplicate_key_is_named_and_control_characters_and_non_text_are_located() {
+        assert_eq!(key_written_at("[control]\nperiod_ms = 1\nperiod_ms = 2\n", 24), Some("control.period_ms".into()));
+        assert_eq!(
+            check_characters("a = 1\nb = 2\u{0}5\n"),
+            Err((2, 6, "a control character (U+0000) is not allowed in TOML".into()))
+        );
+        assert!(check_characters("a = \"tab\there\"\r\n").is_ok());
     }
 }

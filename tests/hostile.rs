@@ -12,10 +12,6 @@ fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_orchard-nav"))
 }
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
 fn run(args: &[&str]) -> Output {
     bin().args(args).output().unwrap()
 }
@@ -97,4 +93,297 @@ fn a_failed_run_leaves_no_half_file() {
     assert_exit(&o, 3);
     assert_eq!(std::fs::read_to_string(&out).unwrap(), "the old poses\n");
     assert_eq!(std::fs::read_dir(tmp.path()).unwrap().count(), 2, "no temporary file is left behind");
+}
+
+// ---- 3. numbers that no command should take ----
+
+#[test]
+fn absurd_numbers_are_refused_with_exit_2_never_a_panic() {
+    let cases: &[&[&str]] = &[
+        &["sim-vehicle", "--duration", "inf"],
+        &["sim-vehicle", "--duration", "1e300"],
+        &["sim-vehicle", "--duration", "nan"],
+        &["sim-vehicle", "--duration", "-5"],
+        &["sim-vehicle", "--duration", "0"],
+        &["simulate", "--out", "x", "--duration", "nan"],
+        &["control", "track", "--out", "x", "--max-duration", "0"],
+        &["control", "track", "--out", "x", "--max-duration", "-5"],
+        &["control", "track", "--out", "x", "--max-duration", "nan"],
+        &["control", "step-response", "--out", "x", "--duration", "inf"],
+        &["control", "track", "--out", "x", "--slip-left", "0.95"],
+        &["align", "a.ply", "b.ply", "--threads", "0"],
+        &["align", "a.ply", "b.ply", "--voxel", "-1"],
+        &["odometry", "--pcap", "a.pcap", "--out", "o.tum", "--threads", "0"],
+        &["odometry", "--pcap", "a.pcap", "--out", "o.tum", "--max-scans", "0"],
+        &["evaluate", "a.tum", "b.tum", "--segment", "nan"],
+        &["geo", "forward", "--zone", "61"],
+    ];
+    for args in cases {
+        let o = run(args);
+        assert_exit(&o, 2);
+        assert!(!text(&o.stderr).contains("panicked"), "{args:?}: {}", text(&o.stderr));
+    }
+}
+
+// ---- 5. geometry bounded by what an orchard is, checked before generating ----
+
+#[test]
+fn an_orchard_of_absurd_size_is_refused_at_once() {
+    for spacing in ["1e7", "1e5", "0", "-3.5", "nan"] {
+        let start = std::time::Instant::now();
+        let o = run(&[
+            "route",
+            "orchard",
+            "--rows",
+            "5",
+            "--spacing",
+            spacing,
+            "--length",
+            "95",
+            "--start",
+            "40,116",
+            "--bearing",
+            "0",
+        ]);
+        assert_exit(&o, 2);
+        assert!(start.elapsed().as_secs() < 5, "{spacing}: took {:?}", start.elapsed());
+    }
+    let o = run(&[
+        "route",
+        "orchard",
+        "--rows",
+        "5000",
+        "--spacing",
+        "3.5",
+        "--length",
+        "95",
+        "--start",
+        "40,116",
+        "--bearing",
+        "0",
+    ]);
+    assert_exit(&o, 2);
+    // --rows counts tree rows: the paper's 5 rows are 4 lanes
+    let o = run(&[
+        "route",
+        "orchard",
+        "--rows",
+        "5",
+        "--spacing",
+        "3.5",
+        "--length",
+        "95",
+        "--start",
+        "40.1786,116.4497",
+        "--bearing",
+        "12",
+    ]);
+    assert_exit(&o, 0);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["properties"]["passes"], 4);
+}
+
+// ---- 7, 9. the projection's domain; each cause said once ----
+
+#[test]
+fn points_outside_the_projection_are_refused_and_the_reason_is_said_once() {
+    let o = run_with_stdin(&["geo", "inverse"], b"20,1e12,500000\n");
+    assert_exit(&o, 3);
+    assert!(text(&o.stderr).contains("beyond the pole"), "{}", text(&o.stderr));
+    assert_eq!(text(&o.stdout), "lat,lon\n", "no latitude invented");
+    for lon in ["181", "1e300", "-1e6"] {
+        let o = run_with_stdin(&["geo", "forward"], format!("40,{lon}\n").as_bytes());
+        assert_exit(&o, 3);
+        assert!(text(&o.stderr).contains("is outside [-180°, 180°]"), "{lon}: {}", text(&o.stderr));
+    }
+    let o = run_with_stdin(&["geo", "forward"], b"lat,lon\n91,116\n");
+    assert_exit(&o, 3);
+    let stderr = text(&o.stderr);
+    assert_eq!(stderr.matches("latitude 91° is outside").count(), 1, "{stderr}");
+}
+
+// ---- 4, 6. input of any size: bounded lines, short quotes ----
+
+#[test]
+fn a_huge_line_or_field_is_an_error_at_its_line_with_a_short_quote() {
+    let zeros = vec![0u8; 50 << 20];
+    let o = run_with_stdin(&["geo", "forward"], &zeros);
+    assert_exit(&o, 3);
+    assert!(text(&o.stderr).contains("line 1: longer than"), "{}", text(&o.stderr));
+    let mut row = b"40,".to_vec();
+    row.extend(std::iter::repeat_n(b'7', 3000));
+    row.extend_from_slice(b"x\n");
+    let o = run_with_stdin(&["geo", "forward"], &row);
+    assert_exit(&o, 3);
+    assert!(o.stderr.len() < 400, "{} bytes on stderr", o.stderr.len());
+    let tmp = tempfile::tempdir().unwrap();
+    let route = tmp.path().join("r.csv");
+    std::fs::write(&route, format!("lat,lon\n40,{}\n", "y".repeat(1_000_000))).unwrap();
+    let o = run(&["control", "track", "--route", route.to_str().unwrap(), "--out", tmp.path().to_str().unwrap()]);
+    assert_exit(&o, 3);
+    assert!(o.stderr.len() < 400, "{} bytes on stderr: {}", o.stderr.len(), text(&o.stderr));
+}
+
+// ---- 11. control track ----
+
+#[test]
+fn zero_slip_can_be_asked_for() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o =
+        run(&["control", "track", "--out", tmp.path().to_str().unwrap(), "--slip-left", "0", "--max-duration", "20"]);
+    // 20 s is not the whole orchard: the run ends unfinished (1), but with the slip asked for
+    assert_exit(&o, 1);
+    let s: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(tmp.path().join("summary.json")).unwrap()).unwrap();
+    assert_eq!(
+        s["setup"]["slip"],
+        serde_json::json!({"left": 0.0, "right": 0.0, "noise_std": 0.0, "side_std_mps": 0.0})
+    );
+}
+
+// ---- 13, 14. exit codes and imu.csv ----
+
+#[test]
+fn inspect_exit_codes_say_what_was_wrong() {
+    let tmp = tempfile::tempdir().unwrap();
+    // a capture of packets with a bad MSOP magic: nothing decodable
+    let mut bad = std::fs::read(recording().join("lidar.pcap")).unwrap();
+    let magic = [0x55u8, 0xAA, 0x05, 0x0A, 0x5A, 0xA5, 0x50, 0xA0];
+    let mut i = 0;
+    while let Some(at) = bad[i..].windows(8).position(|w| w == magic) {
+        bad[i + at] = 0;
+        i += at + 8;
+    }
+    let file = tmp.path().join("bad.pcap");
+    std::fs::write(&file, &bad).unwrap();
+    assert_exit(&run(&["inspect", file.to_str().unwrap()]), 3);
+    // an imu.csv with only its header, with a trailing blank line, without its header
+    let header = "stamp_ns,gyro_x_radps,gyro_y_radps,gyro_z_radps,accel_x_mps2,accel_y_mps2,accel_z_mps2";
+    let imu = tmp.path().join("imu.csv");
+    std::fs::write(&imu, format!("{header}\n")).unwrap();
+    assert_exit(&run(&["inspect", imu.to_str().unwrap()]), 3);
+    std::fs::write(&imu, format!("{header}\n10000000,0,0,0,0,0,9.8\n\n")).unwrap();
+    assert_exit(&run(&["inspect", imu.to_str().unwrap()]), 0);
+    std::fs::write(&imu, "10000000,0,0,0,0,0,9.8\n").unwrap();
+    let o = run(&["inspect", imu.to_str().unwrap()]);
+    assert_exit(&o, 3);
+    assert!(text(&o.stderr).contains("the header is missing"), "{}", text(&o.stderr));
+    std::fs::write(&imu, format!("{header}\n10000000,0,0,x,0,0,9.8\n")).unwrap();
+    let o = run(&["inspect", imu.to_str().unwrap(), "--json"]);
+    assert_exit(&o, 3);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(v["format"] == "imu.csv" && v["counts"].is_object() && v["errors"]["bad row"].is_object(), "{v}");
+    assert!(v["errors"]["bad row"]["first_message"].as_str().unwrap().contains("gyro_z_radps"), "{v}");
+    // a folder: usage
+    let o = run(&["inspect", recording().to_str().unwrap()]);
+    assert_exit(&o, 2);
+    assert!(text(&o.stderr).contains("is a folder"), "{}", text(&o.stderr));
+    let o =
+        run(&["odometry", "--scans-dir", imu.to_str().unwrap(), "--out", tmp.path().join("o.tum").to_str().unwrap()]);
+    assert_exit(&o, 2);
+}
+
+// ---- 8. capture records named, the complete part kept ----
+
+#[test]
+fn a_capture_cut_mid_packet_names_the_record_and_byte_and_keeps_what_came_before() {
+    let tmp = tempfile::tempdir().unwrap();
+    let full = std::fs::read(recording().join("lidar.pcap")).unwrap();
+    let cut = tmp.path().join("cut.pcap");
+    std::fs::write(&cut, &full[..full.len() * 2 / 3 + 500]).unwrap();
+    let o = run(&["inspect", cut.to_str().unwrap()]);
+    assert_exit(&o, 3);
+    let stderr = text(&o.stderr);
+    assert!(stderr.contains("record ") && stderr.contains(" at byte ") && stderr.contains("cut short"), "{stderr}");
+    assert_eq!(stderr.matches("cut short").count(), 1, "{stderr}");
+    assert!(text(&o.stdout).contains("scans: "), "the report of the part before the cut: {}", text(&o.stdout));
+    let poses = tmp.path().join("p.tum");
+    let o = run(&["odometry", "--pcap", cut.to_str().unwrap(), "--out", poses.to_str().unwrap()]);
+    assert_exit(&o, 3);
+    assert!(std::fs::read_to_string(&poses).unwrap().lines().count() > 10, "the poses before the cut are kept");
+    assert_eq!(text(&o.stderr).matches("cut short").count(), 1, "{}", text(&o.stderr));
+}
+
+// ---- 16. odometry says what it did ----
+
+#[test]
+fn odometry_says_what_it_skipped_and_reports_the_stream() {
+    let tmp = tempfile::tempdir().unwrap();
+    let poses = tmp.path().join("p.tum");
+    let pcap = recording().join("lidar.pcap");
+    let o = run(&[
+        "odometry",
+        "--pcap",
+        pcap.to_str().unwrap(),
+        "--out",
+        poses.to_str().unwrap(),
+        "--skip",
+        "5",
+        "--max-scans",
+        "10",
+    ]);
+    assert_exit(&o, 0);
+    let out = text(&o.stdout);
+    assert!(out.contains("10 poses from 10 scans after skipping 5"), "{out}");
+    assert!(out.contains("capture: ") && out.contains(" lost, ") && out.contains(" duplicate"), "{out}");
+}
+
+// ---- 17. sim-vehicle ----
+
+#[test]
+fn sim_vehicle_refuses_unusable_destinations() {
+    for addr in ["[::1]:6699", "255.255.255.255:6699", "127.0.0.1:0", "0.0.0.0:6699", "224.0.0.1:6699"] {
+        let o = run(&["sim-vehicle", "--msop", addr, "--duration", "1"]);
+        assert_exit(&o, 2);
+    }
+}
+
+#[test]
+fn sim_vehicle_counts_its_duration_from_the_drive_and_stops_on_sighup_with_its_summary() {
+    let o = run(&["sim-vehicle", "--duration", "2", "--msop", "127.0.0.1:9", "--difop", "127.0.0.1:9"]);
+    assert_exit(&o, 0);
+    assert!(text(&o.stdout).contains("stopped after 2.0 s"), "{}", text(&o.stdout));
+    let mut child = bin()
+        .args(["sim-vehicle", "--msop", "127.0.0.1:9", "--difop", "127.0.0.1:9"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdout = std::io::BufReader::new(child.stdout.take().unwrap());
+    let mut line = String::new();
+    while std::io::BufRead::read_line(&mut stdout, &mut line).unwrap() > 0 && !line.contains("stop with Ctrl-C") {}
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    assert!(Command::new("kill").args(["-HUP", &child.id().to_string()]).status().unwrap().success());
+    let mut rest = String::new();
+    std::io::Read::read_to_string(&mut stdout, &mut rest).unwrap();
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(0), "{rest}");
+    assert!(rest.contains("stopped after"), "{rest}");
+}
+
+// ---- 18. configuration messages ----
+
+#[test]
+fn configuration_errors_name_the_key_and_the_place_in_the_files_words() {
+    let tmp = tempfile::tempdir().unwrap();
+    let check = |name: &str, bytes: &[u8], expect: &[&str]| {
+        let f = tmp.path().join(name);
+        std::fs::write(&f, bytes).unwrap();
+        let o = run(&["check-config", f.to_str().unwrap()]);
+        assert_exit(&o, 2);
+        let e = text(&o.stderr);
+        for x in expect {
+            assert!(e.contains(x), "{name}: `{x}` not in {e}");
+        }
+        for rust in ["u64", "i128", "struct", "f64", "expected nothing"] {
+            assert!(!e.contains(rust), "{name}: a Rust word in {e}");
+        }
+    };
+    check("dup.toml", b"[control]\nperiod_ms = 250\nperiod_ms = 300\n", &[":3:1:", "`control.period_ms`", "duplicate"]);
+    check("nul.toml", b"[control]\nperiod_ms = 2\x0050\n", &[":2:14:", "control character (U+0000)"]);
+    check("latin1.toml", b"[control]\n# caf\xe9\nperiod_ms = 250\n", &[":2:6:", "not UTF-8"]);
+    check("big.toml", b"[control]\nperiod_ms = 99999999999999999999\n", &[":2:13:", "a whole number"]);
+    check("table.toml", b"vehicle = 5\n", &["`vehicle`", "expected a table"]);
+    check("angles.toml", b"[lidar]\nangles_file = \"/nonexistent/angles.csv\"\n", &[":2:", "`lidar.angles_file`"]);
+    check("threads.toml", b"[odometry]\nthreads = 0\n", &["`odometry.threads`"]);
 }

@@ -11,7 +11,7 @@ use orchard_nav::gnss::inspect::inspect_gnss;
 use orchard_nav::lidar::ply::{PlyFormat, write_ply};
 use orchard_nav::record::IMU_CSV_HEADER;
 use orchard_nav::record::atomic::AtomicFile;
-use orchard_nav::record::imu_csv::inspect_imu;
+use orchard_nav::record::imu_csv::{inspect_imu, looks_like_rows};
 
 use super::{out, outln};
 use crate::cli::{Exit, Failure, InspectArgs, Status};
@@ -32,6 +32,10 @@ fn detect(head: &[u8]) -> FileKind {
         ) => FileKind::Pcap,
         Some([0x0a, 0x0d, 0x0d, 0x0a]) => FileKind::PcapNg,
         _ if head.starts_with(IMU_CSV_HEADER.as_bytes()) => FileKind::ImuCsv,
+        // an imu.csv without its header still reads as one (and is refused for the missing header)
+        _ if std::str::from_utf8(head.split(|b| *b == b'\n').next().unwrap_or_default()).is_ok_and(looks_like_rows) => {
+            FileKind::ImuCsv
+        }
         _ => FileKind::GnssLog,
     }
 }
@@ -39,6 +43,16 @@ fn detect(head: &[u8]) -> FileKind {
 pub fn run(args: &InspectArgs, config: &Config) -> Result<(), Failure> {
     let InspectArgs { file, json, dump, scans_out } = args;
     let (json, dump) = (*json, *dump);
+    if file.is_dir() {
+        let streams: Vec<String> = ["lidar.pcap", "gnss.raw", "imu.csv"]
+            .into_iter()
+            .filter(|f| file.join(f).exists())
+            .map(|f| file.join(f).display().to_string())
+            .collect();
+        let hint =
+            if streams.is_empty() { String::new() } else { format!(" (a recording: inspect {})", streams.join(", ")) };
+        return Err(anyhow::anyhow!("{} is a folder; give a file{hint}", file.display())).status(Exit::Usage);
+    }
     let f =
         std::fs::File::open(file).with_context(|| format!("cannot read {}", file.display())).status(Exit::Failed)?;
     let mut input = BufReader::with_capacity(1 << 16, f);
@@ -56,6 +70,12 @@ pub fn run(args: &InspectArgs, config: &Config) -> Result<(), Failure> {
                 outln!("{}", serde_json::to_string(&report).status(Exit::Failed)?);
             } else {
                 out!("{}", report.render(&name));
+            }
+            if let Some((_, e)) = report.errors.iter().next() {
+                return Err(anyhow::anyhow!("{name}:{}: {}", e.first_line, e.first_message)).status(Exit::BadInput);
+            }
+            if report.samples == 0 {
+                return Err(anyhow::anyhow!("{name}: no IMU sample")).status(Exit::BadInput);
             }
             Ok(())
         }
@@ -87,6 +107,9 @@ pub fn run(args: &InspectArgs, config: &Config) -> Result<(), Failure> {
                 eprint!("{text}");
             } else {
                 out!("{text}");
+            }
+            if let Some(e) = report.recording.as_ref().and_then(|r| r.error.as_ref()) {
+                return Err(anyhow::anyhow!("{name}: {e}")).status(Exit::BadInput);
             }
             if report.counts.is_empty() {
                 return Err(anyhow::anyhow!("{name}: no GNSS sentence or packet found")).status(Exit::BadInput);
@@ -150,8 +173,8 @@ fn lidar(
     if let Some(e) = &report.error {
         return Err(anyhow::anyhow!("{name}: {e}")).status(Exit::BadInput);
     }
-    if report.points == 0 && report.device_info_packets == 0 {
-        return Err(anyhow::anyhow!("{name}: no decodable LiDAR packet")).status(Exit::BadInput);
+    if report.scan_counts.packets == 0 {
+        return Err(anyhow::anyhow!("{name}: no decodable LiDAR point packet")).status(Exit::BadInput);
     }
     Ok(())
 }

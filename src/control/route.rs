@@ -50,7 +50,7 @@ impl Section {
             ("lane", Some(k)) => Ok(Section::Lane(k)),
             ("turn", Some(k)) => Ok(Section::Turn(k)),
             ("lane" | "turn", None) => Err(format!("a `{kind}` section needs an `index`")),
-            (other, _) => Err(format!("found `{other}`, expected `lane`, `turn` or `path`")),
+            (other, _) => Err(format!("found `{}`, expected `lane`, `turn` or `path`", crate::text::excerpt(other))),
         }
     }
 }

@@ -20,6 +20,7 @@ use serde_json::{Value, json};
 
 use super::route::{Route, RouteError, RoutePoint, Section};
 use crate::geo::{GeoError, GeoPoint, OdomFrame, ZoneChoice};
+use crate::text::excerpt;
 
 /// One waypoint, with an optional speed and the section of the stretch it starts.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -84,7 +85,7 @@ impl GeoRoute {
                     return Err(err(
                         line,
                         "header",
-                        format!("found `{names}`, expected `lat,lon` or `lat,lon,speed_mps`"),
+                        format!("found `{}`, expected `lat,lon` or `lat,lon,speed_mps`", excerpt(&names)),
                     ));
                 }
                 continue;
@@ -94,7 +95,7 @@ impl GeoRoute {
             }
             let num = |i: usize, name: &'static str| -> Result<f64, WaypointError> {
                 let f = fields.get(i).copied().unwrap_or("");
-                f.parse::<f64>().map_err(|_| err(line, name, format!("found `{f}`, expected a number")))
+                f.parse::<f64>().map_err(|_| err(line, name, format!("found `{}`, expected a number", excerpt(f))))
             };
             let (lat, lon) = (num(0, "lat")?, num(1, "lon")?);
             check_lat_lon(lat, lon).map_err(|m| err(line, if m.starts_with("lat") { "lat" } else { "lon" }, m))?;

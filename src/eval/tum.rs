@@ -2,6 +2,7 @@
 //! `timestamp tx ty tz qx qy qz qw`, timestamp in seconds, position in metres, orientation a unit
 //! quaternion (x, y, z, w). `#` starts a comment.
 
+use crate::text::excerpt;
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use std::fmt::Write as _;
 
@@ -46,7 +47,7 @@ pub fn parse(text: &str, file: &str) -> Result<Vec<TumPose>, TumError> {
             .split_whitespace()
             .map(|f| f.parse::<f64>().ok().filter(|x| x.is_finite()))
             .collect::<Option<Vec<_>>>()
-            .ok_or_else(|| err(format!("found `{l}`, expected 8 numbers")))?;
+            .ok_or_else(|| err(format!("found `{}`, expected 8 numbers", excerpt(l))))?;
         let [t, x, y, z, qx, qy, qz, qw] = v[..] else {
             return Err(err(format!("found {} fields, expected 8 (timestamp tx ty tz qx qy qz qw)", v.len())));
         };

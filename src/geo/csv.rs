@@ -1,10 +1,16 @@
 //! The CSV streams of `orchard-nav geo`: `lat,lon` → `zone,northing,easting` (the format of the PROJ
-//! reference script) and back. Rows stream through; the first bad row stops the stream with its line
-//! number and field, after the complete rows before it (never a partial row).
+//! reference script) and back. Rows stream through — a line at most [`MAX_LINE_BYTES`], each row
+//! written as it is read (and flushed at once when the output is a live pipe) —; the first bad row
+//! stops the stream with its line number and field, after the complete rows before it (never a
+//! partial row).
 
 use std::io::{BufRead, Write};
 
 use super::gauss_kruger::{GeoError, GeoPoint, GridPoint, Zone, ZoneChoice, forward, inverse};
+use crate::text::{BoundedLines, LineError, excerpt};
+
+/// Longest line read: a row of three numbers is a few dozen bytes.
+pub const MAX_LINE_BYTES: usize = 4096;
 
 #[derive(Debug, thiserror::Error)]
 pub enum GeoCsvError {
@@ -12,8 +18,17 @@ pub enum GeoCsvError {
     Row { source_name: String, line: usize, field: &'static str, message: String },
     #[error("{source_name}:{line}: {source}")]
     Geo { source_name: String, line: usize, source: GeoError },
+    #[error("{source_name}: {source}")]
+    Line { source_name: String, source: LineError },
     #[error("{0}")]
     Io(#[from] std::io::Error),
+}
+
+/// Whether every row is flushed as it is written (a live pipe) or only at the end (a file).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Flush {
+    EachRow,
+    AtEnd,
 }
 
 /// Parses the rows of a CSV stream with the given columns; a non-numeric first line must be the header.
@@ -26,9 +41,14 @@ fn rows<R: BufRead>(
     let header = columns.join(",");
     let mut count = 0;
     let mut values = Vec::with_capacity(columns.len());
-    for (n, line) in input.lines().enumerate() {
-        let line_no = n + 1;
-        let line = line?;
+    let mut lines = BoundedLines::new(input, MAX_LINE_BYTES);
+    loop {
+        let (line_no, line) = match lines.next_line() {
+            Ok(Some((n, l))) => (n as usize, l),
+            Ok(None) => break,
+            Err(LineError::Io(e)) => return Err(e.into()),
+            Err(source) => return Err(GeoCsvError::Line { source_name: source_name.to_owned(), source }),
+        };
         let row = line.trim();
         if row.is_empty() {
             continue;
@@ -40,7 +60,7 @@ fn rows<R: BufRead>(
                     source_name: source_name.to_owned(),
                     line: line_no,
                     field: "header",
-                    message: format!("found `{row}`, expected `{header}`"),
+                    message: format!("found `{}`, expected `{header}`", excerpt(row)),
                 });
             }
             continue;
@@ -59,7 +79,7 @@ fn rows<R: BufRead>(
                 source_name: source_name.to_owned(),
                 line: line_no,
                 field: name,
-                message: format!("found `{field}`, expected a finite number"),
+                message: format!("found `{}`, expected a finite number", excerpt(field)),
             })?;
             values.push(v);
         }
@@ -75,6 +95,7 @@ pub fn forward_stream<R: BufRead, W: Write>(
     mut output: W,
     zone: ZoneChoice,
     source_name: &str,
+    flush: Flush,
 ) -> Result<usize, GeoCsvError> {
     writeln!(output, "zone,northing,easting")?;
     let result = rows(input, &["lat", "lon"], source_name, |line, v| {
@@ -83,6 +104,9 @@ pub fn forward_stream<R: BufRead, W: Write>(
         let z = zone.zone_for(p.lon_deg).map_err(geo_err)?;
         let g = forward(p, z).map_err(geo_err)?;
         writeln!(output, "{},{:.6},{:.6}", g.zone, g.northing_m, g.easting_m)?;
+        if flush == Flush::EachRow {
+            output.flush()?;
+        }
         Ok(())
     });
     output.flush()?;
@@ -90,7 +114,12 @@ pub fn forward_stream<R: BufRead, W: Write>(
 }
 
 /// `zone,northing,easting` in, `lat,lon` out (10 decimals, 0.01 mm). Returns the rows written.
-pub fn inverse_stream<R: BufRead, W: Write>(input: R, mut output: W, source_name: &str) -> Result<usize, GeoCsvError> {
+pub fn inverse_stream<R: BufRead, W: Write>(
+    input: R,
+    mut output: W,
+    source_name: &str,
+    flush: Flush,
+) -> Result<usize, GeoCsvError> {
     writeln!(output, "lat,lon")?;
     let result = rows(input, &["zone", "northing", "easting"], source_name, |line, v| {
         let geo_err = |source| GeoCsvError::Geo { source_name: source_name.to_owned(), line, source };
@@ -105,6 +134,9 @@ pub fn inverse_stream<R: BufRead, W: Write>(input: R, mut output: W, source_name
         let zone = Zone::new(v[0] as i64).map_err(geo_err)?;
         let p = inverse(GridPoint { zone, northing_m: v[1], easting_m: v[2] }).map_err(geo_err)?;
         writeln!(output, "{:.10},{:.10}", p.lat_deg, p.lon_deg)?;
+        if flush == Flush::EachRow {
+            output.flush()?;
+        }
         Ok(())
     });
     output.flush()?;
@@ -117,7 +149,7 @@ mod tests {
 
     fn fwd(input: &str, zone: ZoneChoice) -> (String, Result<usize, GeoCsvError>) {
         let mut out = Vec::new();
-        let r = forward_stream(input.as_bytes(), &mut out, zone, "<stdin>");
+        let r = forward_stream(input.as_bytes(), &mut out, zone, "<stdin>", Flush::AtEnd);
         (String::from_utf8(out).unwrap(), r)
     }
 
@@ -155,7 +187,7 @@ mod tests {
     fn inverse_reads_what_forward_writes() {
         let (out, _) = fwd("40.123456789,116.987654321\n", ZoneChoice::Auto);
         let mut back = Vec::new();
-        inverse_stream(out.as_bytes(), &mut back, "x").unwrap();
+        inverse_stream(out.as_bytes(), &mut back, "x", Flush::AtEnd).unwrap();
         let back = String::from_utf8(back).unwrap();
         let row: Vec<f64> = back.lines().nth(1).unwrap().split(',').map(|f| f.parse().unwrap()).collect();
         assert!((row[0] - 40.123456789).abs() < 1e-10 && (row[1] - 116.987654321).abs() < 1e-10);
@@ -164,9 +196,9 @@ mod tests {
     #[test]
     fn inverse_refuses_a_fractional_or_missing_zone() {
         let mut sink = Vec::new();
-        let e = inverse_stream("20.5,4e6,5e5\n".as_bytes(), &mut sink, "x").unwrap_err();
+        let e = inverse_stream("20.5,4e6,5e5\n".as_bytes(), &mut sink, "x", Flush::AtEnd).unwrap_err();
         assert!(e.to_string().contains("field `zone`"), "{e}");
-        let e = inverse_stream("0,4e6,5e5\n".as_bytes(), &mut sink, "x").unwrap_err();
+        let e = inverse_stream("0,4e6,5e5\n".as_bytes(), &mut sink, "x", Flush::AtEnd).unwrap_err();
         assert!(e.to_string().contains("zone 0 does not exist"), "{e}");
     }
 }

@@ -163,13 +163,22 @@ impl<'a> Summariser<'a> {
         let recording =
             recording.map(|r| RecordingSummary { latency_ms: Spread::of(std::mem::take(&mut self.latencies_ms)), ..r });
         let c = &self.decoder.counts;
+        let mut errors = c.errors.clone();
+        if let Some(e) = recording.as_ref().and_then(|r| r.error.as_ref()) {
+            // the recording's own fault, beside the decoder's: one place for every error
+            let offset = self.decoder.counts.bytes;
+            errors.insert(
+                "recording".to_owned(),
+                FirstSeen { count: 1, first_line: 0, first_offset: offset, first_message: e.clone() },
+            );
+        }
         let families: Vec<&str> = self.families.iter().copied().collect();
         let mut counts = c.sentences.clone();
         counts.extend(c.binary.iter().map(|(k, v)| (k.clone(), *v)));
         GnssReport {
             format: if families.is_empty() { "unknown".into() } else { families.join("+") },
             counts,
-            errors: c.errors.clone(),
+            errors,
             bytes: c.bytes,
             noise_bytes: c.noise_bytes,
             fixes: c.fixes,

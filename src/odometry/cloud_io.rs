@@ -6,6 +6,7 @@
 //! and the header or field at fault. Points are returned as they are in the file (non-finite ones
 //! included: the registration rejects those with the index of the point).
 
+use crate::text::excerpt;
 use std::fmt;
 
 /// Why a cloud file cannot be read.
@@ -211,12 +212,12 @@ pub fn parse_ply(bytes: &[u8], name: &str) -> Result<Vec<[f64; 3]>, CloudReadErr
             ["format", f, _version] => format = Some((*f, n)),
             ["comment", ..] | ["obj_info", ..] | ["end_header"] | [] => {}
             ["element", ename, count] => {
-                let count = count.parse().map_err(|_| ctx.header(n, format!("element count `{count}`")))?;
+                let count = count.parse().map_err(|_| ctx.header(n, format!("element count `{}`", excerpt(count))))?;
                 elements.push(PlyElement { name: (*ename).to_owned(), count, props: Vec::new() });
             }
             ["property", "list", c, it, _pname] => {
                 let (Some(count), Some(item)) = (Scalar::ply(c), Scalar::ply(it)) else {
-                    return Err(ctx.header(n, format!("unknown list types `{c} {it}`")));
+                    return Err(ctx.header(n, format!("unknown list types `{} {}`", excerpt(c), excerpt(it))));
                 };
                 let Some(e) = elements.last_mut() else { return Err(ctx.header(n, "property before any element")) };
                 e.props.push(PlyProp::List { count, item });
@@ -226,13 +227,13 @@ pub fn parse_ply(bytes: &[u8], name: &str) -> Result<Vec<[f64; 3]>, CloudReadErr
                     return Err(ctx.err(
                         Some(n),
                         Some(pname),
-                        CloudReadErrorKind::BadHeader(format!("unknown type `{t}`")),
+                        CloudReadErrorKind::BadHeader(format!("unknown type `{}`", excerpt(t))),
                     ));
                 };
                 let Some(e) = elements.last_mut() else { return Err(ctx.header(n, "property before any element")) };
                 e.props.push(PlyProp::Scalar { name: (*pname).to_owned(), kind });
             }
-            _ => return Err(ctx.header(n, format!("cannot read `{line}`"))),
+            _ => return Err(ctx.header(n, format!("cannot read `{}`", excerpt(line)))),
         }
     }
     let Some((format, format_line)) = format else { return Err(ctx.header(1, "no `format` line")) };
@@ -267,7 +268,7 @@ pub fn parse_ply(bytes: &[u8], name: &str) -> Result<Vec<[f64; 3]>, CloudReadErr
     match format {
         "ascii" => ply_ascii(data, lines.len(), &elements, vertex_pos, &xyz, &ctx),
         "binary_little_endian" => ply_binary(data, &elements, vertex_pos, &xyz, &ctx),
-        other => Err(ctx.header(format_line, format!("unknown format `{other}`"))),
+        other => Err(ctx.header(format_line, format!("unknown format `{}`", excerpt(other)))),
     }
 }
 
@@ -311,7 +312,11 @@ fn ply_ascii(
             })?;
             if let Some(v) = p.get_mut(a) {
                 *v = word.parse().map_err(|_| {
-                    ctx.err(Some(n), Some(axis), CloudReadErrorKind::BadValue(format!("`{word}` is not a number")))
+                    ctx.err(
+                        Some(n),
+                        Some(axis),
+                        CloudReadErrorKind::BadValue(format!("`{}` is not a number", excerpt(word))),
+                    )
                 })?;
             }
         }
@@ -434,7 +439,9 @@ pub fn parse_pcd(bytes: &[u8], name: &str) -> Result<Vec<[f64; 3]>, CloudReadErr
         let Some(key) = words.next() else { continue };
         let rest: Vec<&str> = words.collect();
         let numbers = |what: &str| -> Result<Vec<usize>, CloudReadError> {
-            rest.iter().map(|w| w.parse().map_err(|_| ctx.header(n, format!("{what} `{w}` is not a count")))).collect()
+            rest.iter()
+                .map(|w| w.parse().map_err(|_| ctx.header(n, format!("{what} `{}` is not a count", excerpt(w)))))
+                .collect()
         };
         match key {
             k if k.starts_with('#') => {}
@@ -447,7 +454,7 @@ pub fn parse_pcd(bytes: &[u8], name: &str) -> Result<Vec<[f64; 3]>, CloudReadErr
             "HEIGHT" => height = numbers("HEIGHT")?.first().copied(),
             "POINTS" => points = numbers("POINTS")?.first().copied(),
             "DATA" => data_kind = (rest.first().copied().unwrap_or(""), n),
-            other => return Err(ctx.header(n, format!("unknown key `{other}`"))),
+            other => return Err(ctx.header(n, format!("unknown key `{}`", excerpt(other)))),
         }
     }
     if counts.is_empty() {
@@ -508,7 +515,7 @@ pub fn parse_pcd(bytes: &[u8], name: &str) -> Result<Vec<[f64; 3]>, CloudReadErr
                             ctx.err(
                                 Some(n),
                                 Some(axis),
-                                CloudReadErrorKind::BadValue(format!("`{word}` is not a number")),
+                                CloudReadErrorKind::BadValue(format!("`{}` is not a number", excerpt(word))),
                             )
                         })?;
                     }
@@ -543,7 +550,7 @@ pub fn parse_pcd(bytes: &[u8], name: &str) -> Result<Vec<[f64; 3]>, CloudReadErr
         "binary_compressed" => {
             Err(ctx.err(Some(data_kind.1), None, CloudReadErrorKind::Unsupported("PCD DATA binary_compressed".into())))
         }
-        other => Err(ctx.header(data_kind.1.max(lines.len()), format!("unknown DATA `{other}`"))),
+        other => Err(ctx.header(data_kind.1.max(lines.len()), format!("unknown DATA `{}`", excerpt(other)))),
     }
 }
 
@@ -565,7 +572,11 @@ pub fn parse_xyz(bytes: &[u8], name: &str) -> Result<Vec<[f64; 3]>, CloudReadErr
                 return Err(ctx.err(Some(i + 1), Some(axis), CloudReadErrorKind::BadValue("missing".into())));
             };
             *c = word.parse().map_err(|_| {
-                ctx.err(Some(i + 1), Some(axis), CloudReadErrorKind::BadValue(format!("`{word}` is not a number")))
+                ctx.err(
+                    Some(i + 1),
+                    Some(axis),
+                    CloudReadErrorKind::BadValue(format!("`{}` is not a number", excerpt(word))),
+                )
             })?;
         }
         out.push(p);

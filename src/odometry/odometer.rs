@@ -74,7 +74,11 @@ impl std::str::FromStr for GroundHandling {
             "remove" => Ok(GroundHandling::Remove),
             "sparse" => Ok(GroundHandling::Sparse),
             "split" => Ok(GroundHandling::Split),
-            other => Err(format!("found `{other}`, expected one of {}", GroundHandling::NAMES.join(", "))),
+            other => Err(format!(
+                "found `{}`, expected one of {}",
+                crate::text::excerpt(other),
+                GroundHandling::NAMES.join(", ")
+            )),
         }
     }
 }

@@ -14,6 +14,7 @@ use serde::Serialize;
 
 use super::{RecordError, Spread};
 use crate::msg::ImuSample;
+use crate::text::{BoundedLines, LineError, excerpt};
 use crate::time::Stamp;
 
 /// The header line.
@@ -51,52 +52,83 @@ impl<W: Write> ImuCsvWriter<W> {
     }
 }
 
-/// Reads `imu.csv` line by line.
-#[derive(Debug)]
+/// The columns, by name, as the header has them.
+const COLUMNS: [&str; 7] =
+    ["stamp_ns", "gyro_x_radps", "gyro_y_radps", "gyro_z_radps", "accel_x_mps2", "accel_y_mps2", "accel_z_mps2"];
+
+/// Longest line read (a row is under 100 bytes).
+const MAX_LINE_BYTES: usize = 1024;
+
+/// Whether `line` reads as a row of samples (seven numbers), to tell an `imu.csv` whose header is
+/// missing from other files.
+pub fn looks_like_rows(line: &str) -> bool {
+    let fields: Vec<&str> = line.trim().split(',').collect();
+    fields.len() == COLUMNS.len() && fields.iter().all(|f| f.trim().parse::<f64>().is_ok())
+}
+
+/// Reads `imu.csv` line by line; blank lines are skipped, a line is at most 1 KiB.
 pub struct ImuCsvReader<R: BufRead> {
-    input: R,
-    line: u64,
-    text: String,
+    lines: BoundedLines<R>,
+}
+
+fn line_error(e: LineError) -> RecordError {
+    match e {
+        LineError::Io(e) => RecordError::Io(e),
+        LineError::TooLong { line, max } => RecordError::Csv { line, message: format!("longer than {max} bytes") },
+        LineError::NotText { line, column } => {
+            RecordError::Csv { line, message: format!("not UTF-8 text (at byte {column} of the line)") }
+        }
+    }
 }
 
 impl<R: BufRead> ImuCsvReader<R> {
     /// Checks the header line.
-    pub fn new(mut input: R) -> Result<Self, RecordError> {
-        let mut text = String::new();
-        input.read_line(&mut text)?;
-        if text.trim_end() != IMU_CSV_HEADER {
-            return Err(RecordError::Csv { line: 1, message: format!("header is not `{IMU_CSV_HEADER}`") });
+    pub fn new(input: R) -> Result<Self, RecordError> {
+        let mut lines = BoundedLines::new(input, MAX_LINE_BYTES);
+        match lines.next_line().map_err(line_error)? {
+            Some((_, h)) if h.trim_end() == IMU_CSV_HEADER => Ok(ImuCsvReader { lines }),
+            Some((_, h)) if looks_like_rows(h) => Err(RecordError::Csv {
+                line: 1,
+                message: format!("the header is missing: the first line must be `{IMU_CSV_HEADER}`"),
+            }),
+            Some((_, h)) => Err(RecordError::Csv {
+                line: 1,
+                message: format!("found `{}`, expected the header `{IMU_CSV_HEADER}`", excerpt(h)),
+            }),
+            None => Err(RecordError::Csv { line: 1, message: "the file is empty".into() }),
         }
-        Ok(ImuCsvReader { input, line: 1, text })
     }
 
     /// The next sample, `None` at the end.
     pub fn next_sample(&mut self) -> Result<Option<ImuSample>, RecordError> {
-        self.text.clear();
-        if self.input.read_line(&mut self.text)? == 0 {
-            return Ok(None);
+        loop {
+            let Some((line, text)) = self.lines.next_line().map_err(line_error)? else { return Ok(None) };
+            if text.trim().is_empty() {
+                continue;
+            }
+            let bad = |message: String| RecordError::Csv { line, message };
+            let fields: Vec<&str> = text.trim_end().split(',').collect();
+            if fields.len() != COLUMNS.len() {
+                return Err(bad(format!(
+                    "found {} fields, expected {} ({IMU_CSV_HEADER})",
+                    fields.len(),
+                    COLUMNS.len()
+                )));
+            }
+            let field = |i: usize| fields.get(i).copied().unwrap_or("").trim();
+            let stamp = field(0).parse::<u64>().map_err(|_| {
+                bad(format!("field `{}`: found `{}`, expected a whole number of ns", COLUMNS[0], excerpt(field(0))))
+            })?;
+            let mut values = [0.0f64; 6];
+            for (i, v) in values.iter_mut().enumerate() {
+                let (name, raw) = (COLUMNS.get(i + 1).copied().unwrap_or(""), field(i + 1));
+                *v = raw.parse::<f64>().ok().filter(|v| v.is_finite()).ok_or_else(|| {
+                    bad(format!("field `{name}`: found `{}`, expected a finite number", excerpt(raw)))
+                })?;
+            }
+            let [gx, gy, gz, ax, ay, az] = values;
+            return Ok(Some(ImuSample { stamp: Stamp(stamp), gyro_radps: [gx, gy, gz], accel_mps2: [ax, ay, az] }));
         }
-        self.line += 1;
-        let line = self.line;
-        let bad = |message: String| RecordError::Csv { line, message };
-        let mut fields = self.text.trim_end().split(',');
-        let stamp = fields
-            .next()
-            .and_then(|s| s.parse::<u64>().ok())
-            .ok_or_else(|| bad("the stamp is not a whole number of ns".into()))?;
-        let mut values = [0.0f64; 6];
-        for (i, v) in values.iter_mut().enumerate() {
-            *v = fields
-                .next()
-                .and_then(|s| s.parse::<f64>().ok())
-                .filter(|v| v.is_finite())
-                .ok_or_else(|| bad(format!("field {} is not a finite number", i + 2)))?;
-        }
-        if fields.next().is_some() {
-            return Err(bad("more than 7 fields".into()));
-        }
-        let [gx, gy, gz, ax, ay, az] = values;
-        Ok(Some(ImuSample { stamp: Stamp(stamp), gyro_radps: [gx, gy, gz], accel_mps2: [ax, ay, az] }))
     }
 }
 
@@ -108,14 +140,28 @@ impl<R: BufRead> Iterator for ImuCsvReader<R> {
     }
 }
 
+/// Where an error kind was first seen (the shape every `inspect` report gives its errors).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct ImuFirstError {
+    pub count: u64,
+    pub first_line: u64,
+    pub first_message: String,
+}
+
 /// What an `imu.csv` holds.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ImuReport {
+    /// "imu.csv".
+    pub format: String,
+    /// `samples`: the rows read.
+    pub counts: std::collections::BTreeMap<String, u64>,
+    /// A row that stopped the reading (everything before it is in the report).
+    pub errors: std::collections::BTreeMap<String, ImuFirstError>,
     pub samples: u64,
     /// Stamps of the first and last sample (s).
     pub first_s: f64,
     pub last_s: f64,
-    /// Sample interval (s).
+    /// Sample interval (s), to the microsecond.
     pub interval_s: Option<Spread>,
     /// Samples whose stamp is not after the one before.
     pub out_of_order: u64,
@@ -124,19 +170,46 @@ pub struct ImuReport {
     pub std: [f64; 6],
 }
 
-/// Reads a whole `imu.csv`; the first bad row stops it with its line number.
+/// Min, median and max of values counted to the microsecond: memory is the number of distinct
+/// intervals, not of samples.
+fn spread_of(counts: &std::collections::BTreeMap<u64, u64>) -> Option<Spread> {
+    let total: u64 = counts.values().sum();
+    let (min, max) = (*counts.keys().next()?, *counts.keys().next_back()?);
+    let mut seen = 0;
+    let median = counts.iter().find(|(_, c)| {
+        seen += **c;
+        seen > total / 2
+    });
+    let us = |v: u64| v as f64 * 1e-6;
+    Some(Spread { min: us(min), median: us(median.map_or(max, |(k, _)| *k)), max: us(max) })
+}
+
+/// Reads an `imu.csv` to its end, or to its first bad row (the report then says which, and holds the
+/// rows before it). A missing or wrong header is an error.
 pub fn inspect_imu(input: impl BufRead) -> Result<ImuReport, RecordError> {
     let mut reader = ImuCsvReader::new(input)?;
     let (mut n, mut out_of_order) = (0u64, 0u64);
     let (mut first, mut last) = (None::<Stamp>, None::<Stamp>);
-    let mut intervals = Vec::new();
+    let mut intervals_us = std::collections::BTreeMap::<u64, u64>::new();
     let (mut sum, mut sum_sq) = ([0.0f64; 6], [0.0f64; 6]);
-    while let Some(sample) = reader.next_sample()? {
+    let mut errors = std::collections::BTreeMap::new();
+    loop {
+        let sample = match reader.next_sample() {
+            Ok(Some(s)) => s,
+            Ok(None) => break,
+            Err(RecordError::Csv { line, message }) => {
+                errors
+                    .insert("bad row".to_owned(), ImuFirstError { count: 1, first_line: line, first_message: message });
+                break;
+            }
+            Err(e) => return Err(e),
+        };
         if let Some(prev) = last {
             if sample.stamp <= prev {
                 out_of_order += 1;
             } else {
-                intervals.push((sample.stamp.as_nanos() - prev.as_nanos()) as f64 * 1e-9);
+                let us = (sample.stamp.as_nanos() - prev.as_nanos()).div_ceil(1000);
+                *intervals_us.entry(us).or_default() += 1;
             }
         }
         first.get_or_insert(sample.stamp);
@@ -155,10 +228,13 @@ pub fn inspect_imu(input: impl BufRead) -> Result<ImuReport, RecordError> {
         *d = (q / count - m * m).max(0.0).sqrt();
     }
     Ok(ImuReport {
+        format: "imu.csv".into(),
+        counts: [("samples".to_owned(), n)].into_iter().collect(),
+        errors,
         samples: n,
         first_s: first.map_or(0.0, Stamp::as_secs_f64),
         last_s: last.map_or(0.0, Stamp::as_secs_f64),
-        interval_s: Spread::of(intervals),
+        interval_s: spread_of(&intervals_us),
         out_of_order,
         mean,
         std,
@@ -168,6 +244,9 @@ pub fn inspect_imu(input: impl BufRead) -> Result<ImuReport, RecordError> {
 impl ImuReport {
     pub fn render(&self, name: &str) -> String {
         let mut s = format!("{name}: IMU samples, {} over {:.3} – {:.3} s\n", self.samples, self.first_s, self.last_s);
+        for (kind, e) in &self.errors {
+            s += &format!("{kind}: line {}: {}; the report covers the rows before it\n", e.first_line, e.first_message);
+        }
         if let Some(i) = self.interval_s {
             s += &format!(
                 "interval: min {:.2} ms, median {:.2} ms ({:.1} Hz), max {:.2} ms; {} out of order\n",
