@@ -387,3 +387,98 @@ fn configuration_errors_name_the_key_and_the_place_in_the_files_words() {
     check("angles.toml", b"[lidar]\nangles_file = \"/nonexistent/angles.csv\"\n", &[":2:", "`lidar.angles_file`"]);
     check("threads.toml", b"[odometry]\nthreads = 0\n", &["`odometry.threads`"]);
 }
+
+// ---- 15. duplicated and shuffled packets ----
+
+/// The recording's capture with its records rearranged: `order` gives the source record of each.
+fn rearranged_capture(dir: &Path, name: &str, order: impl Fn(usize) -> Vec<usize>) -> PathBuf {
+    let bytes = std::fs::read(recording().join("lidar.pcap")).unwrap();
+    let (header, mut rest) = bytes.split_at(24);
+    let mut records = Vec::new();
+    while rest.len() >= 16 {
+        let len = u32::from_le_bytes(rest[8..12].try_into().unwrap()) as usize;
+        records.push(&rest[..16 + len]);
+        rest = &rest[16 + len..];
+    }
+    let mut out = header.to_vec();
+    for i in order(records.len()) {
+        out.extend_from_slice(records[i]);
+    }
+    let path = dir.join(name);
+    std::fs::write(&path, out).unwrap();
+    path
+}
+
+#[test]
+fn duplicated_or_shuffled_packets_are_counted_once_and_lose_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let report = |p: &Path| -> serde_json::Value {
+        let o = run(&["inspect", p.to_str().unwrap(), "--json"]);
+        assert_exit(&o, 0);
+        serde_json::from_slice(&o.stdout).unwrap()
+    };
+    let plain = report(&recording().join("lidar.pcap"));
+    let twice = rearranged_capture(tmp.path(), "twice.pcap", |n| (0..n).flat_map(|i| [i, i]).collect());
+    let t = report(&twice);
+    assert_eq!(t["points"], plain["points"], "duplicates give their points once");
+    assert_eq!(
+        t["scan_counts"]["duplicate_packets"].as_u64().unwrap(),
+        plain["records"].as_u64().unwrap() - t["device_info_packets"].as_u64().unwrap() / 2,
+        "{}",
+        t["scan_counts"]
+    );
+    // a fixed shuffle of every record
+    let shuffled = rearranged_capture(tmp.path(), "shuffled.pcap", |n| (0..n).map(|k| (k * 7919) % n).collect());
+    let s = report(&shuffled);
+    let lost = s["scan_counts"]["lost_packets"].as_u64().unwrap();
+    assert!(lost < 5, "{lost} lost of {} records", s["records"]);
+    assert_eq!(s["scan_counts"]["duplicate_packets"], 0);
+    assert_eq!(s["records"], plain["records"]);
+}
+
+// ---- 19. VLP-16 firmware quirks ----
+
+#[test]
+fn a_vlp16_with_another_factory_byte_and_long_position_headers_decodes_by_the_configured_model() {
+    let tmp = tempfile::tempdir().unwrap();
+    let src = std::fs::read(
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures/lidar/vlp16-dual/vlp16_dual_derived.pcap"),
+    )
+    .unwrap();
+    let (header, mut rest) = src.split_at(24);
+    let mut out = header.to_vec();
+    let mut first: Option<Vec<u8>> = None;
+    while rest.len() >= 16 {
+        let len = u32::from_le_bytes(rest[8..12].try_into().unwrap()) as usize;
+        let mut rec = rest[..16 + len].to_vec();
+        // the factory byte is the payload's last byte, the frame's last
+        let last = rec.len() - 1;
+        rec[last] = 0x21;
+        first.get_or_insert_with(|| rec.clone());
+        out.extend_from_slice(&rec);
+        rest = &rest[16 + len..];
+    }
+    // a position packet: the first record's frame cut to a 512-byte payload, with the IP total
+    // length left claiming the data packet's 1206
+    let mut pos = first.unwrap();
+    let eth_ip_udp = pos.len() - 16 - 1206;
+    pos.truncate(16 + eth_ip_udp + 512);
+    let frame_len = (pos.len() - 16) as u32;
+    pos[8..12].copy_from_slice(&frame_len.to_le_bytes());
+    pos[12..16].copy_from_slice(&frame_len.to_le_bytes());
+    let udp_len_at = 16 + eth_ip_udp - 4;
+    pos[udp_len_at..udp_len_at + 2].copy_from_slice(&(8u16 + 512).to_be_bytes());
+    out.extend_from_slice(&pos);
+    let pcap = tmp.path().join("vlp.pcap");
+    std::fs::write(&pcap, out).unwrap();
+    let config = tmp.path().join("vlp.toml");
+    std::fs::write(&config, "[lidar]\nmodel = \"vlp16\"\nmsop_port = 2368\n").unwrap();
+    let o = run(&["--config", config.to_str().unwrap(), "inspect", pcap.to_str().unwrap(), "--json"]);
+    assert_exit(&o, 0);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(v["points"].as_u64().unwrap() > 50_000, "{}", v["points"]);
+    assert_eq!(v["counts"]["POSITION"], 1, "{}", v["counts"]);
+    assert!(v["errors"].as_object().unwrap().is_empty(), "{}", v["errors"]);
+    assert!(text(&o.stderr).contains("factory byte 0x21"), "warned once: {}", text(&o.stderr));
+    assert_eq!(text(&o.stderr).matches("factory byte").count(), 1);
+}

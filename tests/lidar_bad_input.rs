@@ -116,9 +116,11 @@ fn swapped_models_are_rejected_by_magic_or_length() {
         helios_stream.decode(&rs_difop, &mut out),
         Err(DecodeError::WrongModel { expected: PacketKind::Helios16pDifop, found: PacketKind::Rs16Difop })
     );
+    // decoded as the configured VLP-16 whatever the factory byte (some firmware writes 0x21)
     let mut puck = vlp.clone();
-    puck[1205] = 0x24;
-    assert_eq!(vl.decode(&puck, &mut out), Err(DecodeError::UnknownProduct(0x24)));
+    puck[1205] = 0x21;
+    assert_eq!(vl.decode(&puck, &mut out).unwrap().factory_byte, Some(0x21));
+    out.clear();
     let mut mode = vlp.clone();
     mode[1204] = 0x00;
     assert_eq!(vl.decode(&mode, &mut out), Err(DecodeError::UnknownReturnMode(0)));
@@ -179,6 +181,7 @@ fn info(times_us: u64, azimuths: [u16; 12]) -> PacketInfo {
         dual_return: false,
         out_of_range: 0,
         duplicate_returns: 0,
+        factory_byte: None,
     }
 }
 

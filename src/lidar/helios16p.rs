@@ -231,6 +231,7 @@ impl Helios16pDecoder {
             dual_return: self.return_mode == ReturnMode::Dual,
             out_of_range: info.out_of_range,
             duplicate_returns: info.duplicate_returns,
+            factory_byte: None,
         })
     }
 }

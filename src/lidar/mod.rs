@@ -81,6 +81,8 @@ pub struct PacketInfo {
     pub out_of_range: u16,
     /// Second returns dropped because they repeat the first (dual-return mode).
     pub duplicate_returns: u16,
+    /// The factory byte of a Velodyne packet (0x22 for a VLP-16; some firmware writes others).
+    pub factory_byte: Option<u8>,
 }
 
 /// The kinds of packet we know, told apart by [`detect`].
@@ -91,16 +93,19 @@ pub enum PacketKind {
     Helios16pMsop,
     Helios16pDifop,
     Vlp16Data,
+    /// A VLP-16 position packet (GPS/PPS status): counted, not decoded.
+    Vlp16Position,
     Unknown,
 }
 
 impl PacketKind {
-    pub const ALL: [PacketKind; 6] = [
+    pub const ALL: [PacketKind; 7] = [
         PacketKind::Rs16Msop,
         PacketKind::Rs16Difop,
         PacketKind::Helios16pMsop,
         PacketKind::Helios16pDifop,
         PacketKind::Vlp16Data,
+        PacketKind::Vlp16Position,
         PacketKind::Unknown,
     ];
 
@@ -111,6 +116,7 @@ impl PacketKind {
             PacketKind::Helios16pMsop => "RS-Helios-16P MSOP",
             PacketKind::Helios16pDifop => "RS-Helios-16P DIFOP",
             PacketKind::Vlp16Data => "VLP-16 data",
+            PacketKind::Vlp16Position => "VLP-16 position",
             PacketKind::Unknown => "unknown",
         }
     }
@@ -122,6 +128,7 @@ impl PacketKind {
             PacketKind::Rs16Msop | PacketKind::Helios16pMsop => "MSOP",
             PacketKind::Rs16Difop | PacketKind::Helios16pDifop => "DIFOP",
             PacketKind::Vlp16Data => "DATA",
+            PacketKind::Vlp16Position => "POSITION",
             PacketKind::Unknown => "unknown",
         }
     }
@@ -155,6 +162,7 @@ pub fn detect(payload: &[u8]) -> PacketKind {
             }
         }
         vlp16::PACKET_LEN if payload.starts_with(&[0xFF, 0xEE]) => PacketKind::Vlp16Data,
+        vlp16::POSITION_PACKET_LEN => PacketKind::Vlp16Position,
         _ => PacketKind::Unknown,
     }
 }
@@ -172,8 +180,6 @@ pub enum DecodeError {
     BadBlockFlag { block: u8, flag: u16 },
     #[error("block {block}: azimuth {azimuth_cdeg} is not in 0..36000 (0.01°)")]
     BadAzimuth { block: u8, azimuth_cdeg: u16 },
-    #[error("product byte {0:#04x} is not a VLP-16 (0x22)")]
-    UnknownProduct(u8),
     #[error("return-mode byte {0:#04x} is not one we know")]
     UnknownReturnMode(u8),
 }
@@ -186,20 +192,18 @@ pub enum ErrorKind {
     WrongModel,
     BadBlockFlag,
     BadAzimuth,
-    UnknownProduct,
     UnknownReturnMode,
     /// A capture record that is not Ethernet/IPv4/UDP (or is an IP fragment).
     NotUdp,
 }
 
 impl ErrorKind {
-    pub const ALL: [ErrorKind; 8] = [
+    pub const ALL: [ErrorKind; 7] = [
         ErrorKind::WrongLength,
         ErrorKind::BadMagic,
         ErrorKind::WrongModel,
         ErrorKind::BadBlockFlag,
         ErrorKind::BadAzimuth,
-        ErrorKind::UnknownProduct,
         ErrorKind::UnknownReturnMode,
         ErrorKind::NotUdp,
     ];
@@ -211,7 +215,6 @@ impl ErrorKind {
             ErrorKind::WrongModel => "wrong model",
             ErrorKind::BadBlockFlag => "bad block flag",
             ErrorKind::BadAzimuth => "bad azimuth",
-            ErrorKind::UnknownProduct => "unknown product",
             ErrorKind::UnknownReturnMode => "unknown return mode",
             ErrorKind::NotUdp => "not UDP/IPv4",
         }
@@ -232,7 +235,6 @@ impl DecodeError {
             DecodeError::WrongModel { .. } => ErrorKind::WrongModel,
             DecodeError::BadBlockFlag { .. } => ErrorKind::BadBlockFlag,
             DecodeError::BadAzimuth { .. } => ErrorKind::BadAzimuth,
-            DecodeError::UnknownProduct(_) => ErrorKind::UnknownProduct,
             DecodeError::UnknownReturnMode(_) => ErrorKind::UnknownReturnMode,
         }
     }

@@ -322,7 +322,12 @@ fn udp_of_ipv4(ip: &[u8]) -> Result<Datagram, NotUdp> {
         return Err(NotUdp::NotIpv4(0x0800));
     }
     let ihl = usize::from(v_ihl & 0x0F) * 4;
-    let total = usize::from(u16::from_be_bytes([get(ip, 2)?, get(ip, 3)?]));
+    let mut total = usize::from(u16::from_be_bytes([get(ip, 2)?, get(ip, 3)?]));
+    if total > ip.len() && ip.len() >= ihl + 8 {
+        // some VLP-16 firmware writes a total length longer than the frame into its position
+        // packets' IP header: the datagram is what the frame holds, if its UDP length fits in it
+        total = ip.len();
+    }
     if ihl < 20 || total < ihl + 8 || total > ip.len() {
         return Err(NotUdp::Truncated);
     }
@@ -464,5 +469,19 @@ mod tests {
         let s = fast.pace(Duration::from_millis(7), &c2, &mut |_| panic!("no sleep when fast"));
         assert_eq!(s, Stamp::from_millis(100));
         assert_eq!(fast.pace(Duration::from_millis(9), &c2, &mut |_| panic!()), Stamp::from_millis(102));
+    }
+
+    #[test]
+    fn an_ip_total_length_longer_than_the_frame_is_read_by_its_udp_length() {
+        let mut f = udp_frame(&[7u8; 512], 8308);
+        // IP header at 18 (behind the VLAN tag): the total length claims 100 bytes more
+        let claimed = u16::from_be_bytes([f[20], f[21]]) + 100;
+        f[20..22].copy_from_slice(&claimed.to_be_bytes());
+        let d = udp_of_frame(1, &f).unwrap();
+        assert_eq!(d.payload.len(), 512);
+        // a UDP length that does not fit either is still refused
+        let ulen_at = 18 + 20 + 4;
+        f[ulen_at..ulen_at + 2].copy_from_slice(&900u16.to_be_bytes());
+        assert_eq!(udp_of_frame(1, &f), Err(NotUdp::Truncated));
     }
 }

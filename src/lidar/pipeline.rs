@@ -101,6 +101,10 @@ pub struct PipelineCounts {
     pub errors: BTreeMap<String, FirstPacket>,
     pub model: Option<LidarModel>,
     pub device_info_packets: u64,
+    /// VLP-16 position packets (GPS/PPS status), counted and not decoded.
+    pub position_packets: u64,
+    /// Velodyne packets whose factory byte is not the configured model's, by byte (decoded anyway).
+    pub factory_bytes: BTreeMap<String, u64>,
     pub points: u64,
     pub out_of_range: u64,
     pub duplicate_returns: u64,
@@ -162,6 +166,10 @@ impl ScanPipeline {
         let kind = detect(payload);
         *self.counts.packets.entry(kind.name().to_owned()).or_default() += 1;
         *self.counts.counts.entry(kind.wire_name().to_owned()).or_default() += 1;
+        if kind == PacketKind::Vlp16Position {
+            self.counts.position_packets += 1;
+            return None;
+        }
         if self.decoder.is_none() && self.fixed_model.is_none() {
             match model_of(kind) {
                 Some(m) => {
@@ -202,11 +210,27 @@ impl ScanPipeline {
                 None
             }
             Ok(Decoded::Points(info)) => {
-                self.counts.points += self.points.len() as u64;
-                self.counts.out_of_range += u64::from(info.out_of_range);
-                self.counts.duplicate_returns += u64::from(info.duplicate_returns);
+                if let Some(f) = info.factory_byte.filter(|f| *f != super::vlp16::PRODUCT_VLP16) {
+                    let n = self.counts.factory_bytes.entry(format!("{f:#04x}")).or_default();
+                    if *n == 0 {
+                        tracing::warn!(
+                            "VLP-16 packets with factory byte {f:#04x} (a VLP-16 writes 0x22): decoding them as the configured VLP-16"
+                        );
+                    }
+                    *n += 1;
+                }
+                let before = self.assembler.counts();
                 let scan = self.assembler.push(&info, &self.points, d.stamp);
-                self.counts.scans = self.assembler.counts();
+                let after = self.assembler.counts();
+                // a duplicate or a packet too late for its scan gives no point
+                if after.duplicate_packets == before.duplicate_packets
+                    && after.late_packets_dropped == before.late_packets_dropped
+                {
+                    self.counts.points += self.points.len() as u64;
+                    self.counts.out_of_range += u64::from(info.out_of_range);
+                    self.counts.duplicate_returns += u64::from(info.duplicate_returns);
+                }
+                self.counts.scans = after;
                 scan
             }
             Err(e) => {

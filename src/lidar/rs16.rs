@@ -543,6 +543,7 @@ impl Rs16Decoder {
             dual_return: dual,
             out_of_range: info.out_of_range,
             duplicate_returns: info.duplicate_returns,
+            factory_byte: None,
         })
     }
 }

@@ -22,6 +22,12 @@
 //!   the split. A packet with the same sensor time as the previous one is a duplicate, dropped.
 //! - **Bounds**: a scan holds at most [`ScanLimits::max_packets`] packets; past that it is
 //!   emitted as incomplete (a sensor whose azimuth never crosses the split cannot grow memory).
+//! - **The stream's totals** ([`ScanAssembler::flush`]): the packets seen are kept as one bit per
+//!   packet slot of sensor time (a few hundred kB for an hour), so that a packet seen twice, however
+//!   far apart, is a duplicate (dropped, its points not taken twice), and at the end of the stream
+//!   the lost packets are the empty slots within the span — holes up to [`MAX_GAP_NS`] long; longer
+//!   ones are stream breaks — whatever order the packets came in. (While the stream runs, the
+//!   counters are the running estimates above.)
 
 use super::{PacketInfo, PacketPoint};
 use crate::msg::{Scan, ScanPoint};
@@ -79,6 +85,52 @@ pub struct ScanAssembler {
     /// Sensor time and duration of the newest packet so far.
     prev_time: Option<(u64, u32, Option<u64>)>,
     counts: ScanCounts,
+    ledger: Ledger,
+}
+
+/// One bit per packet slot of sensor time: which packets the stream has carried.
+#[derive(Debug, Default)]
+struct Ledger {
+    /// First packet's sensor time, the packet duration and the clock's period.
+    origin: Option<(u64, u32, Option<u64>)>,
+    words: std::collections::BTreeMap<i64, u64>,
+}
+
+impl Ledger {
+    /// Marks the slot of a packet at sensor time `t`; false if it was marked already (a duplicate).
+    fn mark(&mut self, t: u64, duration_ns: u32, period: Option<u64>) -> bool {
+        let (t0, d, p) = *self.origin.get_or_insert((t, duration_ns.max(1), period));
+        let delta = time_delta(t, t0, p);
+        let slot = (delta + i128::from(d) / 2).div_euclid(i128::from(d));
+        let Ok(slot) = i64::try_from(slot) else { return true };
+        let word = self.words.entry(slot.div_euclid(64)).or_default();
+        let bit = 1u64 << slot.rem_euclid(64);
+        let fresh = *word & bit == 0;
+        *word |= bit;
+        fresh
+    }
+
+    /// (lost packets, stream breaks): the empty slots between marked ones, holes longer than
+    /// [`MAX_GAP_NS`] counted as breaks instead.
+    fn holes(&self) -> Option<(u64, u64)> {
+        let (_, d, _) = self.origin?;
+        let max_gap_slots = MAX_GAP_NS / u64::from(d);
+        let (mut lost, mut breaks) = (0u64, 0u64);
+        let mut last: Option<i64> = None;
+        for (&w, &bits) in &self.words {
+            let mut b = bits;
+            while b != 0 {
+                let slot = w * 64 + i64::from(b.trailing_zeros());
+                b &= b - 1;
+                if let Some(prev) = last {
+                    let hole = u64::try_from(slot - prev - 1).unwrap_or(0);
+                    if hole > max_gap_slots { breaks += 1 } else { lost += hole }
+                }
+                last = Some(slot);
+            }
+        }
+        Some((lost, breaks))
+    }
 }
 
 /// The signed sensor-time difference `t − prev`, wrapping with the clock's period.
@@ -121,6 +173,7 @@ impl ScanAssembler {
             prev_block_az: None,
             prev_time: None,
             counts: ScanCounts::default(),
+            ledger: Ledger::default(),
         }
     }
 
@@ -132,6 +185,12 @@ impl ScanAssembler {
     /// `stamp`. Returns the scan it completed, if any.
     pub fn push(&mut self, info: &PacketInfo, points: &[PacketPoint], stamp: Stamp) -> Option<Scan> {
         self.counts.packets += 1;
+        if let Some(t) = info.sensor_time_ns
+            && !self.ledger.mark(t, info.duration_ns, info.sensor_clock_period_ns)
+        {
+            self.counts.duplicate_packets += 1;
+            return None;
+        }
         let mut finished = None;
         let mut lost = 0u32;
         if let (Some(t), Some((prev, prev_duration, period))) = (info.sensor_time_ns, self.prev_time) {
@@ -206,8 +265,13 @@ impl ScanAssembler {
         finished
     }
 
-    /// Emits the scan in progress (at the end of a stream).
+    /// Emits the scan in progress (at the end of a stream), and sets the stream's lost packets and
+    /// breaks from the packets it carried (see the module docs).
     pub fn flush(&mut self) -> Option<Scan> {
+        if let Some((lost, breaks)) = self.ledger.holes() {
+            self.counts.lost_packets = lost;
+            self.counts.stream_breaks = breaks;
+        }
         self.finish(false)
     }
 
@@ -316,6 +380,7 @@ mod tests {
             dual_return: false,
             out_of_range: 0,
             duplicate_returns: 0,
+            factory_byte: None,
         };
         (info, pts)
     }
@@ -356,8 +421,8 @@ mod tests {
         assert_eq!(s.points.len(), 36);
         assert_eq!((s.lost_packets, s.reordered_packets), (1, 1));
         asm.push(&a, &pa, Stamp(4));
-        assert_eq!(asm.counts().duplicate_packets, 0, "a new scan: a is older than c, reordered and late");
-        assert_eq!(asm.counts().late_packets_dropped, 1);
+        assert_eq!(asm.counts().duplicate_packets, 1, "a again, after its scan is out: the same packet twice");
+        assert_eq!(asm.counts().late_packets_dropped, 0);
     }
 
     #[test]
@@ -401,5 +466,35 @@ mod tests {
         assert!(asm.push(&b, &pb, Stamp(2)).is_some());
         assert_eq!(asm.counts().stream_breaks, 1);
         assert_eq!(time_delta(5, 3_600_000_000_000 - 5, Some(3_600_000_000_000)), 10);
+    }
+
+    #[test]
+    fn a_shuffled_and_duplicated_stream_loses_nothing_and_takes_each_packet_once() {
+        let packets: Vec<(PacketInfo, Vec<PacketPoint>)> =
+            (0..300u64).map(|i| packet(1_000_000 + 1332 * i, ((480 * i) % 36_000) as u32, 40)).collect();
+        // every packet twice, far apart, in a shuffled order (a fixed permutation)
+        let mut order: Vec<usize> = (0..600).map(|k| (k * 7919) % 300).collect();
+        order.extend((0..300).rev());
+        let mut asm = ScanAssembler::new(0, ScanLimits::default());
+        let mut points = 0;
+        for &i in order.iter().take(600) {
+            let (info, pts) = &packets[i];
+            if let Some(s) = asm.push(info, pts, Stamp(i as u64)) {
+                points += s.points.len();
+            }
+        }
+        points += asm.flush().map_or(0, |s| s.points.len());
+        let c = asm.counts();
+        assert_eq!((c.lost_packets, c.stream_breaks), (0, 0), "{c:?}");
+        assert_eq!(c.duplicate_packets, 300, "{c:?}");
+        assert!(points <= 300 * 12, "a packet's points taken twice: {points}");
+        // a hole of two packets is two lost; a pause of two seconds is a break
+        let mut asm = ScanAssembler::new(0, ScanLimits::default());
+        for t in [0u64, 1, 2, 5, 6, 2000, 2001] {
+            let (info, pts) = packet(1_000_000 + 1332 * t, 0, 40);
+            asm.push(&info, &pts, Stamp(t));
+        }
+        asm.flush();
+        assert_eq!((asm.counts().lost_packets, asm.counts().stream_breaks), (2, 1));
     }
 }

@@ -24,7 +24,10 @@ pub const DATA_PORT: u16 = 2368;
 pub const DISTANCE_RESOLUTION_M: f32 = 0.002;
 const BLOCKS: usize = 12;
 const BLOCK_LEN: usize = 100;
-const PRODUCT_VLP16: u8 = 0x22;
+/// The factory byte of a VLP-16.
+pub const PRODUCT_VLP16: u8 = 0x22;
+/// A VLP-16 position packet (GPS/PPS status, NMEA) is this long, sent to port 8308.
+pub const POSITION_PACKET_LEN: usize = 512;
 const MODE_STRONGEST: u8 = 0x37;
 const MODE_LAST: u8 = 0x38;
 const MODE_DUAL: u8 = 0x39;
@@ -101,10 +104,9 @@ impl Vlp16Decoder {
                 return Err(DecodeError::BadAzimuth { block: i as u8, azimuth_cdeg: *r });
             }
         }
+        // decoded as the configured model whatever the factory byte says, as Velodyne's own driver
+        // does (some VLP-16 firmware writes 0x21); the pipeline warns once
         let product = byte(b, 1205);
-        if product != PRODUCT_VLP16 {
-            return Err(DecodeError::UnknownProduct(product));
-        }
         let mode_byte = byte(b, 1204);
         let mode = match (self.options.return_mode, mode_byte) {
             (Some(m), _) => m,
@@ -171,6 +173,7 @@ impl Vlp16Decoder {
             dual_return: dual,
             out_of_range,
             duplicate_returns: duplicates,
+            factory_byte: Some(product),
         })
     }
 }
