@@ -23,7 +23,7 @@ fn tracker(c: &mut Criterion) {
     let layout = OrchardLayout::paper_experiment();
     let (geo, _) = layout.serpentine(ZoneChoice::Auto).unwrap_or_else(|e| panic!("{e}"));
     let frame = geo.start_frame(ZoneChoice::Auto, "orchard").unwrap_or_else(|e| panic!("{e}"));
-    let route = geo.to_route(&frame, "orchard").unwrap_or_else(|e| panic!("{e}"));
+    let route = geo.to_route(&frame, "orchard", 1.0).unwrap_or_else(|e| panic!("{e}"));
     let config = Config::default();
     let settings = TrackerSettings::new(&config.vehicle, &config.path, &config.control);
     c.bench_function("tracker_step", |b| {

@@ -222,7 +222,7 @@ pub enum ControlCommand {
     /// headland turns, 376 m in all, with 2 % slip on the left track, ±5 % random slip and 2 cm/s side slip.
     Track {
         /// Route file: GeoJSON (LineString, MultiLineString, Feature or FeatureCollection) or CSV
-        /// lat,lon[,speed_mps].
+        /// lat,lon[,speed_mps]; `-` reads standard input.
         #[arg(long)]
         route: Option<PathBuf>,
         /// Output folder.
@@ -245,6 +245,7 @@ pub enum ControlCommand {
 
 #[derive(Debug, Args)]
 pub struct InspectArgs {
+    /// The file (`-`: standard input).
     pub file: PathBuf,
     /// Print one JSON object (format, counts, errors, …) instead of the text summary.
     #[arg(long)]
@@ -321,7 +322,7 @@ pub struct AlignArgs {
 /// Arguments of `orchard-nav odometry`.
 #[derive(Debug, Clone, Args)]
 pub struct OdometryArgs {
-    /// LiDAR capture (pcap or pcapng) to run over.
+    /// LiDAR capture (pcap or pcapng) to run over (`-`: standard input).
     #[arg(long, conflicts_with = "scans_dir", required_unless_present = "scans_dir")]
     pub pcap: Option<PathBuf>,
     /// Folder of scans (PLY, PCD or x y z text), sorted by name.
@@ -354,9 +355,9 @@ pub struct OdometryArgs {
 
 #[derive(Debug, Args)]
 pub struct EvaluateArgs {
-    /// The true trajectory (TUM).
+    /// The true trajectory (TUM; `-`: standard input).
     pub truth: PathBuf,
-    /// The estimate (TUM), in its own frame.
+    /// The estimate (TUM), in its own frame (`-`: standard input).
     pub estimate: PathBuf,
     /// Segment length of the relative error (m, above 0).
     #[arg(long, default_value_t = 10.0, value_parser = segment_m)]
@@ -577,14 +578,31 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
     match cli.command {
         Command::CheckConfig { file } => cmd::check_config::run(file.as_deref().or(config)),
         Command::Geo(c) => cmd::geo::run(c, &cmd::load_config(config)?),
-        Command::Route(c) => cmd::route::run(c),
+        Command::Route(c) => cmd::route::run(c, &cmd::load_config(config)?),
         Command::Control(c) => cmd::control::run(c, cmd::load_config(config)?),
         Command::Inspect(a) => cmd::inspect::run(&a, &cmd::load_config(config)?),
-        Command::Simulate(a) => cmd::simulate::run(&a),
+        Command::Simulate(a) => {
+            refuse_config(config, "simulate", "the scenario file describes the vehicle and its devices")?;
+            cmd::simulate::run(&a)
+        }
         Command::SimVehicle(a) => cmd::sim_vehicle::run(&a, &cmd::load_config(config)?),
         Command::Align(a) => cmd::align::run(&a, &cmd::load_config(config)?),
         Command::Odometry(a) => cmd::odometry::run(&a, &cmd::load_config(config)?),
-        Command::Evaluate(a) => cmd::evaluate::run(&a),
+        Command::Evaluate(a) => {
+            refuse_config(config, "evaluate", "it compares two trajectories and has no setting")?;
+            cmd::evaluate::run(&a)
+        }
+    }
+}
+
+/// A command that takes no configuration says so, rather than ignoring `--config`.
+fn refuse_config(config: Option<&std::path::Path>, command: &str, why: &str) -> Result<(), Failure> {
+    match config {
+        Some(p) => Err(Failure {
+            status: Exit::Usage,
+            error: anyhow::anyhow!("--config {} does not apply to `{command}`: {why}", p.display()),
+        }),
+        None => Ok(()),
     }
 }
 

@@ -268,3 +268,44 @@ fn inspect_dump_of_a_capture_needs_a_folder() {
     assert_eq!(out.status.code(), Some(2));
     assert!(text(&out.stderr).contains("--scans-out"));
 }
+
+/// The one table of exit codes: the README's, the `--help` text's, and a command that ends with each.
+#[test]
+fn the_exit_codes_are_the_readmes_and_every_one_happens() {
+    let readme = std::fs::read_to_string(root().join("README.md")).unwrap();
+    let rows: Vec<(i32, String)> = readme
+        .lines()
+        .skip_while(|l| !l.starts_with("| exit status |"))
+        .skip(2)
+        .take_while(|l| l.starts_with('|'))
+        .map(|l| {
+            let cells: Vec<&str> = l.trim_matches('|').split('|').map(str::trim).collect();
+            (cells[0].parse().unwrap(), cells[1].to_owned())
+        })
+        .collect();
+    let codes: Vec<i32> = rows.iter().map(|r| r.0).collect();
+    assert_eq!(codes, [0, 1, 2, 3], "{rows:?}");
+    let help = text(&bin().arg("--help").output().unwrap().stdout);
+    for (code, meaning) in &rows[1..] {
+        assert!(
+            help.contains(&format!("{code} {meaning}"))
+                || help.contains(&format!("{code} {}", meaning.replace("failed", "failure"))),
+            "--help lacks `{code} {meaning}`: {help}"
+        );
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().to_str().unwrap();
+    assert_eq!(
+        bin().args(["check-config", root().join("config.toml").to_str().unwrap()]).output().unwrap().status.code(),
+        Some(0)
+    );
+    assert_eq!(
+        bin().args(["control", "track", "--out", out, "--max-duration", "5"]).output().unwrap().status.code(),
+        Some(1)
+    );
+    assert_eq!(
+        bin().args(["control", "track", "--out", out, "--max-duration", "-5"]).output().unwrap().status.code(),
+        Some(2)
+    );
+    assert_eq!(run_with_stdin(&["geo", "forward"], "40,abc\n").status.code(), Some(3));
+}

@@ -153,7 +153,7 @@ fn drive(layout: &OrchardLayout, slip: SlipParams, seed: u64) -> (Vec<orchard_na
     let c = Config::default();
     let (geo, _) = layout.serpentine(ZoneChoice::Auto).unwrap();
     let frame = OdomFrame::at_start(layout.start, layout.bearing_deg, ZoneChoice::Auto).unwrap();
-    let route = geo.to_route(&frame, "orchard").unwrap();
+    let route = geo.to_route(&frame, "orchard", 1.0).unwrap();
     let length = route.length_m();
     let mut plant = PlantParams::from_vehicle(&c.vehicle);
     plant.slip = slip;

@@ -482,3 +482,113 @@ fn a_vlp16_with_another_factory_byte_and_long_position_headers_decodes_by_the_co
     assert!(text(&o.stderr).contains("factory byte 0x21"), "warned once: {}", text(&o.stderr));
     assert_eq!(text(&o.stderr).matches("factory byte").count(), 1);
 }
+
+// ---- 10. --config used or refused ----
+
+#[test]
+fn a_configuration_is_used_or_refused_never_ignored() {
+    for args in [&["simulate", "--out", "x"][..], &["evaluate", "a.tum", "b.tum"][..]] {
+        let mut all = vec!["--config", "/nonexistent/config.toml"];
+        all.extend_from_slice(args);
+        let o = run(&all);
+        assert_exit(&o, 2);
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tmp.path().join("c.toml");
+    std::fs::write(&cfg, "[geo]\nzone = 20\n").unwrap();
+    let c = cfg.to_str().unwrap();
+    assert_exit(
+        &run(&[
+            "--config",
+            "/nonexistent/config.toml",
+            "route",
+            "orchard",
+            "--rows",
+            "3",
+            "--spacing",
+            "3.5",
+            "--length",
+            "20",
+            "--start",
+            "40,116",
+            "--bearing",
+            "0",
+        ]),
+        2,
+    );
+    // route uses [geo] zone: a point in zone 20 projected into 20, not its own 20 … and 121.5° E into 20 too
+    let o = run(&[
+        "--config",
+        c,
+        "route",
+        "orchard",
+        "--rows",
+        "3",
+        "--spacing",
+        "3.5",
+        "--length",
+        "20",
+        "--start",
+        "40,121.5",
+        "--bearing",
+        "0",
+    ]);
+    assert_exit(&o, 0);
+    let o2 = run(&[
+        "route",
+        "orchard",
+        "--rows",
+        "3",
+        "--spacing",
+        "3.5",
+        "--length",
+        "20",
+        "--start",
+        "40,121.5",
+        "--bearing",
+        "0",
+    ]);
+    assert_exit(&o2, 0);
+    assert_ne!(o.stdout, o2.stdout, "the zone of the configuration changes the route's ground geometry");
+}
+
+// ---- 11, 12. routes people could feed ----
+
+#[test]
+fn a_route_too_fast_or_with_a_gap_is_refused_and_a_route_reads_from_stdin() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().to_str().unwrap();
+    let csv = tmp.path().join("fast.csv");
+    std::fs::write(&csv, "lat,lon,speed_mps\n40.0,116.0,0.3\n40.0002,116.0,100\n").unwrap();
+    let o = run(&["control", "track", "--route", csv.to_str().unwrap(), "--out", out]);
+    assert_exit(&o, 3);
+    assert!(text(&o.stderr).contains("speed 100 m/s is more than vehicle.max_track_speed_mps"), "{}", text(&o.stderr));
+    let gap = tmp.path().join("gap.geojson");
+    std::fs::write(&gap, r#"{"type":"MultiLineString","coordinates":[[[116.0,40.0],[116.0,40.0002]],[[116.0,40.0011],[116.0,40.0013]]]}"#).unwrap();
+    let o = run(&["control", "track", "--route", gap.to_str().unwrap(), "--out", out]);
+    assert_exit(&o, 3);
+    assert!(text(&o.stderr).contains("from where the one before it ended"), "{}", text(&o.stderr));
+    let o = run_with_stdin(&["control", "track", "--route", "-", "--out", out], b"40.0,116.0\n40.0001,116.0\n");
+    assert_exit(&o, 0);
+}
+
+// ---- 4. `-` for standard input where a file is read ----
+
+#[test]
+fn files_can_come_from_standard_input() {
+    let gnss = std::fs::read(recording().join("gnss.raw")).unwrap();
+    let o = run_with_stdin(&["inspect", "-", "--json"], &gnss);
+    assert_exit(&o, 0);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(v["fixes"].as_u64().unwrap() >= 29, "{}", v["fixes"]);
+    let pcap = std::fs::read(recording().join("lidar.pcap")).unwrap();
+    let o = run_with_stdin(&["inspect", "-", "--json"], &pcap);
+    assert_exit(&o, 0);
+    let tmp = tempfile::tempdir().unwrap();
+    let poses = tmp.path().join("p.tum");
+    let o = run_with_stdin(&["odometry", "--pcap", "-", "--out", poses.to_str().unwrap(), "--max-scans", "5"], &pcap);
+    assert_exit(&o, 0);
+    let truth = std::fs::read(recording().join("truth.tum")).unwrap();
+    let o = run_with_stdin(&["evaluate", "-", recording().join("truth.tum").to_str().unwrap()], &truth);
+    assert_exit(&o, 0);
+}

@@ -91,8 +91,9 @@ pub fn run(cmd: ControlCommand, mut config: Config) -> Result<(), Failure> {
                     (g, "the paper's orchard (built in)".to_owned())
                 }
             };
+            geo.check_speeds(config.vehicle.max_track_speed_mps, &name).status(Exit::BadInput)?;
             let frame = geo.start_frame(config.geo.zone.0, &name).status(Exit::BadInput)?;
-            let odom_route = geo.to_route(&frame, &name).status(Exit::BadInput)?;
+            let odom_route = geo.to_route(&frame, &name, config.path.max_gap_m).status(Exit::BadInput)?;
             tracing::info!("driving {name}: {:.1} m, {} segments", odom_route.length_m(), odom_route.segments());
             let samples = drive_route(&config, odom_route.clone(), plant(&config, model, slip), seed, max_duration);
             let summary = TrackSummary::of(&odom_route, &samples);

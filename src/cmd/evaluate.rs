@@ -8,10 +8,15 @@ use orchard_nav::eval::{trajectory, tum};
 use super::outln;
 use crate::cli::{EvaluateArgs, Exit, Failure, Status};
 
+/// A TUM file, or standard input for `-`, streamed.
 fn read(p: &Path) -> Result<Vec<tum::TumPose>, Failure> {
-    let text =
-        std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display())).status(Exit::BadInput)?;
-    let mut poses = tum::parse(&text, &p.display().to_string()).status(Exit::BadInput)?;
+    let name = p.display().to_string();
+    let mut poses = if p == Path::new("-") {
+        tum::read(std::io::stdin().lock(), "<stdin>").status(Exit::BadInput)?
+    } else {
+        let f = std::fs::File::open(p).with_context(|| format!("cannot read {name}")).status(Exit::BadInput)?;
+        tum::read(std::io::BufReader::new(f), &name).status(Exit::BadInput)?
+    };
     poses.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
     Ok(poses)
 }
@@ -19,6 +24,9 @@ fn read(p: &Path) -> Result<Vec<tum::TumPose>, Failure> {
 pub fn run(args: &EvaluateArgs) -> Result<(), Failure> {
     let EvaluateArgs { truth, estimate, segment, json } = args;
     let segment = *segment;
+    if truth == estimate && truth.as_path() == Path::new("-") {
+        return Err(anyhow::anyhow!("only one of TRUTH and EST can be standard input")).status(Exit::Usage);
+    }
     let (t, e) = (read(truth)?, read(estimate)?);
     let f = trajectory::compare(&t, &e, segment)
         .ok_or_else(|| {

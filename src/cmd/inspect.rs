@@ -8,6 +8,9 @@ use std::path::Path;
 
 use orchard_nav::config::Config;
 use orchard_nav::gnss::inspect::inspect_gnss;
+use orchard_nav::lidar::inspect::{Inspector, inspect_capture};
+use orchard_nav::lidar::pcap::{CaptureError, Packets};
+use orchard_nav::lidar::pipeline::PcapSource;
 use orchard_nav::lidar::ply::{PlyFormat, write_ply};
 use orchard_nav::record::IMU_CSV_HEADER;
 use orchard_nav::record::atomic::AtomicFile;
@@ -53,16 +56,24 @@ pub fn run(args: &InspectArgs, config: &Config) -> Result<(), Failure> {
             if streams.is_empty() { String::new() } else { format!(" (a recording: inspect {})", streams.join(", ")) };
         return Err(anyhow::anyhow!("{} is a folder; give a file{hint}", file.display())).status(Exit::Usage);
     }
-    let f =
-        std::fs::File::open(file).with_context(|| format!("cannot read {}", file.display())).status(Exit::Failed)?;
-    let mut input = BufReader::with_capacity(1 << 16, f);
+    let stdin = file.as_path() == Path::new("-");
+    let reader: Box<dyn std::io::Read> = if stdin {
+        Box::new(std::io::stdin().lock())
+    } else {
+        Box::new(
+            std::fs::File::open(file)
+                .with_context(|| format!("cannot read {}", file.display()))
+                .status(Exit::Failed)?,
+        )
+    };
+    let mut input = BufReader::with_capacity(1 << 16, reader);
     let head = input.fill_buf().with_context(|| format!("cannot read {}", file.display())).status(Exit::Failed)?;
-    let name = file.display().to_string();
+    let name = if stdin { "<stdin>".to_owned() } else { file.display().to_string() };
     match detect(head) {
         kind @ (FileKind::Pcap | FileKind::PcapNg) => {
-            drop(input);
             let format = if kind == FileKind::Pcap { "pcap" } else { "pcapng" };
-            lidar(file, format, &name, json, dump, scans_out.as_deref(), config)
+            let capture = if stdin { Capture::Stream(input) } else { Capture::File(file) };
+            lidar(capture, format, &name, json, dump, scans_out.as_deref(), config)
         }
         FileKind::ImuCsv => {
             let report = inspect_imu(input).with_context(|| format!("cannot read {name}")).status(Exit::BadInput)?;
@@ -119,8 +130,14 @@ pub fn run(args: &InspectArgs, config: &Config) -> Result<(), Failure> {
     }
 }
 
+/// Where a capture comes from: a file (inside a recording, read on its time base) or a stream.
+enum Capture<'a> {
+    File(&'a Path),
+    Stream(BufReader<Box<dyn std::io::Read + 'a>>),
+}
+
 fn lidar(
-    file: &Path,
+    capture: Capture<'_>,
     format: &str,
     name: &str,
     json: bool,
@@ -142,7 +159,7 @@ fn lidar(
     };
     let mut written = 0usize;
     let mut write_error = None;
-    let report = orchard_nav::lidar::files::inspect_file(file, &config.lidar, None, |scan| {
+    let mut on_scan = |scan: &orchard_nav::msg::Scan| {
         let Some(dir) = scans_dir else { return };
         if write_error.is_some() {
             return;
@@ -156,7 +173,13 @@ fn lidar(
             Ok(()) => written += 1,
             Err(e) => write_error = Some(e.context(format!("cannot write {}", path.display()))),
         }
-    });
+    };
+    let report = match capture {
+        Capture::File(file) => orchard_nav::lidar::files::inspect_file(file, &config.lidar, None, &mut on_scan),
+        Capture::Stream(input) => Inspector::new(&config.lidar, None)
+            .map_err(CaptureError::Format)
+            .and_then(|mut i| inspect_capture(PcapSource::new(Packets::new(input)?, None), &mut i, &mut on_scan)),
+    };
     let mut report = report.with_context(|| format!("cannot read {name}")).status(Exit::BadInput)?;
     if let Some(e) = write_error {
         return Err(e).status(Exit::Failed);

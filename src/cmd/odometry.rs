@@ -309,8 +309,15 @@ fn read_capture(
 ) -> Result<(ScanCounts, Option<CaptureError>), OdometryCmdError> {
     let capture = |source| OdometryCmdError::Capture { path: path.to_owned(), source };
     let mut pipeline = ScanPipeline::new(lidar, None).map_err(|e| capture(CaptureError::Format(e)))?;
-    let base = path.parent().and_then(|dir| Recording::open(dir).ok()).map(|r| r.time_base());
-    let mut source = PcapSource::new(Packets::open(path).map_err(capture)?, base);
+    let stdin = path == Path::new("-");
+    let base =
+        if stdin { None } else { path.parent().and_then(|dir| Recording::open(dir).ok()).map(|r| r.time_base()) };
+    let reader: Box<dyn std::io::Read> = if stdin {
+        Box::new(std::io::BufReader::new(std::io::stdin().lock()))
+    } else {
+        Box::new(std::io::BufReader::new(std::fs::File::open(path).map_err(|e| capture(e.into()))?))
+    };
+    let mut source = PcapSource::new(Packets::new(reader).map_err(capture)?, base);
     let stopped = loop {
         let scan = match source.next_item() {
             Ok(SourceItem::Datagram(d)) => pipeline.push(&d),

@@ -3,12 +3,13 @@
 use serde_json::json;
 use std::io::Write;
 
+use orchard_nav::config::Config;
 use orchard_nav::control::orchard::{OrchardLayout, Side};
-use orchard_nav::geo::ZoneChoice;
 
 use crate::cli::{Exit, Failure, RouteCommand, SideArg, Status};
 
-pub fn run(cmd: RouteCommand) -> Result<(), Failure> {
+/// The route in `[geo] zone` (auto: the start's zone).
+pub fn run(cmd: RouteCommand, config: &Config) -> Result<(), Failure> {
     let RouteCommand::Orchard { rows, lanes, spacing, length, start, bearing, turn_radius, side } = cmd;
     // tree rows bound the lanes: n rows, n − 1 lanes between them
     let passes = lanes.or(rows.map(|r| r.saturating_sub(1))).unwrap_or(1);
@@ -24,7 +25,7 @@ pub fn run(cmd: RouteCommand) -> Result<(), Failure> {
             SideArg::Left => Side::Left,
         },
     };
-    let (geo, length_m) = layout.serpentine(ZoneChoice::Auto).status(Exit::Usage)?;
+    let (geo, length_m) = layout.serpentine(config.geo.zone.0).status(Exit::Usage)?;
     let properties = json!({
         "name": "orchard serpentine",
         "passes": layout.passes,

@@ -24,6 +24,9 @@ pub struct PathConfig {
     pub end_slowdown_m: f64,
     /// Half-length of the stretch of route over which the curvature for the feed-forward is averaged.
     pub curvature_window_m: f64,
+    /// Longest jump between two lines of a route file (parts of a MultiLineString, Features) that is
+    /// driven as a straight line; a longer one refuses the file.
+    pub max_gap_m: f64,
 }
 
 impl Default for PathConfig {
@@ -34,6 +37,7 @@ impl Default for PathConfig {
             end_tolerance_m: 0.05,
             end_slowdown_m: 0.5,
             curvature_window_m: 0.5,
+            max_gap_m: 1.0,
         }
     }
 }
@@ -198,5 +202,12 @@ impl PathConfig {
             "a number in [0, 50]".into(),
         );
         in_range(e, "path.curvature_window_m", self.curvature_window_m, 0.0, 10.0);
+        check(
+            e,
+            self.max_gap_m.is_finite() && (0.0..=10_000.0).contains(&self.max_gap_m),
+            "path.max_gap_m",
+            self.max_gap_m,
+            "a distance in [0, 10000] m".into(),
+        );
     }
 }

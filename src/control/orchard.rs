@@ -146,7 +146,7 @@ impl OrchardLayout {
             waypoints.push(Waypoint { geo: frame.odom_to_geo(*p)?, speed_mps: None, section: *section });
         }
         let length_m = local.windows(2).map(|w| (w[1].0 - w[0].0).norm()).sum();
-        Ok((GeoRoute { waypoints }, length_m))
+        Ok((GeoRoute { waypoints, joins: Vec::new() }, length_m))
     }
 }
 
@@ -219,7 +219,7 @@ mod tests {
             assert!((frame.geo_to_odom(w.geo).unwrap() - p).norm() < 1e-6);
             assert_eq!(w.section, *s);
         }
-        let route = geo.to_route(&frame, "r").unwrap();
+        let route = geo.to_route(&frame, "r", 1.0).unwrap();
         let kinds: Vec<_> = route.sections().iter().map(|s| s.0).collect();
         let expected: Vec<_> = (0..5).flat_map(|k| [Section::Lane(k), Section::Turn(k)]).take(9).collect();
         assert_eq!(kinds, expected);

@@ -34,6 +34,10 @@ pub struct Waypoint {
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct GeoRoute {
     pub waypoints: Vec<Waypoint>,
+    /// Where each line of a GeoJSON file after the first begins: its first waypoint's index and the
+    /// line's JSON path. Between two lines the route jumps; [`GeoRoute::to_route`] refuses a jump
+    /// longer than it is allowed.
+    pub joins: Vec<(usize, String)>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -48,6 +52,12 @@ pub enum WaypointError {
     Projection { file: String, index: usize, source: GeoError },
     #[error("{file}: {source}")]
     Shape { file: String, source: RouteError },
+    #[error(
+        "{file}: at {at}: the line starts {gap_m:.2} m from where the one before it ended (path.max_gap_m = {max_gap_m} m): the route would cross the gap in a straight line"
+    )]
+    Gap { file: String, at: String, gap_m: f64, max_gap_m: f64 },
+    #[error("{file}: waypoint {index}: speed {speed_mps} m/s is more than vehicle.max_track_speed_mps = {max_mps} m/s")]
+    TooFast { file: String, index: usize, speed_mps: f64, max_mps: f64 },
 }
 
 fn check_lat_lon(lat: f64, lon: f64) -> Result<(), String> {
@@ -110,7 +120,7 @@ impl GeoRoute {
             };
             waypoints.push(Waypoint { geo: GeoPoint::new(lat, lon), speed_mps, section: Section::Path });
         }
-        Ok(GeoRoute { waypoints })
+        Ok(GeoRoute { waypoints, joins: Vec::new() })
     }
 
     /// Parses GeoJSON. A Feature's `speed_mps` property applies to all its waypoints.
@@ -195,6 +205,9 @@ impl GeoRoute {
         let coords = coords
             .and_then(Value::as_array)
             .ok_or_else(|| (at.to_owned(), "expected an array of positions".to_owned()))?;
+        if !self.waypoints.is_empty() {
+            self.joins.push((self.waypoints.len(), at.to_owned()));
+        }
         for (i, c) in coords.iter().enumerate() {
             let here = format!("{at}/{i}");
             let pos = c.as_array().filter(|a| (2..=3).contains(&a.len()));
@@ -287,15 +300,36 @@ impl GeoRoute {
         Err(shape(1))
     }
 
-    /// The route in `frame` (eq. 12: every waypoint projected, translated and rotated).
-    pub fn to_route(&self, frame: &OdomFrame, file: &str) -> Result<Route, WaypointError> {
-        let mut points = Vec::with_capacity(self.waypoints.len());
+    /// Refuses a waypoint faster than the tracks can go.
+    pub fn check_speeds(&self, max_mps: f64, file: &str) -> Result<(), WaypointError> {
+        for (index, w) in self.waypoints.iter().enumerate() {
+            if let Some(v) = w.speed_mps.filter(|v| *v > max_mps) {
+                return Err(WaypointError::TooFast { file: file.to_owned(), index, speed_mps: v, max_mps });
+            }
+        }
+        Ok(())
+    }
+
+    /// The route in `frame` (eq. 12: every waypoint projected, translated and rotated). Where a line
+    /// of the file begins more than `max_gap_m` from where the one before it ended, the route is
+    /// refused: joining them would drive a straight line nobody drew.
+    pub fn to_route(&self, frame: &OdomFrame, file: &str, max_gap_m: f64) -> Result<Route, WaypointError> {
+        let mut points: Vec<RoutePoint> = Vec::with_capacity(self.waypoints.len());
+        let mut joins = self.joins.iter().peekable();
         for (index, w) in self.waypoints.iter().enumerate() {
             let p: Point2<f64> = frame.geo_to_odom(w.geo).map_err(|source| WaypointError::Projection {
                 file: file.to_owned(),
                 index,
                 source,
             })?;
+            if let Some((_, at)) = joins.next_if(|(i, _)| *i == index)
+                && let Some(before) = points.last()
+            {
+                let gap_m = (p - before.p).norm();
+                if gap_m > max_gap_m {
+                    return Err(WaypointError::Gap { file: file.to_owned(), at: at.clone(), gap_m, max_gap_m });
+                }
+            }
             points.push(RoutePoint { p, speed_mps: w.speed_mps, section: w.section });
         }
         Route::from_points(&points).map_err(|source| WaypointError::Shape { file: file.to_owned(), source })
@@ -401,7 +435,7 @@ mod tests {
     fn projecting_into_the_start_frame_puts_the_route_start_at_the_origin() {
         let r = GeoRoute::from_csv("40.0,116.0\n40.001,116.0\n", "r").unwrap();
         let frame = OdomFrame::at_start(r.waypoints[0].geo, 0.0, ZoneChoice::Auto).unwrap();
-        let route = r.to_route(&frame, "r").unwrap();
+        let route = r.to_route(&frame, "r", 1.0).unwrap();
         assert!(route.vertices()[0].coords.norm() < 1e-9);
         // due north, 0.001° of latitude ≈ 111.0 m straight ahead
         assert!((route.vertices()[1].x - 111.03).abs() < 0.05 && route.vertices()[1].y.abs() < 1e-4);
@@ -418,6 +452,7 @@ mod tests {
                 w(40.003, Some(0.2), Section::Lane(1)),
                 w(40.004, Some(0.2), Section::Lane(1)),
             ],
+            joins: Vec::new(),
         };
         let text = r.to_geojson(json!({"name": "x"}));
         let v: Value = serde_json::from_str(&text).unwrap();
@@ -430,12 +465,26 @@ mod tests {
         );
         let back = GeoRoute::from_geojson(&text, "r").unwrap();
         let frame = back.start_frame(ZoneChoice::Auto, "r").unwrap();
-        let route = back.to_route(&frame, "r").unwrap();
+        let route = back.to_route(&frame, "r", 1.0).unwrap();
         let kinds: Vec<_> = route.sections().iter().map(|s| s.0).collect();
         assert_eq!(kinds, [Section::Lane(0), Section::Turn(0), Section::Lane(1)]);
         assert_eq!(route.speed_mps(3), Some(0.2));
         let bad = text.replace("\"turn\"", "\"row\"");
         let e = GeoRoute::from_geojson(&bad, "r").unwrap_err().to_string();
         assert!(e.contains("/features/1/properties/section") && e.contains("expected `lane`, `turn` or `path`"), "{e}");
+    }
+
+    #[test]
+    fn lines_far_apart_are_not_joined_and_a_waypoint_too_fast_is_refused() {
+        // two parts of a MultiLineString 100 m apart (0.0009° of latitude)
+        let text = r#"{"type":"MultiLineString","coordinates":[[[116.0,40.0],[116.0,40.0005]],[[116.0,40.0014],[116.0,40.002]]]}"#;
+        let r = GeoRoute::from_geojson(text, "r").unwrap();
+        let frame = r.start_frame(ZoneChoice::Auto, "r").unwrap();
+        let e = r.to_route(&frame, "r", 1.0).unwrap_err().to_string();
+        assert!(e.contains("at /coordinates/1") && e.contains("the line starts 99.9"), "{e}");
+        assert!(r.to_route(&frame, "r", 200.0).is_ok(), "allowed when the configuration says so");
+        let r = GeoRoute::from_csv("40.0,116.0,0.3\n40.001,116.0,100\n", "r.csv").unwrap();
+        let e = r.check_speeds(1.0, "r.csv").unwrap_err().to_string();
+        assert_eq!(e, "r.csv: waypoint 1: speed 100 m/s is more than vehicle.max_track_speed_mps = 1 m/s");
     }
 }

@@ -2,7 +2,7 @@
 //! `timestamp tx ty tz qx qy qz qw`, timestamp in seconds, position in metres, orientation a unit
 //! quaternion (x, y, z, w). `#` starts a comment.
 
-use crate::text::excerpt;
+use crate::text::{BoundedLines, LineError, excerpt};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use std::fmt::Write as _;
 
@@ -34,14 +34,40 @@ pub fn line(p: &TumPose) -> String {
     s
 }
 
-/// Parses a TUM file; `file` names it in errors.
+/// Parses a TUM text; `file` names it in errors.
 pub fn parse(text: &str, file: &str) -> Result<Vec<TumPose>, TumError> {
+    read(text.as_bytes(), file)
+}
+
+/// Longest TUM line read (a pose is under 120 bytes).
+const MAX_LINE_BYTES: usize = 4096;
+
+/// Reads a TUM stream line by line (a line at most 4 KiB); `file` names it in errors.
+pub fn read(input: impl std::io::BufRead, file: &str) -> Result<Vec<TumPose>, TumError> {
     let mut poses = Vec::new();
-    for (n, raw) in text.lines().enumerate() {
+    let mut lines = BoundedLines::new(input, MAX_LINE_BYTES);
+    loop {
+        let (n, raw) = match lines.next_line() {
+            Ok(Some(l)) => l,
+            Ok(None) => break,
+            Err(e) => {
+                let line = match &e {
+                    LineError::TooLong { line, .. } | LineError::NotText { line, .. } => *line as usize,
+                    LineError::Io(_) => 0,
+                };
+                let message = match e {
+                    LineError::TooLong { max, .. } => format!("longer than {max} bytes"),
+                    LineError::NotText { column, .. } => format!("not UTF-8 text (at byte {column})"),
+                    LineError::Io(e) => format!("cannot read: {e}"),
+                };
+                return Err(TumError { file: file.to_owned(), line, message });
+            }
+        };
         let l = raw.trim();
         if l.is_empty() || l.starts_with('#') {
             continue;
         }
+        let n = n as usize - 1;
         let err = |message: String| TumError { file: file.to_owned(), line: n + 1, message };
         let v: Vec<f64> = l
             .split_whitespace()

@@ -4,9 +4,9 @@
 use std::io::BufReader;
 use std::path::Path;
 
-use super::inspect::{Inspector, LidarReport};
+use super::inspect::{Inspector, LidarReport, inspect_capture};
 use super::pcap::{CaptureError, Packets};
-use super::pipeline::{DatagramSource, PcapSource, SourceItem};
+use super::pipeline::PcapSource;
 use super::{LidarConfig, LidarModel};
 use crate::msg::Scan;
 
@@ -30,30 +30,8 @@ pub fn inspect_file(
         .and_then(|dir| crate::record::Recording::open(dir).ok())
         .filter(|r| r.stream("lidar").is_some_and(|p| p.file_name() == path.file_name()))
         .map(|r| r.time_base());
-    let mut source = PcapSource::new(Packets::open(path)?, base);
-    let mut stopped = None;
-    loop {
-        let item = match source.next_item() {
-            Ok(SourceItem::End) => break,
-            Ok(item) => item,
-            // a damaged record: the file cannot be read on, what came before stands
-            Err(e @ CaptureError::Record { .. }) => {
-                stopped = Some(e.to_string());
-                break;
-            }
-            Err(e) => return Err(e),
-        };
-        if let Some(scan) = inspector.push(&item) {
-            on_scan(&scan);
-        }
-    }
-    if let Some(scan) = inspector.finish() {
-        on_scan(&scan);
-    }
-    let mut report = inspector.report();
-    report.time_base = source.time_base();
-    report.error = stopped;
-    Ok(report)
+    let source = PcapSource::new(Packets::open(path)?, base);
+    inspect_capture(source, &mut inspector, &mut on_scan)
 }
 
 /// Reading `angles_file` when the configuration is loaded.

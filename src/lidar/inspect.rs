@@ -7,7 +7,8 @@
 use serde::Serialize;
 use std::collections::BTreeMap;
 
-use super::pipeline::{FirstPacket, ScanPipeline, SourceItem};
+use super::pcap::CaptureError;
+use super::pipeline::{DatagramSource, FirstPacket, PcapSource, ScanPipeline, SourceItem};
 use super::scan::ScanCounts;
 use super::{LidarConfig, LidarModel};
 use crate::msg::Scan;
@@ -199,4 +200,36 @@ impl LidarReport {
         }
         s
     }
+}
+
+/// Inspects a capture as it streams from `source`, handing each scan to `on_scan`. A damaged record
+/// ends the reading: the report covers what came before it and says where (`error`).
+pub fn inspect_capture<R: std::io::Read>(
+    mut source: PcapSource<R>,
+    inspector: &mut Inspector,
+    on_scan: &mut impl FnMut(&Scan),
+) -> Result<LidarReport, CaptureError> {
+    let mut stopped = None;
+    loop {
+        let item = match source.next_item() {
+            Ok(SourceItem::End) => break,
+            Ok(item) => item,
+            // a damaged record: the file cannot be read on, what came before stands
+            Err(e @ CaptureError::Record { .. }) => {
+                stopped = Some(e.to_string());
+                break;
+            }
+            Err(e) => return Err(e),
+        };
+        if let Some(scan) = inspector.push(&item) {
+            on_scan(&scan);
+        }
+    }
+    if let Some(scan) = inspector.finish() {
+        on_scan(&scan);
+    }
+    let mut report = inspector.report();
+    report.time_base = source.time_base();
+    report.error = stopped;
+    Ok(report)
 }

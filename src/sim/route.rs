@@ -54,7 +54,7 @@ pub fn scenario_route(s: &Scenario, world: &World) -> Result<(Route, GeoRoute), 
     for pt in &points {
         waypoints.push(Waypoint { geo: world.to_geo(pt.p.x, pt.p.y)?, speed_mps: pt.speed_mps, section: pt.section });
     }
-    Ok((route, GeoRoute { waypoints }))
+    Ok((route, GeoRoute { waypoints, joins: Vec::new() }))
 }
 
 #[cfg(test)]
