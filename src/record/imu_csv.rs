@@ -303,7 +303,7 @@ mod tests {
         let mut r = ImuCsvReader::new(text.as_bytes()).unwrap();
         assert!(r.next_sample().unwrap().is_some());
         let e = r.next_sample().unwrap_err();
-        assert!(e.to_string().contains("line 3") && e.to_string().contains("field 4"), "{e}");
+        assert!(e.to_string().contains("line 3") && e.to_string().contains("field `gyro_z_radps`"), "{e}");
         assert!(ImuCsvReader::new(&b"t,gx\n"[..]).is_err());
     }
 }
