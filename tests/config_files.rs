@@ -47,15 +47,19 @@ fn line_of(text: &str, needle: &str) -> usize {
 fn bad_configs_name_file_line_column_key_found_and_expected() {
     let cases: &[(&str, &str, &str)] = &[
         ("period_ms", "period_ms = 0", "`control.period_ms`: found 0, expected an integer in 20..=1000"),
-        ("period_ms", "period_ms = \"fast\"", "`control.period_ms`: invalid type: string \"fast\", expected u64"),
+        (
+            "period_ms",
+            "period_ms = \"fast\"",
+            "`control.period_ms`: found string \"fast\", expected a whole number ≥ 0",
+        ),
         ("period_ms", "perod_ms = 250", "`control.perod_ms`: unknown field `perod_ms`, expected one of"),
         (
             "track_centre_distance_m",
             "track_centre_distance_m = -0.6",
             "`vehicle.track_centre_distance_m`: found -0.6, expected a number in (0.1, 5]",
         ),
-        ("zone", "zone = 0", "`geo.zone`: invalid value: integer `0`, expected \"auto\" or a zone number 1..=60"),
-        ("zone", "zone = \"north\"", "`geo.zone`: invalid value: string \"north\", expected \"auto\" or a zone number"),
+        ("zone", "zone = 0", "`geo.zone`: found integer `0`, expected \"auto\" or a zone number 1..=60"),
+        ("zone", "zone = \"north\"", "`geo.zone`: found string \"north\", expected \"auto\" or a zone number"),
         (
             "cruise_speed_mps",
             "cruise_speed_mps = 1.5",
@@ -97,7 +101,7 @@ fn bad_configs_name_file_line_column_key_found_and_expected() {
         (
             "curvature_feedforward",
             "curvature_feedforward = 1",
-            "`control.curvature_feedforward`: invalid type: integer `1`, expected a boolean",
+            "`control.curvature_feedforward`: found integer `1`, expected a boolean",
         ),
         ("voxel_m", "voxel_m = 0.0", "`odometry.voxel_m`: found 0, expected a number in (0, 10]"),
         ("neighbors", "neighbors = 2", "`odometry.neighbors`: found 2, expected an integer in 5..=100"),

@@ -96,7 +96,7 @@ fn the_odometer_follows_the_simulated_vehicle_in_a_lane() {
     let scans = tmp.path().join("scans");
     let pcap = rec.join("lidar.pcap");
     let summary = odometry(&["--pcap", pcap.to_str().unwrap()], &poses, &["--scans-out", scans.to_str().unwrap()]);
-    assert!(summary.contains(" 0 failed"), "{summary}");
+    assert!(summary.contains("(0 without a pose, 0 on the prediction alone)"), "{summary}");
     let truth = tum::parse(&std::fs::read_to_string(rec.join("truth_lidar.tum")).unwrap(), "truth").unwrap();
     let est = tum::parse(&std::fs::read_to_string(&poses).unwrap(), "est").unwrap();
     assert!(est.len() >= 75, "{summary}");

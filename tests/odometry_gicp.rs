@@ -243,5 +243,6 @@ fn the_align_command_prints_one_json_line_with_the_peer_scripts_keys() {
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("`odometry.voxel_m`: found -1"));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("--voxel") && stderr.contains("found -1"), "{stderr}");
 }
