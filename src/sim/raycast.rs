@@ -12,10 +12,10 @@
 //! it meets nothing more, and a ray pointing up never reaches the ground.
 //!
 //! **The ground** is `world.ground.height_at`, sampled every [`GROUND_SAMPLE_M`] and interpolated
-//! bilinearly (the sampled ground stays within 3 mm of `height_at` on the default world, away from
-//! the lines where `height_at` itself steps). Each column's 11 × 11 samples and their maximum are computed the first time
-//! a ray comes low enough to need them — so building the index costs nothing for the ground, and
-//! a column's maximum lets a ray pass over it without looking closer. Inside a column the ray is
+//! bilinearly (the sampled ground stays within 3 mm of `height_at` on the default world). Each
+//! column's 11 × 11 samples and their maximum are computed the first time a ray comes low enough
+//! to need them — so building the index costs nothing for the ground, and a column's maximum lets
+//! a ray pass over it without looking closer. Inside a column the ray is
 //! sampled at the ground's spacing and the first sign change of (ray height − ground height) is
 //! refined by linear interpolation.
 //!
@@ -676,10 +676,10 @@ static OUT_OF_BOUNDS_WARNED: AtomicBool = AtomicBool::new(false);
 
 /// Heights the ground stays between, for clipping rays and passing over columns without sampling
 /// them: the extremes of `height_at` on a [`BOUND_SAMPLE_M`] lattice over the world's bounds, widened
-/// by `max_abs_height_m` (the size of one wave crest, bump and rut together) for what lies between
-/// the lattice points. (`max_abs_height_m` alone is not a bound: bumps overlap, and the default
-/// world has ground 18 cm high where it says 13 cm.) Outside the bounds the world has no bumps or
-/// ruts. A column found beyond these bounds when sampled is reported once (`tracing::warn`).
+/// by `max_abs_height_m` for what lies between the lattice points, and never wider than
+/// ±`max_abs_height_m` itself (a true bound on the ground's height). Outside the bounds the world
+/// has no bumps or ruts. A column found beyond these bounds when sampled is reported once
+/// (`tracing::warn`).
 fn ground_bounds(world: &World) -> (f64, f64) {
     let (lo, hi) = world.bounds;
     let allowance = world.ground.max_abs_height_m();
@@ -694,7 +694,7 @@ fn ground_bounds(world: &World) -> (f64, f64) {
             max_m = max_m.max(h);
         }
     }
-    (min_m - allowance, max_m + allowance)
+    ((min_m - allowance).max(-allowance), (max_m + allowance).min(allowance))
 }
 
 /// Lattice spacing of [`ground_bounds`].
@@ -787,32 +787,18 @@ mod tests {
         assert!(idx.cast(&o, &unit(1.0, 0.0, -0.01), 50.0, 7).is_none(), "ground at 100 m");
     }
 
-    /// `Ground::height_at` steps (by up to ~1 cm) where its 2 m bump-lookup cells meet, because it
-    /// adds a bump once for every neighbouring cell that lists it, and where the ruts end at the
-    /// headlands; sampling cannot follow a step, so the comparison leaves one sample spacing around
-    /// those lines out.
-    fn near_a_step_of_height_at(w: &World, x: f64, y: f64) -> bool {
-        let near = |v: f64, line: f64| (v - line).abs() < GROUND_SAMPLE_M;
-        let rut_ends = [w.bounds.0.x + 2.0, w.bounds.1.x - 2.0];
-        near(x, (x / 2.0).round() * 2.0) || near(y, (y / 2.0).round() * 2.0) || rut_ends.iter().any(|&e| near(x, e))
-    }
-
     #[test]
     fn the_sampled_ground_follows_the_heightfield_within_three_millimetres() {
         let w = World::build(&Scenario::default()).unwrap();
         let idx = RayIndex::new(&w, 0.5);
-        let (mut worst, mut compared): (f64, usize) = (0.0, 0);
+        let mut worst: f64 = 0.0;
         for k in 0..20_000u64 {
             let h = mix64(k);
             let x = -8.0 + (h & 0xFFFF) as f64 / 65536.0 * 110.0;
             let y = -17.0 + ((h >> 16) & 0xFFFF) as f64 / 65536.0 * 20.0;
-            if near_a_step_of_height_at(&w, x, y) {
-                continue;
-            }
-            compared += 1;
             worst = worst.max((idx.ground_height_m(x, y).unwrap() - w.ground.height_at(x, y)).abs());
         }
-        assert!(compared > 15_000 && worst < 0.003, "{worst} over {compared}");
+        assert!(worst < 0.003, "{worst}");
         assert!(idx.ground_height_m(1e4, 0.0).is_none());
     }
 
@@ -830,9 +816,7 @@ mod tests {
                 && h.surface == Surface::Ground
             {
                 hits += 1;
-                if !near_a_step_of_height_at(&w, h.point.x, h.point.y) {
-                    assert!((h.point.z - w.ground.height_at(h.point.x, h.point.y)).abs() < 0.003, "{h:?}");
-                }
+                assert!((h.point.z - w.ground.height_at(h.point.x, h.point.y)).abs() < 0.003, "{h:?}");
                 assert!(h.normal.z > 0.8 && h.normal.dot(&d) < 0.0);
             }
         }

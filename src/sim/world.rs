@@ -76,48 +76,73 @@ struct Bump {
 pub struct Ground {
     waves: Vec<(f64, f64, f64, f64)>,
     bumps: Vec<Bump>,
-    /// Bumps by 2 m cell, for fast lookup.
+    /// For each 2 m cell, every bump that reaches into it (a bump is listed in each cell its
+    /// support overlaps, so one cell's list is all a point needs).
     bump_grid: std::collections::HashMap<(i32, i32), Vec<u32>>,
+    /// The largest sum of |height| over the bumps listed in one cell.
+    bump_bound_m: f64,
     /// Lane centre lines (y) and the half distance between the two ruts of a lane.
     lanes_y: Vec<f64>,
     rut_half_spacing_m: f64,
     rut_depth_m: f64,
     rut_x: (f64, f64),
+    /// The most ruts whose supports overlap at one point.
+    ruts_overlapping: usize,
 }
 
 const BUMP_CELL_M: f64 = 2.0;
+/// A bump reaches this many radii, a rut this many σ: beyond, exactly nothing.
+const BUMP_REACH_RADII: f64 = 3.0;
 const RUT_SIGMA_M: f64 = 0.08;
+const RUT_REACH_SIGMAS: f64 = 4.0;
+/// Over this length at each headland a rut fades out (smoothly), rather than ending in a step.
+const RUT_FADE_M: f64 = 1.0;
+
+/// A Gaussian of unit peak at d² = 0 with variance `sigma2`, lowered and rescaled so that it
+/// reaches exactly 0 at d² = `reach2` (continuous, no step where the support ends).
+fn truncated_gaussian(d2: f64, sigma2: f64, reach2: f64) -> f64 {
+    if d2 >= reach2 {
+        return 0.0;
+    }
+    let floor = (-0.5 * reach2 / sigma2).exp();
+    ((-0.5 * d2 / sigma2).exp() - floor) / (1.0 - floor)
+}
+
+/// 0 at `t ≤ 0`, 1 at `t ≥ 1`, smooth between.
+fn smoothstep(t: f64) -> f64 {
+    let t = t.clamp(0.0, 1.0);
+    t * t * (3.0 - 2.0 * t)
+}
 
 impl Ground {
-    /// Height of the ground at (x, y).
+    /// Height of the ground at (x, y): the waves, each bump once, and the ruts. Continuous
+    /// everywhere (no steps where the bump cells meet, where a bump's or a rut's support ends, or
+    /// at the ends of the ruts).
     pub fn height_at(&self, x: f64, y: f64) -> f64 {
         let mut h: f64 = self.waves.iter().map(|(kx, ky, phase, amp)| amp * (kx * x + ky * y + phase).sin()).sum();
-        let (cx, cy) = ((x / BUMP_CELL_M).floor() as i32, (y / BUMP_CELL_M).floor() as i32);
-        for dx in -1..=1 {
-            for dy in -1..=1 {
-                if let Some(ids) = self.bump_grid.get(&(cx + dx, cy + dy)) {
-                    for &i in ids {
-                        let b = self.bumps[i as usize];
-                        let d2 = (x - b.x).powi(2) + (y - b.y).powi(2);
-                        let r2 = b.radius_m * b.radius_m;
-                        if d2 < 9.0 * r2 {
-                            h += b.height_m * (-0.5 * d2 / r2).exp();
-                        }
-                    }
-                }
+        let cell = ((x / BUMP_CELL_M).floor() as i32, (y / BUMP_CELL_M).floor() as i32);
+        if let Some(ids) = self.bump_grid.get(&cell) {
+            for &i in ids {
+                h += self.bumps[i as usize].height_over(x, y);
             }
         }
-        if self.rut_depth_m > 0.0 && x >= self.rut_x.0 && x <= self.rut_x.1 {
-            for &ly in &self.lanes_y {
-                for side in [-1.0, 1.0] {
-                    let d = y - (ly + side * self.rut_half_spacing_m);
-                    if d.abs() < 4.0 * RUT_SIGMA_M {
-                        h -= self.rut_depth_m * (-0.5 * d * d / (RUT_SIGMA_M * RUT_SIGMA_M)).exp();
-                    }
-                }
+        h - self.rut_depth_below(x, y)
+    }
+
+    fn rut_depth_below(&self, x: f64, y: f64) -> f64 {
+        if self.rut_depth_m <= 0.0 || x <= self.rut_x.0 || x >= self.rut_x.1 {
+            return 0.0;
+        }
+        let fade = smoothstep((x - self.rut_x.0).min(self.rut_x.1 - x) / RUT_FADE_M);
+        let (sigma2, reach2) = (RUT_SIGMA_M * RUT_SIGMA_M, (RUT_REACH_SIGMAS * RUT_SIGMA_M).powi(2));
+        let mut depth = 0.0;
+        for &ly in &self.lanes_y {
+            for side in [-1.0, 1.0] {
+                let d = y - (ly + side * self.rut_half_spacing_m);
+                depth += truncated_gaussian(d * d, sigma2, reach2);
             }
         }
-        h
+        self.rut_depth_m * fade * depth
     }
 
     /// Unit normal of the ground at (x, y), by central differences.
@@ -128,12 +153,49 @@ impl Ground {
         Vector3::new(-dhdx, -dhdy, 1.0).normalize()
     }
 
-    /// A bound on |height| anywhere, for ray casting.
+    /// A bound on |height| anywhere: every wave's amplitude, the most the bumps of one cell can
+    /// add up to inside it (each at its highest point in the cell), and the ruts that can overlap
+    /// at one point.
     pub fn max_abs_height_m(&self) -> f64 {
         self.waves.iter().map(|w| w.3.abs()).sum::<f64>()
-            + self.bumps.iter().map(|b| b.height_m.abs()).fold(0.0, f64::max)
-            + self.rut_depth_m
+            + self.bump_bound_m
+            + self.rut_depth_m * self.ruts_overlapping as f64
     }
+}
+
+impl Bump {
+    fn height_over(&self, x: f64, y: f64) -> f64 {
+        self.height_at_d2((x - self.x).powi(2) + (y - self.y).powi(2))
+    }
+
+    fn height_at_d2(&self, d2: f64) -> f64 {
+        let r2 = self.radius_m * self.radius_m;
+        self.height_m * truncated_gaussian(d2, r2, BUMP_REACH_RADII * BUMP_REACH_RADII * r2)
+    }
+
+    /// The bump's largest height (signed) anywhere in a lookup cell: at the cell's point nearest to
+    /// its centre.
+    fn most_over_cell(&self, (cx, cy): (i32, i32)) -> f64 {
+        let gap = |v: f64, c: i32| {
+            let (lo, hi) = (f64::from(c) * BUMP_CELL_M, f64::from(c + 1) * BUMP_CELL_M);
+            (lo - v).max(v - hi).max(0.0)
+        };
+        self.height_at_d2(gap(self.x, cx).powi(2) + gap(self.y, cy).powi(2))
+    }
+}
+
+/// The most of the lines `ys` (ruts) lying within `reach` of one point.
+fn most_within(mut ys: Vec<f64>, reach: f64) -> usize {
+    ys.sort_by(f64::total_cmp);
+    let mut most = 0;
+    let mut first = 0;
+    for last in 0..ys.len() {
+        while ys[last] - ys[first] >= 2.0 * reach {
+            first += 1;
+        }
+        most = most.max(last + 1 - first);
+    }
+    most
 }
 
 /// Where the sky is blocked, for the GNSS twin.
@@ -210,7 +272,7 @@ impl World {
                 radius_m: g.bump_radius_m * rng.random_range(0.6..1.4),
                 height_m: g.bump_height_m * rng.random_range(-1.0..1.0),
             };
-            let reach = 3.0 * b.radius_m;
+            let reach = BUMP_REACH_RADII * b.radius_m;
             let (x0, x1) = (((b.x - reach) / BUMP_CELL_M).floor() as i32, ((b.x + reach) / BUMP_CELL_M).floor() as i32);
             let (y0, y1) = (((b.y - reach) / BUMP_CELL_M).floor() as i32, ((b.y + reach) / BUMP_CELL_M).floor() as i32);
             for cx in x0..=x1 {
@@ -220,14 +282,30 @@ impl World {
             }
             bumps.push(b);
         }
+        let bump_bound_m = bump_grid
+            .iter()
+            .map(|(&cell, ids)| {
+                let (mut up, mut down) = (0.0f64, 0.0f64);
+                for &i in ids {
+                    let b: &Bump = &bumps[i as usize];
+                    let most = b.most_over_cell(cell);
+                    if most > 0.0 { up += most } else { down -= most }
+                }
+                up.max(down)
+            })
+            .fold(0.0, f64::max);
+        let rut_half_spacing_m = s.vehicle.track_centre_distance_m / 2.0;
+        let ruts_y = lanes_y_m.iter().flat_map(|&ly| [ly - rut_half_spacing_m, ly + rut_half_spacing_m]).collect();
         let ground = Ground {
             waves,
             bumps,
             bump_grid,
+            bump_bound_m,
             lanes_y: lanes_y_m.clone(),
-            rut_half_spacing_m: s.vehicle.track_centre_distance_m / 2.0,
+            rut_half_spacing_m,
             rut_depth_m: g.rut_depth_m,
             rut_x: (-o.headland_m, o.row_length_m + o.headland_m),
+            ruts_overlapping: most_within(ruts_y, RUT_REACH_SIGMAS * RUT_SIGMA_M),
         };
 
         // trees
@@ -422,6 +500,81 @@ mod tests {
                     .all(|c| (c.centre - t.canopy_bound.centre).norm() + c.radius_m <= t.canopy_bound.radius_m + 1e-9)
             );
         }
+    }
+
+    /// The ground as written down: every wave, every bump (however far) and every rut, with no
+    /// lookup structure.
+    fn brute_force_height(g: &Ground, x: f64, y: f64) -> f64 {
+        let waves: f64 = g.waves.iter().map(|(kx, ky, phase, amp)| amp * (kx * x + ky * y + phase).sin()).sum();
+        let bumps: f64 = g.bumps.iter().map(|b| b.height_over(x, y)).sum();
+        waves + bumps - g.rut_depth_below(x, y)
+    }
+
+    fn rough() -> Scenario {
+        let mut s = scenario();
+        s.ground.bumps_per_100m2 = 40.0;
+        s.ground.bump_height_m = 0.12;
+        s.ground.bump_radius_m = 0.9;
+        s.ground.undulation_m = 0.1;
+        s.ground.rut_depth_m = 0.06;
+        s
+    }
+
+    #[test]
+    fn the_ground_adds_each_bump_once_and_stays_within_its_bound() {
+        for s in [scenario(), rough()] {
+            let w = World::build(&s).unwrap();
+            let bound = w.ground.max_abs_height_m();
+            let (lo, hi) = w.bounds;
+            let (mut worst, mut highest) = (0.0f64, 0.0f64);
+            for k in 0..40_000u64 {
+                let h = crate::lidar::sim::mix64(k);
+                let x = lo.x - 3.0 + (h & 0xFFFF) as f64 / 65536.0 * (hi.x - lo.x + 6.0);
+                let y = lo.y - 3.0 + ((h >> 16) & 0xFFFF) as f64 / 65536.0 * (hi.y - lo.y + 6.0);
+                let z = w.ground.height_at(x, y);
+                worst = worst.max((z - brute_force_height(&w.ground, x, y)).abs());
+                highest = highest.max(z.abs());
+            }
+            assert!(worst < 1e-12, "height_at differs from the sum over all bumps by {worst} m");
+            assert!(highest <= bound, "ground {highest} m high against a bound of {bound} m");
+            // the bound is a bound, not a gross over-estimate
+            assert!(highest > 0.3 * bound, "{highest} {bound}");
+        }
+    }
+
+    #[test]
+    fn the_ground_has_no_steps() {
+        // across the 2 m lookup cells, the supports' edges and the ends of the ruts, one millimetre
+        // apart the ground differs by less than its steepest slope allows
+        let w = World::build(&rough()).unwrap();
+        let (lo, hi) = w.bounds;
+        let (mut worst, mut steepest) = (0.0f64, 0.0f64);
+        for k in 0..40_000u64 {
+            let h = crate::lidar::sim::mix64(k ^ 0x5eed);
+            let x = lo.x + (h & 0xFFFF) as f64 / 65536.0 * (hi.x - lo.x);
+            let y = lo.y + ((h >> 16) & 0xFFFF) as f64 / 65536.0 * (hi.y - lo.y);
+            for (dx, dy) in [(0.001, 0.0), (0.0, 0.001)] {
+                worst = worst.max((w.ground.height_at(x + dx, y + dy) - w.ground.height_at(x, y)).abs());
+            }
+            if w.ground.rut_depth_below(x, y) == 0.0 {
+                steepest = steepest.max(w.ground.normal_at(x, y).z.acos().to_degrees());
+            }
+        }
+        for line in [2.0, 4.0, 10.0, -2.0] {
+            for y in [-1.0, -1.75, -5.3] {
+                worst = worst.max((w.ground.height_at(line + 5e-4, y) - w.ground.height_at(line - 5e-4, y)).abs());
+                worst = worst.max((w.ground.height_at(y, line + 5e-4) - w.ground.height_at(y, line - 5e-4)).abs());
+            }
+        }
+        for x in [w.ground.rut_x.0, w.ground.rut_x.1] {
+            for &ly in &w.lanes_y_m {
+                let y = ly + w.ground.rut_half_spacing_m;
+                worst = worst.max((w.ground.height_at(x + 5e-4, y) - w.ground.height_at(x - 5e-4, y)).abs());
+            }
+        }
+        assert!(worst < 0.001, "a {worst} m step in 1 mm");
+        // beside the ruts, rough ground tilts by degrees, not the tens a bump counted nine times gave
+        assert!(steepest < 20.0, "{steepest}°");
     }
 
     #[test]
