@@ -295,7 +295,10 @@ impl ImuTwin {
             let back = |n: u64| pose_at(Stamp(t.as_nanos().saturating_sub(n * self.period_ns)));
             let (p0, p1, p2) = (pose_at(t), back(1), back(2));
             let (r0, r1): (Rotation3<f64>, Rotation3<f64>) = (p0.rotation(), p1.rotation());
-            let gyro_true = (r1.inverse() * r0).scaled_axis() / dt_s + r0.inverse() * self.earth_rate_orchard;
+            // the relative rotation as a quaternion: a rotation matrix this close to the identity
+            // can give a NaN axis (its trace a rounding error above 3), a standing vehicle does it
+            let turn = p1.quaternion().inverse() * p0.quaternion();
+            let gyro_true = turn.scaled_axis() / dt_s + r0.inverse() * self.earth_rate_orchard;
             let at = |p: &Pose3| p.transform(&self.position_m);
             let accel_world = (at(&p0) - 2.0 * at(&p1) + at(&p2)) / (dt_s * dt_s);
             let accel_true = r1.inverse() * (accel_world + Vector3::new(0.0, 0.0, self.gravity_mps2));
@@ -334,5 +337,32 @@ mod tests {
         // 0.75°/√h = 2.18e-4 rad/s/√Hz
         assert!((p.gyro_noise_density() - 2.181_7e-4).abs() < 1e-7);
         assert!(ImuErrorProfile::of(ImuProfile::Consumer).gyro_turn_on_bias_deg_per_h >= 200.0);
+    }
+
+    #[test]
+    fn a_vehicle_standing_on_tilted_ground_gets_finite_rates() {
+        // the rotation between two equal tilted attitudes: as matrices, a rounding error from the
+        // identity can give a NaN axis; the twin must never send one
+        let s = crate::sim::scenario::Scenario::default();
+        let world = World::build(&s).unwrap();
+        let mut twin = ImuTwin::new(&s.imu, &world, s.vehicle.lidar_position_m, 3).unwrap();
+        // two attitudes 1e-10 rad apart, seen on a vehicle coming to a stop in the paper orchard
+        let before = (0.0021897402469631387, -0.02291721189449419, 0.11512902874292663);
+        let after = (0.002189740246634688, -0.02291721184253321, 0.11512902815222008);
+        let at = |(roll_rad, pitch_rad, yaw_rad): (f64, f64, f64)| Pose3 {
+            stamp: Stamp::ZERO,
+            position: Vector3::new(1.0, 2.0, 0.1),
+            roll_rad,
+            pitch_rad,
+            yaw_rad,
+        };
+        let mut finite = true;
+        for k in 0..40u64 {
+            let pose_at = |t: Stamp| at(if t.as_nanos() <= 10_000_000 * k { before } else { after });
+            twin.run_until(Stamp::from_millis(10 * k + 10), &pose_at, &mut |o| {
+                finite &= o.sample.gyro_radps.iter().chain(&o.sample.accel_mps2).all(|v| v.is_finite());
+            });
+        }
+        assert!(finite);
     }
 }
