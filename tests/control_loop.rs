@@ -169,7 +169,8 @@ fn a_serpentine_route_is_driven_to_its_end_without_snapping_to_a_neighbouring_ro
         let (samples, length) = drive(&paper_orchard(radius), ORCHARD_SLIP, 3);
         let last = samples.last().unwrap();
         assert_eq!(last.out.mode, TrackerMode::Arrived, "radius {radius}");
-        assert!((last.out.progress_m - length).abs() < 0.1);
+        // on the tracker's route (smoothed: a pivot turn's corners are cut by 0.16 m each)
+        assert!(last.out.remaining_m < 0.1 && (last.out.progress_m - length).abs() < 1.0, "{:?}", last.out);
         // progress and segment only ever grow, by at most a control period's drive and the window
         for w in samples.windows(2) {
             assert!(w[1].out.progress_m >= w[0].out.progress_m);
@@ -193,4 +194,84 @@ fn the_closed_loop_is_deterministic_for_a_seed() {
     let (a, _) = drive(&paper_orchard(1.75), ORCHARD_SLIP, 11);
     let (b, _) = drive(&paper_orchard(1.75), ORCHARD_SLIP, 11);
     assert_eq!(a, b);
+}
+
+fn straight_line_route(points: &[(f64, f64)]) -> orchard_nav::control::route::Route {
+    let pts: Vec<_> = points.iter().map(|&(x, y)| (nalgebra::Point2::new(x, y), None)).collect();
+    orchard_nav::control::route::Route::new(&pts).unwrap()
+}
+
+#[test]
+fn an_out_and_back_hairpin_on_one_line_is_driven_to_its_end() {
+    // 20 m out, turn on the spot, 20 m back along the same line
+    let c = Config::default();
+    let route = straight_line_route(&[(0.0, 0.0), (20.0, 0.0), (0.0, 0.0)]);
+    let samples = drive_route(&c, route, PlantParams::from_vehicle(&c.vehicle), 5, 600.0);
+    let last = samples.last().unwrap();
+    assert_eq!(last.out.mode, TrackerMode::Arrived, "stopped at {:.1} of 40 m", last.out.progress_m);
+    assert!(last.pose.x_m.abs() < 0.2 && last.pose.y_m.abs() < 0.2, "{:?}", last.pose);
+    let worst = samples.iter().map(|s| s.pose.y_m.abs()).fold(0.0, f64::max);
+    assert!(worst < 0.15, "{worst}");
+}
+
+/// A route taught by driving it: RTK points every 3 cm with 1 cm of noise, along two 50 m lanes
+/// joined by a 1.75 m U-turn (112 m).
+fn taught_route(seed: u64) -> (orchard_nav::control::route::Route, Vec<(f64, f64)>) {
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut clean = Vec::new();
+    let step = 0.03;
+    let r = 1.75;
+    let mut s = 0.0;
+    let lane = 50.0;
+    let total = 2.0 * lane + std::f64::consts::PI * r;
+    while s <= total {
+        let p = if s < lane {
+            (s, 0.0)
+        } else if s < lane + std::f64::consts::PI * r {
+            let a = (s - lane) / r - std::f64::consts::FRAC_PI_2;
+            (lane + r * a.cos(), r + r * a.sin())
+        } else {
+            (lane - (s - lane - std::f64::consts::PI * r), 2.0 * r)
+        };
+        clean.push(p);
+        s += step;
+    }
+    let noisy: Vec<(f64, f64)> = clean
+        .iter()
+        .map(|&(x, y)| {
+            let (u, v): (f64, f64) = (rng.random::<f64>() - 0.5, rng.random::<f64>() - 0.5);
+            // uniform of σ 1 cm
+            (x + u * 0.0346, y + v * 0.0346)
+        })
+        .collect();
+    (straight_line_route(&noisy), clean)
+}
+
+#[test]
+fn a_route_taught_by_driving_it_is_driven_to_its_end() {
+    let c = Config::default();
+    for seed in [1, 2, 3] {
+        let (route, clean) = taught_route(seed);
+        let length = route.length_m();
+        let samples = drive_route(&c, route, PlantParams::from_vehicle(&c.vehicle), seed, 1200.0);
+        let last = samples.last().unwrap();
+        assert_eq!(
+            last.out.mode,
+            TrackerMode::Arrived,
+            "seed {seed}: stopped at {:.1} of {length:.1} m",
+            last.out.progress_m
+        );
+        // the vehicle stays on the line that was taught, not on its noise
+        let clean = straight_line_route(&clean);
+        let mut cursor = orchard_nav::control::route::RouteCursor::default();
+        let mut worst: f64 = 0.0;
+        for s in &samples {
+            let p = clean.project(s.pose.position(), cursor, 2.0);
+            cursor = p.cursor;
+            worst = worst.max(p.distance_m);
+        }
+        eprintln!("taught route, seed {seed}: {:.1} s, off the taught line by at most {worst:.3} m", last.t_s);
+        assert!(worst < 0.10, "seed {seed}: {worst}");
+    }
 }

@@ -27,6 +27,12 @@ pub struct PathConfig {
     /// Longest jump between two lines of a route file (parts of a MultiLineString, Features) that is
     /// driven as a straight line; a longer one refuses the file.
     pub max_gap_m: f64,
+    /// The tracker follows the route smoothed along its length with a Gaussian of this σ (m; 0 for
+    /// the route as given): a route taught by driving carries the receiver's noise in every point.
+    /// Cusps (a reversal on the spot) are kept.
+    pub smoothing_m: f64,
+    /// ... and resampled every this many metres.
+    pub resample_m: f64,
 }
 
 impl Default for PathConfig {
@@ -38,6 +44,8 @@ impl Default for PathConfig {
             end_slowdown_m: 0.5,
             curvature_window_m: 0.5,
             max_gap_m: 1.0,
+            smoothing_m: 0.25,
+            resample_m: 0.1,
         }
     }
 }
@@ -80,6 +88,10 @@ pub struct ControlConfig {
     pub pivot_exit_heading_deg: f64,
     /// Stop (zero speeds, route abandoned) when the cross-track error exceeds this.
     pub off_route_limit_m: f64,
+    /// The tracker stands still (zero speeds) on a pose whose 95 % position radius exceeds this.
+    pub max_pose_sigma95_m: f64,
+    /// ... and on a pose that no fix and no scan younger than this went into (s).
+    pub max_pose_age_s: f64,
 }
 
 impl Default for ControlConfig {
@@ -100,6 +112,8 @@ impl Default for ControlConfig {
             pivot_enter_heading_deg: 50.0,
             pivot_exit_heading_deg: 10.0,
             off_route_limit_m: 1.5,
+            max_pose_sigma95_m: 0.30,
+            max_pose_age_s: 1.0,
         }
     }
 }
@@ -167,6 +181,8 @@ impl ControlConfig {
             format!("a number in (0, control.pivot_enter_heading_deg = {})", self.pivot_enter_heading_deg),
         );
         in_range(e, "control.off_route_limit_m", self.off_route_limit_m, 0.0, 100.0);
+        in_range(e, "control.max_pose_sigma95_m", self.max_pose_sigma95_m, 0.001, 100.0);
+        in_range(e, "control.max_pose_age_s", self.max_pose_age_s, 0.05, 60.0);
     }
 }
 
@@ -209,5 +225,7 @@ impl PathConfig {
             self.max_gap_m,
             "a distance in [0, 10000] m".into(),
         );
+        in_range(e, "path.smoothing_m", self.smoothing_m, 0.0, 5.0);
+        in_range(e, "path.resample_m", self.resample_m, 0.01, 5.0);
     }
 }

@@ -89,6 +89,10 @@ pub struct Route {
 }
 
 /// Progress along a route: the segment and the distance from the route's start.
+/// What running against the route's direction costs in [`Route::project_heading`], in metres of
+/// distance: a segment pointing the other way is taken only when it is a metre nearer.
+pub const HEADING_WEIGHT_M: f64 = 1.0;
+
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct RouteCursor {
     pub segment: usize,
@@ -245,12 +249,121 @@ impl Route {
         turn / (hi - lo)
     }
 
+    /// The route smoothed along its length by a Gaussian of σ = `sigma_m` and resampled every
+    /// `spacing_m`: the route the tracker follows. A route taught by driving carries the receiver's
+    /// noise (1 cm every 3 cm turns each segment's direction by tens of degrees); smoothed, its
+    /// headings and curvature are the line's. The ends stay where they are (the route is mirrored
+    /// about them), and so do cusps — points where the route reverses on the spot (a turn of more
+    /// than 120° within ±3σ) —, which split it into pieces smoothed on their own. Sections and
+    /// speeds go with the arc length. σ = 0 gives the route unchanged.
+    pub fn smoothed(&self, sigma_m: f64, spacing_m: f64) -> Route {
+        if !(sigma_m > 0.0 && spacing_m > 0.0 && sigma_m.is_finite() && spacing_m.is_finite()) {
+            return self.clone();
+        }
+        let length = self.length_m();
+        let mut cuts = vec![0.0];
+        cuts.extend(self.cusps_m(3.0 * sigma_m));
+        cuts.push(length);
+        let ds = spacing_m.min(sigma_m / 3.0);
+        let reach = (3.0 * sigma_m / ds).ceil() as i64;
+        let weights: Vec<f64> = (0..=reach).map(|k| (-0.5 * (k as f64 * ds / sigma_m).powi(2)).exp()).collect();
+        let mut points: Vec<RoutePoint> = Vec::new();
+        for piece in cuts.windows(2) {
+            let (a, b) = (piece[0], piece[1]);
+            if b - a < 1e-9 {
+                continue;
+            }
+            let n = ((b - a) / ds).ceil().max(1.0) as i64;
+            let step = (b - a) / n as f64;
+            let raw: Vec<Point2<f64>> = (0..=n).map(|k| self.point_at(a + k as f64 * step)).collect();
+            // mirrored about the piece's ends, so that they stay put
+            let sample = |k: i64| -> Vector2<f64> {
+                let end = |i: i64| raw[i.clamp(0, n) as usize].coords;
+                if k < 0 {
+                    2.0 * end(0) - end(-k)
+                } else if k > n {
+                    2.0 * end(n) - end(2 * n - k)
+                } else {
+                    end(k)
+                }
+            };
+            let every = ((spacing_m / step).round() as i64).max(1);
+            for k in 0..=n {
+                if k % every != 0 && k != n {
+                    continue;
+                }
+                let (mut sum, mut total) = (Vector2::zeros(), 0.0);
+                for j in -reach..=reach {
+                    let w = weights[j.unsigned_abs() as usize];
+                    sum += w * sample(k + j);
+                    total += w;
+                }
+                // the attributes of the segment the point starts (the one ahead of it)
+                let segment = self.segment_at((a + k as f64 * step + 1e-9).min(length));
+                points.push(RoutePoint {
+                    p: Point2::from(sum / total),
+                    speed_mps: self.speed_mps(segment),
+                    section: self.section(segment),
+                });
+            }
+        }
+        Route::from_points(&points).unwrap_or_else(|_| self.clone())
+    }
+
+    /// Arc lengths of the vertices where the route reverses: the directions over `reach_m` before
+    /// and after a vertex differ by more than 120°, the most there among the vertices within
+    /// `reach_m`.
+    fn cusps_m(&self, reach_m: f64) -> Vec<f64> {
+        let reach = reach_m.max(0.05);
+        let last = self.vertices.len() - 1;
+        let cos: Vec<f64> = (0..=last)
+            .map(|i| {
+                if i == 0 || i == last {
+                    return 1.0;
+                }
+                let (s, v) = (self.s_m[i], self.vertices[i]);
+                let back = v - self.point_at((s - reach).max(0.0));
+                let ahead = self.point_at((s + reach).min(self.length_m())) - v;
+                let (nb, na) = (back.norm(), ahead.norm());
+                if nb < 1e-9 || na < 1e-9 { 1.0 } else { back.dot(&ahead) / (nb * na) }
+            })
+            .collect();
+        let mut out: Vec<f64> = Vec::new();
+        for i in 1..last {
+            if cos[i] >= -0.5 {
+                continue;
+            }
+            let s = self.s_m[i];
+            let sharpest = (1..last)
+                .filter(|&j| j != i && (self.s_m[j] - s).abs() <= reach)
+                .all(|j| cos[j] > cos[i] || (cos[j] == cos[i] && j > i));
+            if sharpest && out.last().is_none_or(|&prev| s - prev > reach) {
+                out.push(s);
+            }
+        }
+        out
+    }
+
     /// Where `p` is on the route, searching forward from `from` and at most `window_m` beyond it.
     pub fn project(&self, p: Point2<f64>, from: RouteCursor, window_m: f64) -> Projection {
+        self.project_with(p, None, from, window_m)
+    }
+
+    /// [`Self::project`] for a vehicle heading `yaw_rad`, keeping the direction of travel: a segment
+    /// the vehicle is already beyond gives way to the next one, and between two segments at about
+    /// the same distance the one running the vehicle's way wins (each costs its distance plus
+    /// [`HEADING_WEIGHT_M`] × (1 − cos Δyaw)/2). On an out-and-back line the way back is thus not
+    /// taken for the way out, and at its far end the vehicle turns round instead of driving on.
+    pub fn project_heading(&self, p: Point2<f64>, yaw_rad: f64, from: RouteCursor, window_m: f64) -> Projection {
+        self.project_with(p, Some(yaw_rad), from, window_m)
+    }
+
+    fn project_with(&self, p: Point2<f64>, yaw_rad: Option<f64>, from: RouteCursor, window_m: f64) -> Projection {
         let first = from.segment.min(self.segments() - 1);
         let s_from = from.s_m.clamp(0.0, self.length_m());
         let s_max = s_from + window_m.max(0.0);
-        let mut best: Option<(f64, usize, f64)> = None;
+        // (cost, distance, segment, t)
+        let mut best: Option<(f64, f64, usize, f64)> = None;
         for i in first..self.segments() {
             let (s0, s1) = (self.s_m[i], self.s_m[i + 1]);
             if s0 > s_max {
@@ -259,14 +372,25 @@ impl Route {
             let len = s1 - s0;
             let t_min = if i == first { (s_from - s0).clamp(0.0, len) } else { 0.0 };
             let t_max = (s_max - s0).clamp(t_min, len);
-            let t = (p - self.vertices[i]).dot(&self.dir[i]).clamp(t_min, t_max);
+            let along = (p - self.vertices[i]).dot(&self.dir[i]);
+            let t = along.clamp(t_min, t_max);
             let dist = (p - (self.vertices[i] + self.dir[i] * t)).norm();
+            let cost = match yaw_rad {
+                Some(yaw) => {
+                    if along > len + 1e-9 && i + 1 < self.segments() && s1 <= s_max {
+                        // already beyond this segment's end, and the next is within reach
+                        continue;
+                    }
+                    dist + HEADING_WEIGHT_M * 0.5 * (1.0 - (yaw - self.yaw_rad[i]).cos())
+                }
+                None => dist,
+            };
             // strictly better only: on a tie the earlier segment wins
-            if best.is_none_or(|(b, _, _)| dist < b - 1e-9) {
-                best = Some((dist, i, t));
+            if best.is_none_or(|(b, _, _, _)| cost < b - 1e-9) {
+                best = Some((cost, dist, i, t));
             }
         }
-        let (distance_m, segment, t) = best.unwrap_or((f64::INFINITY, first, 0.0));
+        let (_, distance_m, segment, t) = best.unwrap_or((f64::INFINITY, f64::INFINITY, first, 0.0));
         let foot = self.vertices[segment] + self.dir[segment] * t;
         let d = self.dir[segment];
         let rel = p - foot;
@@ -417,5 +541,55 @@ mod tests {
         assert_eq!(r.lane_ends_m(), [10.0, 23.5]);
         assert_eq!(Section::from_parts("turn", Some(2)), Ok(Section::Turn(2)));
         assert!(Section::from_parts("lane", None).is_err() && Section::from_parts("row", Some(1)).is_err());
+    }
+
+    #[test]
+    fn smoothing_keeps_the_ends_the_cusps_and_the_sections() {
+        let pts = [
+            RoutePoint { p: Point2::new(0.0, 0.0), speed_mps: Some(0.3), section: Section::Lane(0) },
+            RoutePoint { p: Point2::new(10.0, 0.0), speed_mps: Some(0.2), section: Section::Turn(0) },
+            RoutePoint { p: Point2::new(10.0, 2.0), speed_mps: Some(0.3), section: Section::Lane(1) },
+            // out and back: a cusp at (0, 2)
+            RoutePoint { p: Point2::new(0.0, 2.0), speed_mps: Some(0.3), section: Section::Lane(1) },
+            RoutePoint { p: Point2::new(5.0, 2.0), speed_mps: None, section: Section::Path },
+        ];
+        let r = Route::from_points(&pts).unwrap();
+        let s = r.smoothed(0.25, 0.1);
+        let (first, last) = (s.vertices()[0], *s.vertices().last().unwrap());
+        assert!((first - Point2::new(0.0, 0.0)).norm() < 1e-9 && (last - Point2::new(5.0, 2.0)).norm() < 1e-9);
+        // the reversal stays where it is, sharp
+        assert!(s.vertices().iter().any(|v| (v - Point2::new(0.0, 2.0)).norm() < 1e-6));
+        let kinds: Vec<Section> = s.sections().into_iter().map(|(k, _, _)| k).collect();
+        assert_eq!(kinds, [Section::Lane(0), Section::Turn(0), Section::Lane(1)]);
+        assert_eq!(s.speed_mps(0), Some(0.3));
+        // each right-angle corner is cut by about 0.16 m, no more
+        assert!((s.length_m() - r.length_m()).abs() < 0.4, "{} {}", s.length_m(), r.length_m());
+        assert_eq!(r.smoothed(0.0, 0.1), r);
+    }
+
+    #[test]
+    fn smoothing_takes_a_taught_routes_noise_out_of_its_headings() {
+        let mut pts = Vec::new();
+        for k in 0..400 {
+            let noise = 0.01 * ((k as f64 * 2.399).sin() + (k as f64 * 0.731).cos()) / 1.4;
+            pts.push((k as f64 * 0.03, noise));
+        }
+        let r = route(&pts);
+        let worst = |r: &Route| (0..r.segments()).map(|i| r.yaw_rad[i].abs()).fold(0.0, f64::max);
+        assert!(worst(&r) > 0.3, "the raw route zig-zags: {}", worst(&r));
+        assert!(worst(&r.smoothed(0.25, 0.1)) < 0.05, "{}", worst(&r.smoothed(0.25, 0.1)));
+    }
+
+    #[test]
+    fn with_the_heading_the_way_back_of_a_hairpin_is_not_the_way_out() {
+        let r = route(&[(0.0, 0.0), (20.0, 0.0), (0.0, 0.0)]);
+        // driving out at 10 m: the way out, though the way back is as near
+        let p = r.project_heading(Point2::new(10.0, 0.0), 0.0, RouteCursor::default(), 50.0);
+        assert_eq!(p.cursor.segment, 0);
+        // just past the far end: the way back, and a heading error of π that turns the vehicle round
+        let near_end = RouteCursor { segment: 0, s_m: 19.9 };
+        let p = r.project_heading(Point2::new(20.05, 0.0), 0.0, near_end, 2.0);
+        assert_eq!(p.cursor.segment, 1);
+        assert!((wrap_pi(p.route_yaw_rad) - PI).abs() < 1e-9);
     }
 }

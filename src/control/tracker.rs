@@ -1,7 +1,9 @@
 //! The path tracker: one call per control period, pose in, track speeds out (paper §2.3.2).
 //!
-//! Each tick it projects the pose on the route with monotonic progress ([`Route::project`]),
-//! computes the cross-track and heading errors, and
+//! It follows the route smoothed along its length ([`Route::smoothed`]: a taught route's noise is
+//! not steered by). Each tick it projects the pose on the route with monotonic progress, keeping the
+//! direction of travel ([`Route::project_heading`]: on an out-and-back line the way back is not
+//! taken for the way out), computes the cross-track and heading errors, and
 //! - stops (zero speeds) at the end of the route or when the vehicle is further than
 //!   `off_route_limit_m` from it, and stays stopped;
 //! - turns on the spot when the heading error exceeds `pivot_enter_heading_deg` (a row-end corner of a
@@ -70,6 +72,8 @@ pub struct TrackerSettings {
     pub end_slowdown_m: f64,
     pub curvature_window_m: f64,
     pub curvature_feedforward: bool,
+    pub smoothing_m: f64,
+    pub resample_m: f64,
     pub pivot_enter_rad: f64,
     pub pivot_exit_rad: f64,
     pub off_route_limit_m: f64,
@@ -89,6 +93,8 @@ impl TrackerSettings {
             end_slowdown_m: path.end_slowdown_m,
             curvature_window_m: path.curvature_window_m,
             curvature_feedforward: control.curvature_feedforward,
+            smoothing_m: path.smoothing_m,
+            resample_m: path.resample_m,
             pivot_enter_rad: control.pivot_enter_heading_deg.to_radians(),
             pivot_exit_rad: control.pivot_exit_heading_deg.to_radians(),
             off_route_limit_m: control.off_route_limit_m,
@@ -116,7 +122,9 @@ pub struct PathTracker {
 }
 
 impl PathTracker {
+    /// Tracks `route`, smoothed and resampled as `[path]` says ([`Route::smoothed`]).
     pub fn new(route: Route, settings: TrackerSettings) -> Self {
+        let route = route.smoothed(settings.smoothing_m, settings.resample_m);
         let pid = LateralPid::new(settings.gains, settings.limits, settings.period_s);
         PathTracker { route, settings, pid, cursor: RouteCursor::default(), mode: TrackerMode::Tracking }
     }
@@ -132,7 +140,7 @@ impl PathTracker {
     /// One control period with the vehicle at `pose` (odometer frame).
     pub fn step(&mut self, pose: Pose2) -> TrackerOutput {
         let s = &self.settings;
-        let proj = self.route.project(pose.position(), self.cursor, s.search_window_m);
+        let proj = self.route.project_heading(pose.position(), pose.yaw_rad, self.cursor, s.search_window_m);
         self.cursor = proj.cursor;
         let theta = wrap_pi(pose.yaw_rad - proj.route_yaw_rad);
         let remaining = (self.route.length_m() - proj.cursor.s_m).max(0.0);
