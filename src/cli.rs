@@ -102,6 +102,15 @@ pub enum Command {
     /// recording's truth_lidar.tum): the estimate's first pose is put on the truth's, then position
     /// errors (APE), drift at the end in % of the distance, and relative error over segments.
     Evaluate(EvaluateArgs),
+    /// Drive the simulated orchard in closed loop on each localization method's own estimate and
+    /// score it against the truth: the paper's Table 1 (position error under the net), its path
+    /// tracking figures, and ours beside them.
+    ///
+    /// One run per scenario, seed and method, on --jobs threads. Writes into --out a folder per
+    /// run (estimate.tum, truth.tum, timeline.jsonl, events.jsonl) and report.md, report.json and
+    /// SVG figures for the whole. The same arguments give the same bytes. Without --scenario it runs
+    /// the paper's orchard (built in), seed 1, every method: about ten minutes on two cores.
+    Experiment(ExperimentArgs),
 }
 
 #[derive(Debug, Subcommand)]
@@ -273,6 +282,35 @@ pub struct SimulateArgs {
     /// Override the scenario's duration (s, [0, 86400]); 0 runs until the route is driven.
     #[arg(long, value_parser = simulated_seconds)]
     pub duration: Option<f64>,
+}
+
+#[derive(Debug, Args)]
+pub struct ExperimentArgs {
+    /// Scenario file (TOML), repeatable; default: the paper's orchard.
+    #[arg(long)]
+    pub scenario: Vec<PathBuf>,
+    /// Seeds, repeatable or comma-separated; default: each scenario's own.
+    #[arg(long, value_delimiter = ',')]
+    pub seed: Vec<u64>,
+    /// Methods to run, comma-separated: fused, paper, gnss_ins_akf.
+    #[arg(long, value_delimiter = ',', default_value = "fused,paper,gnss_ins_akf", value_parser = method)]
+    pub methods: Vec<orchard_nav::fusion::Method>,
+    /// Simulated time of each run (s, [0, 86400]); 0 (the default) drives the whole route.
+    #[arg(long, default_value_t = 0.0, value_parser = simulated_seconds)]
+    pub duration: f64,
+    /// Time from a scan's last point to its odometer pose (ms, 0..=2000).
+    #[arg(long, default_value_t = 150, value_parser = clap::value_parser!(u64).range(0..=2000))]
+    pub odometer_latency_ms: u64,
+    /// Runs at once (1..=64); default: the machine's cores.
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=64))]
+    pub jobs: Option<u64>,
+    /// Output folder.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+fn method(s: &str) -> Result<orchard_nav::fusion::Method, String> {
+    s.parse()
 }
 
 #[derive(Debug, Args)]
@@ -591,6 +629,10 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
         Command::Evaluate(a) => {
             refuse_config(config, "evaluate", "it compares two trajectories and has no setting")?;
             cmd::evaluate::run(&a)
+        }
+        Command::Experiment(a) => {
+            refuse_config(config, "experiment", "the scenario file describes the vehicle and its devices")?;
+            cmd::experiment::run(&a)
         }
     }
 }

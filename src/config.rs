@@ -14,6 +14,7 @@ use std::fmt;
 use std::path::Path;
 
 pub use crate::control::config::{ControlConfig, PathConfig};
+pub use crate::fusion::LocalizerConfig;
 use crate::geo::{Zone, ZoneChoice};
 use crate::gnss::GnssConfig;
 use crate::lidar::LidarConfig;
@@ -34,6 +35,7 @@ pub struct Config {
     pub lidar: LidarConfig,
     pub motor: MotorConfig,
     pub odometry: OdometryConfig,
+    pub localizer: LocalizerConfig,
 }
 
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
@@ -93,6 +95,7 @@ impl Config {
         self.lidar.validate(&mut e);
         self.motor.validate(&mut e);
         self.odometry.validate(&mut e);
+        self.localizer.validate(&mut e);
         let (timeout_ms, period_ms) = (self.motor.safety.command_timeout_ms, self.control.period_ms);
         check_with(
             &mut e,

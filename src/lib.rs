@@ -23,6 +23,9 @@
 //! - [`gnss`], [`lidar`], [`motor`]: the devices — a pure codec per protocol, the pipeline that
 //!   any byte source feeds, a thin adapter, and the twin's "truth sample → bytes" half.
 //! - [`odometry`]: GICP scan registration (eq. 13–19) and the odometer, on its own thread.
+//! - [`fusion`]: the localizer — the frame of eq. 12, the paper's switch, our filter, the GNSS/INS
+//!   comparison; NavPose out.
+//! - [`nav`]: the navigator — the localizer's pose into the tracker at 4 Hz, row ends back.
 //! - [`control`]: kinematics (eq. 20–24), routes with their lanes and turns, the PID tracker (eq. 25–28).
 //! - [`eval`]: the paper's metrics, report files and plots.
 //! - [`config`]: the vehicle's configuration, assembled from each module's section.
@@ -48,9 +51,11 @@
 //! | `motor` | time, text, validate, msg |
 //! | `odometry` | time, text, validate, msg |
 //! | `control` | time, geo, text, validate, msg, vehicle |
+//! | `fusion` | time, geo, text, validate, msg, vehicle |
 //! | `eval` | time, geo, text, msg, record, control |
-//! | `config` | geo, text, validate, vehicle, gnss, lidar, motor, odometry, control |
-//! | `sim` | time, geo, text, validate, msg, vehicle, record, gnss, lidar, motor, odometry, control, eval, config |
+//! | `nav` | time, geo, text, validate, msg, vehicle, control, fusion |
+//! | `config` | geo, text, validate, vehicle, gnss, lidar, motor, odometry, control, fusion |
+//! | `sim` | time, geo, text, validate, msg, vehicle, record, gnss, lidar, motor, odometry, control, fusion, nav, eval, config |
 //!
 //! The core — the codecs, the odometer, the localizer, the tracker, everything in `geo`, `msg`,
 //! `vehicle`, `gnss`, `lidar`, `motor`, `odometry` and `control` — opens no file, port or socket,
@@ -74,11 +79,13 @@
 pub mod config;
 pub mod control;
 pub mod eval;
+pub mod fusion;
 pub mod geo;
 pub mod gnss;
 pub mod lidar;
 pub mod motor;
 pub mod msg;
+pub mod nav;
 pub mod odometry;
 pub mod record;
 pub mod sim;

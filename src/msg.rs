@@ -94,6 +94,8 @@ pub struct GnssFix {
     pub heading_true_deg: Option<f64>,
     /// Whether the receiver vouches for the heading (INS aligned, or an HDT solution).
     pub heading_valid: bool,
+    /// Attitude as the receiver reports it: pitch nose up positive, roll right side down positive
+    /// (degrees).
     pub pitch_deg: Option<f64>,
     pub roll_deg: Option<f64>,
     /// East, north, up.
@@ -181,6 +183,9 @@ pub struct OdomPose {
     pub keyframe: bool,
     /// Registration failed and the pose is the prediction.
     pub predicted_only: bool,
+    /// Resets before this pose: the poses of one anchor share a frame, a new anchor starts a new
+    /// one (its first pose is the pose the reset gave).
+    pub anchor: u32,
 }
 
 // ---- the localizer ----

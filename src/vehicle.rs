@@ -30,6 +30,9 @@ pub struct VehicleConfig {
     /// LiDAR axes relative to the vehicle's: roll, pitch, yaw (degrees). Zero: mounted level,
     /// looking forward.
     pub lidar_rotation_deg: [f64; 3],
+    /// IMU origin in the vehicle frame (its axes are the vehicle's). Its accelerometers feel the
+    /// turns of the chassis about this point.
+    pub imu_position_m: [f64; 3],
 }
 
 impl Default for VehicleConfig {
@@ -42,6 +45,7 @@ impl Default for VehicleConfig {
             antenna_position_m: [-0.2, 0.0, 1.3],
             lidar_position_m: [0.35, 0.0, 0.95],
             lidar_rotation_deg: [0.0, 0.0, 0.0],
+            imu_position_m: [0.35, 0.0, 0.95],
         }
     }
 }
@@ -64,6 +68,7 @@ impl VehicleConfig {
         for (key, v) in [
             ("vehicle.antenna_position_m", self.antenna_position_m),
             ("vehicle.lidar_position_m", self.lidar_position_m),
+            ("vehicle.imu_position_m", self.imu_position_m),
         ] {
             check(
                 e,

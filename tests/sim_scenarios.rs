@@ -17,6 +17,13 @@ fn every_shipped_scenario_loads_and_builds() {
         assert_eq!(w.rows_y_m.len(), 5, "{name}");
         assert!(w.trees.len() > 250, "{name}: {}", w.trees.len());
     }
+    // ours, not the paper's: the orchards the goals are checked on besides
+    for (name, rows) in [("young-orchard.toml", 5), ("terraced.toml", 4), ("short-net.toml", 2)] {
+        let s = Scenario::load(&path(name)).unwrap_or_else(|e| panic!("{e}"));
+        let w = World::build(&s).unwrap();
+        assert_eq!(w.rows_y_m.len(), rows, "{name}");
+        assert!(!w.nets.is_empty() && w.trees.len() > 40, "{name}: {}", w.trees.len());
+    }
 }
 
 #[test]

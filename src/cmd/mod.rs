@@ -5,6 +5,7 @@ pub mod align;
 pub mod check_config;
 pub mod control;
 pub mod evaluate;
+pub mod experiment;
 pub mod geo;
 pub mod inspect;
 pub mod odometry;

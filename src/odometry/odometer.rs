@@ -333,6 +333,7 @@ impl Odometer {
             points,
             keyframe,
             predicted_only,
+            anchor: self.counts.resets as u32,
         }
     }
 

@@ -1,6 +1,8 @@
 //! The simulated orchard: a world built from a scenario, a tracked vehicle on its uneven ground, and
 //! the device twins that turn the truth into the exact bytes the real devices send.
 
+pub mod closed_loop;
+pub mod experiment;
 pub mod gnss;
 pub mod imu;
 pub mod kinematic;

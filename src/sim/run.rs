@@ -86,6 +86,10 @@ pub enum SimError {
     Output(#[from] OutputError),
     #[error("the scripted driver left the route at {x_m:.2}, {y_m:.2} (t = {t_s:.1} s)")]
     OffRoute { t_s: f64, x_m: f64, y_m: f64 },
+    #[error("configuration: {0}")]
+    Config(String),
+    #[error("navigation: {0}")]
+    Navigation(String),
 }
 
 /// Derives the seed of one part of the simulation from the scenario's seed (splitmix64), so that the
@@ -144,6 +148,8 @@ pub fn driver_config(s: &Scenario) -> Config {
     c.vehicle.motor_time_constant_s = s.vehicle.motor_time_constant_s;
     c.vehicle.antenna_position_m = s.vehicle.antenna_position_m;
     c.vehicle.lidar_position_m = s.vehicle.lidar_position_m;
+    // the IMU twin sits at the LiDAR
+    c.vehicle.imu_position_m = s.vehicle.lidar_position_m;
     c.path.cruise_speed_mps = s.route.speed_mps;
     c
 }

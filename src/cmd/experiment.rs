@@ -1,0 +1,119 @@
+//! `orchard-nav experiment`: closed-loop drives per scenario, seed and method, and their report.
+
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+use orchard_nav::record::atomic::{check_outputs, write_atomic};
+use orchard_nav::sim::closed_loop::LoopSettings;
+use orchard_nav::sim::experiment::{RunMetrics, RunSpec, figures, report_md, run_all, write_run};
+
+use super::{PAPER_SCENARIO, outln};
+use crate::cli::{Exit, ExperimentArgs, Failure, Status};
+
+fn scenarios(args: &ExperimentArgs) -> Result<Vec<(String, orchard_nav::sim::scenario::Scenario)>, Failure> {
+    if args.scenario.is_empty() {
+        let s = orchard_nav::sim::scenario::Scenario::from_toml(PAPER_SCENARIO, Path::new("paper.toml (built in)"))
+            .status(Exit::Usage)?;
+        return Ok(vec![("paper".into(), s)]);
+    }
+    let mut out = Vec::new();
+    for path in &args.scenario {
+        let s = orchard_nav::sim::scenario::Scenario::load(path).status(Exit::Usage)?;
+        let label = path.file_stem().map_or_else(|| "scenario".into(), |s| s.to_string_lossy().into_owned());
+        out.push((label, s));
+    }
+    Ok(out)
+}
+
+pub fn run(args: &ExperimentArgs) -> Result<(), Failure> {
+    let mut specs = Vec::new();
+    for (label, s) in scenarios(args)? {
+        let seeds = if args.seed.is_empty() { vec![s.seed] } else { args.seed.clone() };
+        for &seed in &seeds {
+            for &method in &args.methods {
+                let mut scenario = s.clone();
+                scenario.seed = seed;
+                specs.push(RunSpec { label: label.clone(), scenario, method });
+            }
+        }
+    }
+    let out = &args.out;
+    let inputs: Vec<&Path> = args.scenario.iter().map(PathBuf::as_path).collect();
+    let reports = [out.join("report.md"), out.join("report.json"), out.clone()];
+    let outputs: Vec<&Path> = reports.iter().map(PathBuf::as_path).collect();
+    check_outputs(&inputs, &outputs).status(Exit::Usage)?;
+    let jobs = args.jobs.map_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()), |j| j as usize);
+    eprintln!("experiment: {} runs on {} threads into {}", specs.len(), jobs.min(specs.len()), out.display());
+    let settings = LoopSettings {
+        method: orchard_nav::fusion::Method::Fused,
+        odometer_latency: Duration::from_millis(args.odometer_latency_ms),
+        max_duration_s: args.duration,
+    };
+    let started = Instant::now();
+    let last = Mutex::new(Vec::<Instant>::new());
+    let runs = run_all(&specs, &settings, jobs, &|p| {
+        let Ok(mut last) = last.lock() else { return };
+        if last.len() < p.of {
+            last.resize(p.of, started);
+        }
+        if last[p.index].elapsed() >= Duration::from_secs(10) || p.progress.simulated_s == 0.0 {
+            last[p.index] = Instant::now();
+            eprintln!(
+                "  [{}/{}] {}: {:6.0} s simulated, {:6.1} of {:.1} m ({:.0} s elapsed)",
+                p.index + 1,
+                p.of,
+                p.name,
+                p.progress.simulated_s,
+                p.progress.progress_m,
+                p.progress.route_length_m,
+                started.elapsed().as_secs_f64()
+            );
+        }
+    })
+    .status(Exit::Failed)?;
+    let mut metrics = Vec::new();
+    for (spec, r) in specs.iter().zip(&runs) {
+        write_run(&out.join(spec.dir_name()), r, spec.scenario.start_unix_s).status(Exit::Failed)?;
+        let m = RunMetrics::of(&spec.label, r);
+        let ms = {
+            let mut v = r.odometer_ms.clone();
+            v.sort_by(f64::total_cmp);
+            let q = |f: f64| v.get(((v.len() as f64 - 1.0) * f).round() as usize).copied();
+            (q(0.5), q(0.99))
+        };
+        eprintln!(
+            "  {}: {:?} after {:.0} s simulated in {:.0} s{}",
+            spec.dir_name(),
+            r.outcome,
+            r.simulated_s,
+            r.wall_s,
+            match ms {
+                (Some(a), Some(b)) => format!("; odometer {a:.1} ms median, {b:.1} ms p99 per scan"),
+                _ => String::new(),
+            }
+        );
+        metrics.push(m);
+    }
+    // figures per scenario and seed, every method in each
+    let mut groups: Vec<(String, u64)> = specs.iter().map(|s| (s.label.clone(), s.scenario.seed)).collect();
+    groups.dedup();
+    for (label, seed) in &groups {
+        let group: Vec<_> = specs
+            .iter()
+            .zip(&runs)
+            .filter(|(s, _)| &s.label == label && s.scenario.seed == *seed)
+            .map(|(_, r)| r)
+            .collect();
+        for (name, svg) in figures(label, *seed, &group) {
+            write_atomic(&out.join(name), svg.as_bytes()).status(Exit::Failed)?;
+        }
+    }
+    let md = report_md(&metrics, "orchard-nav experiment");
+    write_atomic(&out.join("report.md"), md.as_bytes()).status(Exit::Failed)?;
+    let json = serde_json::to_string_pretty(&metrics).unwrap_or_default() + "\n";
+    write_atomic(&out.join("report.json"), json.as_bytes()).status(Exit::Failed)?;
+    outln!("{md}");
+    eprintln!("experiment: done in {:.0} s", started.elapsed().as_secs_f64());
+    Ok(())
+}

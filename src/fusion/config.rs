@@ -1,0 +1,187 @@
+//! `[localizer]`: how GNSS fixes, odometer poses, the IMU and the track speeds become one pose.
+
+use serde::{Deserialize, Serialize};
+
+use crate::validate::{Invalid, check, in_range};
+
+/// The localization method.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    /// Ours: one filter of the odometer, the RTK fixes (gated, debounced), the gyro and the tracks.
+    #[default]
+    Fused,
+    /// The paper's switch, as printed: status 2 → the GNSS/INS pose, otherwise the odometer's;
+    /// the odometer re-anchored at each row end where the status is 2.
+    Paper,
+    /// The paper's comparison method: a loosely coupled GNSS/INS Kalman filter with Sage–Husa
+    /// adaptive measurement noise, every fix whatever its quality.
+    GnssInsAkf,
+}
+
+impl Method {
+    pub const ALL: [Method; 3] = [Method::Fused, Method::Paper, Method::GnssInsAkf];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Fused => "fused",
+            Method::Paper => "paper",
+            Method::GnssInsAkf => "gnss_ins_akf",
+        }
+    }
+
+    /// Whether the method reads the LiDAR odometer at all.
+    pub fn uses_lidar(self) -> bool {
+        !matches!(self, Method::GnssInsAkf)
+    }
+}
+
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Method {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        Method::ALL
+            .into_iter()
+            .find(|m| m.name() == s)
+            .ok_or_else(|| format!("found `{}`, expected one of fused, paper, gnss_ins_akf", crate::text::excerpt(s)))
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LocalizerConfig {
+    pub method: Method,
+    /// A fix or an odometer pose older than this no longer counts as current (s).
+    pub max_input_age_s: f64,
+    /// Receive time minus measurement time of a fix whose sentences carry no time of day (s).
+    pub fix_latency_s: f64,
+    /// Horizontal σ of an RTK fixed solution when the receiver reports none (m).
+    pub rtk_sigma_m: f64,
+    /// Reported σ of RTK fixes is multiplied by this: the receiver's errors are correlated over
+    /// seconds, so ten fixes a second carry far less than ten independent measurements.
+    pub rtk_sigma_scale: f64,
+    /// σ of the INS heading while RTK is fixed (degrees); without RTK the heading is not used.
+    pub heading_sigma_deg: f64,
+    /// Innovation gate of a fix (χ², 2 degrees of freedom: 13.8 rejects 0.1 % of good fixes).
+    pub gate_chi2: f64,
+    /// After an RTK outage, fixes must pass the gate for this long before they are used (s).
+    pub rtk_debounce_s: f64,
+    /// RTK fixes that fail the gate but agree with each other for this long re-anchor the estimate
+    /// (the estimate, not the fixes, has drifted) (s).
+    pub rtk_rejoin_s: f64,
+    /// White error of one odometer pose, along and across the vehicle's heading (m) and in yaw (°).
+    pub odom_sigma_along_m: f64,
+    pub odom_sigma_cross_m: f64,
+    pub odom_sigma_yaw_deg: f64,
+    /// Along the weak direction of a degenerate scan the odometer's σ is this many times larger.
+    pub odom_degenerate_factor: f64,
+    /// The odometer's frame drifts as a random walk: σ after 1 m of travel (m, and ° of yaw), and
+    /// per radian turned (°).
+    pub odom_drift_m_per_sqrt_m: f64,
+    pub odom_drift_yaw_deg_per_sqrt_m: f64,
+    pub odom_drift_yaw_deg_per_sqrt_rad: f64,
+    /// Dead reckoning between scans: σ of the track speed as a fraction of it, and of the sideways
+    /// slip (m/s at 0.3 m/s, in proportion to the speed).
+    pub speed_sigma_fraction: f64,
+    pub side_slip_sigma_mps: f64,
+    /// Gyro angle random walk (°/√h) and bias instability (°/h) of the IMU.
+    pub gyro_arw_deg_per_sqrt_h: f64,
+    pub gyro_bias_deg_per_h: f64,
+    /// The output moves towards a correction by at most this per second (m/s, °/s): bumpless.
+    pub correction_rate_mps: f64,
+    pub correction_rate_deg_per_s: f64,
+    /// While RTK is good, the odometer is re-anchored at least this often (s; 0: only at row ends).
+    pub reanchor_interval_s: f64,
+    /// Health: degraded beyond this 95 % position radius, lost beyond the second (m).
+    pub degraded_sigma95_m: f64,
+    pub lost_sigma95_m: f64,
+    /// `gnss_ins_akf`: Sage–Husa forgetting factor b (0.9–0.999; the weight of a new innovation
+    /// decays as (1 − b)/(1 − b^k)).
+    pub akf_forgetting: f64,
+    /// `gnss_ins_akf`: accelerometer velocity random walk (m/s/√h) and bias instability (m/s²).
+    pub akf_accel_vrw_mps_per_sqrt_h: f64,
+    pub akf_accel_bias_mps2: f64,
+    /// `gnss_ins_akf`: σ of the non-holonomic constraint (no sideways or vertical velocity, m/s).
+    pub akf_nhc_sigma_mps: f64,
+}
+
+impl Default for LocalizerConfig {
+    fn default() -> Self {
+        LocalizerConfig {
+            method: Method::Fused,
+            max_input_age_s: 0.5,
+            fix_latency_s: 0.05,
+            rtk_sigma_m: 0.015,
+            rtk_sigma_scale: 2.5,
+            heading_sigma_deg: 0.3,
+            gate_chi2: 13.8,
+            rtk_debounce_s: 1.0,
+            rtk_rejoin_s: 10.0,
+            odom_sigma_along_m: 0.02,
+            odom_sigma_cross_m: 0.008,
+            odom_sigma_yaw_deg: 0.1,
+            odom_degenerate_factor: 4.0,
+            odom_drift_m_per_sqrt_m: 0.012,
+            odom_drift_yaw_deg_per_sqrt_m: 0.02,
+            odom_drift_yaw_deg_per_sqrt_rad: 0.3,
+            speed_sigma_fraction: 0.05,
+            side_slip_sigma_mps: 0.02,
+            gyro_arw_deg_per_sqrt_h: 1.0,
+            gyro_bias_deg_per_h: 20.0,
+            correction_rate_mps: 0.04,
+            correction_rate_deg_per_s: 2.0,
+            reanchor_interval_s: 30.0,
+            degraded_sigma95_m: 0.10,
+            lost_sigma95_m: 0.50,
+            akf_forgetting: 0.97,
+            akf_accel_vrw_mps_per_sqrt_h: 0.1,
+            akf_accel_bias_mps2: 5e-3,
+            akf_nhc_sigma_mps: 0.05,
+        }
+    }
+}
+
+impl LocalizerConfig {
+    pub fn validate(&self, e: &mut Vec<Invalid>) {
+        in_range(e, "localizer.max_input_age_s", self.max_input_age_s, 0.05, 10.0);
+        in_range(e, "localizer.fix_latency_s", self.fix_latency_s, 0.0, 1.0);
+        in_range(e, "localizer.rtk_sigma_m", self.rtk_sigma_m, 1e-3, 1.0);
+        in_range(e, "localizer.rtk_sigma_scale", self.rtk_sigma_scale, 0.5, 20.0);
+        in_range(e, "localizer.heading_sigma_deg", self.heading_sigma_deg, 0.01, 10.0);
+        in_range(e, "localizer.gate_chi2", self.gate_chi2, 1.0, 1e3);
+        in_range(e, "localizer.rtk_debounce_s", self.rtk_debounce_s, 0.0, 30.0);
+        in_range(e, "localizer.rtk_rejoin_s", self.rtk_rejoin_s, 1.0, 600.0);
+        in_range(e, "localizer.odom_sigma_along_m", self.odom_sigma_along_m, 1e-4, 1.0);
+        in_range(e, "localizer.odom_sigma_cross_m", self.odom_sigma_cross_m, 1e-4, 1.0);
+        in_range(e, "localizer.odom_sigma_yaw_deg", self.odom_sigma_yaw_deg, 1e-4, 10.0);
+        in_range(e, "localizer.odom_degenerate_factor", self.odom_degenerate_factor, 1.0, 100.0);
+        in_range(e, "localizer.odom_drift_m_per_sqrt_m", self.odom_drift_m_per_sqrt_m, 0.0, 1.0);
+        in_range(e, "localizer.odom_drift_yaw_deg_per_sqrt_m", self.odom_drift_yaw_deg_per_sqrt_m, 0.0, 10.0);
+        in_range(e, "localizer.odom_drift_yaw_deg_per_sqrt_rad", self.odom_drift_yaw_deg_per_sqrt_rad, 0.0, 10.0);
+        in_range(e, "localizer.speed_sigma_fraction", self.speed_sigma_fraction, 1e-3, 1.0);
+        in_range(e, "localizer.side_slip_sigma_mps", self.side_slip_sigma_mps, 0.0, 1.0);
+        in_range(e, "localizer.gyro_arw_deg_per_sqrt_h", self.gyro_arw_deg_per_sqrt_h, 1e-3, 100.0);
+        in_range(e, "localizer.gyro_bias_deg_per_h", self.gyro_bias_deg_per_h, 1e-3, 1e4);
+        in_range(e, "localizer.correction_rate_mps", self.correction_rate_mps, 1e-3, 10.0);
+        in_range(e, "localizer.correction_rate_deg_per_s", self.correction_rate_deg_per_s, 1e-2, 180.0);
+        in_range(e, "localizer.reanchor_interval_s", self.reanchor_interval_s, 0.0, 3600.0);
+        in_range(e, "localizer.degraded_sigma95_m", self.degraded_sigma95_m, 1e-3, 100.0);
+        check(
+            e,
+            self.lost_sigma95_m.is_finite() && self.lost_sigma95_m > self.degraded_sigma95_m,
+            "localizer.lost_sigma95_m",
+            self.lost_sigma95_m,
+            format!("a number above localizer.degraded_sigma95_m = {}", self.degraded_sigma95_m),
+        );
+        in_range(e, "localizer.akf_forgetting", self.akf_forgetting, 0.5, 0.9999);
+        in_range(e, "localizer.akf_accel_vrw_mps_per_sqrt_h", self.akf_accel_vrw_mps_per_sqrt_h, 1e-4, 100.0);
+        in_range(e, "localizer.akf_accel_bias_mps2", self.akf_accel_bias_mps2, 0.0, 10.0);
+        in_range(e, "localizer.akf_nhc_sigma_mps", self.akf_nhc_sigma_mps, 1e-3, 10.0);
+    }
+}

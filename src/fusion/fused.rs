@@ -1,0 +1,736 @@
+//! `fused`: one extended Kalman filter of everything the vehicle knows about its motion.
+//!
+//! **State** (7): the chassis' planar pose (x, y, yaw), the gyro's bias about the vertical, and the
+//! pose of the odometer's frame in the navigation frame (ox, oy, oyaw). The odometer is read as what
+//! it is — a pose in a frame of its own that slowly drifts, with a little white noise on each scan —
+//! so its frame is part of the state: RTK pins it down in the open, and under the net it drifts as a
+//! random walk per metre travelled and per radian turned, rotating about the vehicle (where the
+//! drift is made), not about the frame's distant origin.
+//!
+//! **Propagation** between measurements, on every IMU sample: the gyro's yaw rate (turned out of the
+//! tilted body by [`Tilt`]) less the bias, and the measured or commanded track speed (without one,
+//! the odometer's recent speed; without that, standing still with a large σ). This is what carries
+//! the pose between scans and through a failed one.
+//!
+//! **Measurements**, each at its own time (a scan is processed after it ends, a fix arrives after its
+//! epoch): the pose is taken from a 2 s history of the propagated poses at that time, the innovation
+//! formed there and the correction applied to the present (the delay is a few hundred milliseconds;
+//! the covariance barely moves in it).
+//! - *Odometer pose*: `o⁻¹ ⊕ x` with σ along and across the vehicle and in yaw, the along-direction σ
+//!   widened along a degenerate scan's weak direction (a row is a corridor). Gated (χ², 3 dof); a run
+//!   of rejections means the odometer's frame jumped (a lost track, a rebuilt map), and its frame is
+//!   taken afresh. The first pose after a reset (a new anchor) only sets the frame: the odometer's
+//!   reset tells nothing about where the vehicle is.
+//! - *RTK fixed fix*: the antenna (lever arm turned by the tilt) and, with it, the INS heading. Each
+//!   fix is gated on its innovation against the propagated pose and both covariances (χ², 2 dof),
+//!   so a "fixed" solution a metre off is refused. After an outage the fixes must pass the gate for
+//!   `rtk_debounce_s` before they count. Fixes that fail the gate but agree with each other for
+//!   `rtk_rejoin_s` mean the estimate, not the receiver, is wrong: the estimate is re-anchored on
+//!   them (counted, an event). Float, DGPS and single fixes are not used while the odometer carries
+//!   the pose (their errors are correlated over tens of seconds and larger than the odometer's
+//!   drift), only when nothing else is left (no odometer, the pose lost).
+//!
+//! **Output**: the filter's pose plus an offset that absorbs every correction the moment it is made
+//! and gives it back at `correction_rate_mps` (and `correction_rate_deg_per_s`), so the tracker sees
+//! motion, not jumps; the offset is part of the reported covariance.
+//!
+//! **Re-anchoring**: at every row end (as soon as RTK is good there) and whenever RTK has been good
+//! for `reanchor_interval_s`, the odometer is reset to the filter's pose (its keyframes cleared), so
+//! that its drift starts from zero at every net.
+
+use nalgebra::{Matrix2, Matrix3, SMatrix, SVector, Vector2, Vector3};
+use std::collections::VecDeque;
+use std::time::Duration;
+
+use super::geometry::{FixObs, Mounting, OdomObs, Tilt, compose, interpolate, inverse};
+use super::{Action, Estimate, Estimator, LocEvent, LocalizerConfig, Outbox, ResetReason};
+use crate::geo::{Pose2, wrap_pi};
+use crate::msg::{HealthReason, ImuSample, PoseSource};
+use crate::time::Stamp;
+
+const N: usize = 7;
+type Vn = SVector<f64, N>;
+type Mn = SMatrix<f64, N, N>;
+const PX: usize = 0;
+const PY: usize = 1;
+const TH: usize = 2;
+const BG: usize = 3;
+const OX: usize = 4;
+const OY: usize = 5;
+const OT: usize = 6;
+
+/// Longest step of the propagation (s).
+const MAX_STEP_S: f64 = 0.02;
+/// How long the pose history reaches back (s).
+const HISTORY_S: f64 = 2.0;
+/// χ² gates: 99.9 % of 3 and 1 degrees of freedom.
+const GATE_ODOM: f64 = 16.27;
+const GATE_HEADING: f64 = 10.83;
+/// Consecutive odometer rejections after which its frame is taken afresh.
+const ODOM_REJECTS_RESTART: u32 = 10;
+/// RTK is "out" after this long without an accepted fix (s).
+const RTK_OUTAGE_S: f64 = 1.0;
+/// A track speed, gyro rate or odometer speed older than this is not used (s).
+const INPUT_FRESH_S: f64 = 0.5;
+/// Correlation time of the track-speed error (slip changes over about a second).
+const SPEED_ERROR_CORRELATION_S: f64 = 1.0;
+/// The σ of the position at which a reset of the odometer is made, at most (m).
+const REANCHOR_SIGMA_M: f64 = 0.03;
+/// Two rejected RTK fixes "agree" when their innovations differ by less than this (m).
+const REJOIN_AGREEMENT_M: f64 = 0.10;
+
+fn secs(d: Duration) -> f64 {
+    d.as_secs_f64()
+}
+
+fn since(now: Stamp, then: Stamp) -> f64 {
+    secs(now.saturating_since(then))
+}
+
+/// The parameters in SI units.
+#[derive(Debug, Clone, Copy)]
+struct Params {
+    max_input_age_s: f64,
+    rtk_sigma_scale: f64,
+    heading_sigma_rad: f64,
+    gate_chi2: f64,
+    rtk_debounce_s: f64,
+    rtk_rejoin_s: f64,
+    odom_along_m: f64,
+    odom_cross_m: f64,
+    odom_yaw_rad: f64,
+    degenerate_factor: f64,
+    drift_m_per_sqrt_m: f64,
+    drift_yaw_per_sqrt_m: f64,
+    drift_yaw_per_sqrt_rad: f64,
+    speed_fraction: f64,
+    side_slip_mps: f64,
+    gyro_arw_rad_per_sqrt_s: f64,
+    gyro_bias_radps: f64,
+    correction_mps: f64,
+    correction_radps: f64,
+    reanchor_interval_s: f64,
+}
+
+impl Params {
+    fn new(c: &LocalizerConfig) -> Params {
+        Params {
+            max_input_age_s: c.max_input_age_s,
+            rtk_sigma_scale: c.rtk_sigma_scale,
+            heading_sigma_rad: c.heading_sigma_deg.to_radians(),
+            gate_chi2: c.gate_chi2,
+            rtk_debounce_s: c.rtk_debounce_s,
+            rtk_rejoin_s: c.rtk_rejoin_s,
+            odom_along_m: c.odom_sigma_along_m,
+            odom_cross_m: c.odom_sigma_cross_m,
+            odom_yaw_rad: c.odom_sigma_yaw_deg.to_radians(),
+            degenerate_factor: c.odom_degenerate_factor,
+            drift_m_per_sqrt_m: c.odom_drift_m_per_sqrt_m,
+            drift_yaw_per_sqrt_m: c.odom_drift_yaw_deg_per_sqrt_m.to_radians(),
+            drift_yaw_per_sqrt_rad: c.odom_drift_yaw_deg_per_sqrt_rad.to_radians(),
+            speed_fraction: c.speed_sigma_fraction,
+            side_slip_mps: c.side_slip_sigma_mps,
+            gyro_arw_rad_per_sqrt_s: c.gyro_arw_deg_per_sqrt_h.to_radians() / 60.0,
+            gyro_bias_radps: c.gyro_bias_deg_per_h.to_radians() / 3600.0,
+            correction_mps: c.correction_rate_mps,
+            correction_radps: c.correction_rate_deg_per_s.to_radians(),
+            reanchor_interval_s: c.reanchor_interval_s,
+        }
+    }
+}
+
+/// The odometer's frame as the filter knows it.
+#[derive(Debug, Clone, Copy)]
+struct Chain {
+    anchor: u32,
+    /// The last pose used, for the speed and the height.
+    last: Option<(Stamp, Pose2, f64)>,
+    rejects: u32,
+}
+
+/// RTK's state as the filter sees it.
+#[derive(Debug, Clone, Copy, Default)]
+struct RtkGate {
+    /// The last RTK fix used.
+    accepted: Option<Stamp>,
+    /// Since when the fixes have passed the gate, after an outage.
+    passing_since: Option<Stamp>,
+    /// Since when the fixes have failed the gate while agreeing, and the first of their innovations.
+    failing: Option<(Stamp, Vector2<f64>)>,
+    /// An outage was reported (for the event of RTK's return).
+    out_reported: bool,
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Inputs {
+    /// Yaw rate about the vertical from the gyro (rad/s), and when.
+    gyro: Option<(Stamp, f64)>,
+    /// Forward speed and turn rate from the tracks.
+    tracks: Option<(Stamp, f64, f64)>,
+    /// Forward speed from the odometer's last two poses.
+    odometer_speed: Option<(Stamp, f64)>,
+}
+
+/// The `fused` method.
+#[derive(Debug, Clone)]
+pub struct Fused {
+    p_: Params,
+    mounting: Mounting,
+    t: Stamp,
+    x: Vn,
+    p: Mn,
+    history: VecDeque<(Stamp, Pose2)>,
+    inputs: Inputs,
+    tilt: Tilt,
+    chain: Option<Chain>,
+    rtk: RtkGate,
+    z_m: f64,
+    /// Correction not yet given to the output: x, y, yaw.
+    offset: Vector3<f64>,
+    /// The last output's time and the filter's pose then.
+    last_output: Option<(Stamp, Pose2)>,
+    last_reset: Option<Stamp>,
+    row_end_pending: bool,
+    last_fix_time: Option<Stamp>,
+    /// Whether the last scans were degenerate, failed, and when the last was used.
+    degenerate_scans: u32,
+    failed_scans: u32,
+    last_scan_used: Option<Stamp>,
+    counters: FusedCounters,
+}
+
+/// What the filter did with its inputs.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct FusedCounters {
+    pub rtk_fixes_used: u64,
+    pub rtk_fixes_rejected: u64,
+    /// RTK fixes that passed the gate while RTK's return was being debounced.
+    pub rtk_fixes_held: u64,
+    pub rejoins: u64,
+    pub other_fixes_used: u64,
+    pub scans_used: u64,
+    pub scans_rejected: u64,
+    pub scans_predicted_only: u64,
+    pub odometer_frames: u64,
+    /// Measurements older than the pose history.
+    pub too_late: u64,
+}
+
+impl Fused {
+    /// A filter with the chassis at `pose` (from the first good fix) at `t`.
+    pub fn new(config: &LocalizerConfig, mounting: Mounting, t: Stamp, pose: Pose2, sigma_m: f64, z_m: f64) -> Fused {
+        let p_ = Params::new(config);
+        let mut x = Vn::zeros();
+        x[PX] = pose.x_m;
+        x[PY] = pose.y_m;
+        x[TH] = pose.yaw_rad;
+        let mut p = Mn::zeros();
+        p[(PX, PX)] = sigma_m * sigma_m;
+        p[(PY, PY)] = sigma_m * sigma_m;
+        p[(TH, TH)] = (p_.heading_sigma_rad * 2.0).powi(2);
+        p[(BG, BG)] = p_.gyro_bias_radps.powi(2);
+        for i in [OX, OY] {
+            p[(i, i)] = 1.0;
+        }
+        p[(OT, OT)] = 1.0;
+        let mut history = VecDeque::new();
+        history.push_back((t, pose));
+        Fused {
+            p_,
+            mounting,
+            t,
+            x,
+            p,
+            history,
+            inputs: Inputs::default(),
+            tilt: Tilt::default(),
+            chain: None,
+            rtk: RtkGate { accepted: Some(t), ..RtkGate::default() },
+            z_m,
+            offset: Vector3::zeros(),
+            last_output: None,
+            last_reset: Some(t),
+            row_end_pending: false,
+            last_fix_time: Some(t),
+            degenerate_scans: 0,
+            failed_scans: 0,
+            last_scan_used: None,
+            counters: FusedCounters::default(),
+        }
+    }
+
+    pub fn counters(&self) -> FusedCounters {
+        self.counters
+    }
+
+    fn pose(&self) -> Pose2 {
+        Pose2::new(self.x[PX], self.x[PY], self.x[TH])
+    }
+
+    fn odom_frame(&self) -> Pose2 {
+        Pose2::new(self.x[OX], self.x[OY], self.x[OT])
+    }
+
+    fn position_sigma_m(&self) -> f64 {
+        (0.5 * (self.p[(PX, PX)] + self.p[(PY, PY)])).max(0.0).sqrt()
+    }
+
+    // ---- propagation ----
+
+    fn speed(&self, now: Stamp) -> (f64, f64) {
+        let fresh = |t: Stamp| since(now, t) <= INPUT_FRESH_S;
+        match (self.inputs.tracks, self.inputs.odometer_speed) {
+            (Some((t, v, _)), _) if fresh(t) => (v, self.p_.speed_fraction * v.abs() + 0.005),
+            (_, Some((t, v))) if fresh(t) => (v, 0.1 * v.abs() + 0.02),
+            _ => (0.0, 0.15),
+        }
+    }
+
+    /// Yaw rate, its σ (per √s for the gyro, a rate error for the others), and whether it is the gyro.
+    fn turn_rate(&self, now: Stamp) -> (f64, f64, bool) {
+        let fresh = |t: Stamp| since(now, t) <= INPUT_FRESH_S;
+        match (self.inputs.gyro, self.inputs.tracks) {
+            (Some((t, w)), _) if fresh(t) => (w - self.x[BG], self.p_.gyro_arw_rad_per_sqrt_s, true),
+            (_, Some((t, _, w))) if fresh(t) => (w, 0.02 + 0.3 * w.abs(), false),
+            _ => (0.0, 0.05, false),
+        }
+    }
+
+    fn step(&mut self, dt: f64) {
+        let now = self.t;
+        let (v, sv) = self.speed(now);
+        let (w, sw, gyro) = self.turn_rate(now);
+        let th = self.x[TH];
+        let (s, c) = (th + 0.5 * w * dt).sin_cos();
+        self.x[PX] += v * dt * c;
+        self.x[PY] += v * dt * s;
+        self.x[TH] = wrap_pi(th + w * dt);
+        let mut f = Mn::identity();
+        f[(PX, TH)] = -v * dt * s;
+        f[(PY, TH)] = v * dt * c;
+        if gyro {
+            f[(TH, BG)] = -dt;
+            f[(PX, BG)] = 0.5 * v * dt * dt * s;
+            f[(PY, BG)] = -0.5 * v * dt * dt * c;
+        }
+        let mut q = Mn::zeros();
+        let along = sv * sv * dt * SPEED_ERROR_CORRELATION_S;
+        let side = (self.p_.side_slip_mps * (v.abs() / 0.3).min(2.0)).powi(2) * dt * SPEED_ERROR_CORRELATION_S;
+        let (sy, cy) = th.sin_cos();
+        let r = Matrix2::new(cy, -sy, sy, cy);
+        let qp = r * Matrix2::new(along, 0.0, 0.0, side) * r.transpose();
+        q.fixed_view_mut::<2, 2>(PX, PX).copy_from(&qp);
+        // the gyro's noise is white (angle random walk); a rate from the tracks errs for a while
+        q[(TH, TH)] = if gyro { sw * sw * dt } else { sw * sw * dt * SPEED_ERROR_CORRELATION_S };
+        q[(BG, BG)] = (self.p_.gyro_bias_radps * 0.05).powi(2) * dt;
+        if self.chain.is_some() {
+            let d = v.abs() * dt;
+            let qt = self.p_.drift_m_per_sqrt_m.powi(2) * d;
+            let qr = self.p_.drift_yaw_per_sqrt_m.powi(2) * d + self.p_.drift_yaw_per_sqrt_rad.powi(2) * (w * dt).abs();
+            // the odometer's frame turns about the vehicle, where the drift is made
+            let rel = Vector2::new(self.x[OX] - self.x[PX], self.x[OY] - self.x[PY]);
+            let g = Matrix3::new(1.0, 0.0, -rel.y, 0.0, 1.0, rel.x, 0.0, 0.0, 1.0);
+            let qo = g * Matrix3::from_diagonal(&Vector3::new(qt, qt, qr)) * g.transpose();
+            q.fixed_view_mut::<3, 3>(OX, OX).copy_from(&qo);
+        }
+        self.p = f * self.p * f.transpose() + q;
+    }
+
+    /// Propagates the state to `to` (no-op for an earlier time).
+    fn advance(&mut self, to: Stamp) {
+        const MAX_STEP_NS: u64 = (MAX_STEP_S * 1e9) as u64;
+        while self.t < to {
+            let step_ns = (to.as_nanos() - self.t.as_nanos()).min(MAX_STEP_NS);
+            self.step(step_ns as f64 * 1e-9);
+            self.t = Stamp(self.t.as_nanos() + step_ns);
+            self.history.push_back((self.t, self.pose()));
+        }
+        while self.history.front().is_some_and(|(t, _)| since(self.t, *t) > HISTORY_S) {
+            self.history.pop_front();
+        }
+    }
+
+    /// The pose at a past time `t`, from the history (interpolated), or `None` before it.
+    fn pose_then(&self, t: Stamp) -> Option<Pose2> {
+        if t >= self.t {
+            return Some(self.pose());
+        }
+        let i = self.history.partition_point(|(ht, _)| *ht <= t);
+        if i == 0 {
+            return None;
+        }
+        let (t0, p0) = self.history[i - 1];
+        let Some(&(t1, p1)) = self.history.get(i) else { return Some(p0) };
+        let span = since(t1, t0);
+        Some(if span > 0.0 { interpolate(p0, p1, since(t, t0) / span) } else { p1 })
+    }
+
+    /// Brings the state to a measurement at `t` and returns the pose then, or `None` (too late).
+    fn pose_for(&mut self, t: Stamp) -> Option<Pose2> {
+        self.advance(t);
+        let pose = self.pose_then(t);
+        if pose.is_none() {
+            self.counters.too_late += 1;
+        }
+        pose
+    }
+
+    // ---- the update ----
+
+    /// Mahalanobis distance² of innovation `y` with `h` and `r`.
+    fn chi2<const M: usize>(&self, y: &SVector<f64, M>, h: &SMatrix<f64, M, N>, r: &SMatrix<f64, M, M>) -> f64 {
+        let s = h * self.p * h.transpose() + r;
+        s.try_inverse().map_or(f64::INFINITY, |si| (y.transpose() * si * y)[(0, 0)])
+    }
+
+    /// Applies a measurement; the pose's change goes into the output's offset.
+    fn correct<const M: usize>(&mut self, y: &SVector<f64, M>, h: &SMatrix<f64, M, N>, r: &SMatrix<f64, M, M>) {
+        let s = h * self.p * h.transpose() + r;
+        let Some(si) = s.try_inverse() else { return };
+        let k = self.p * h.transpose() * si;
+        let dx = k * y;
+        let before = self.pose();
+        self.x += dx;
+        self.x[TH] = wrap_pi(self.x[TH]);
+        self.x[OT] = wrap_pi(self.x[OT]);
+        let i_kh = Mn::identity() - k * h;
+        self.p = i_kh * self.p * i_kh.transpose() + k * r * k.transpose();
+        self.p = 0.5 * (self.p + self.p.transpose());
+        let d = Vector3::new(self.x[PX] - before.x_m, self.x[PY] - before.y_m, wrap_pi(self.x[TH] - before.yaw_rad));
+        self.offset -= d;
+        // the past poses move with the present, so that later delayed measurements see them corrected
+        for (_, p) in &mut self.history {
+            p.x_m += d.x;
+            p.y_m += d.y;
+            p.yaw_rad = wrap_pi(p.yaw_rad + d.z);
+        }
+    }
+
+    fn rtk_good(&self, now: Stamp) -> bool {
+        self.rtk.accepted.is_some_and(|t| since(now, t) <= 0.5) && self.rtk.passing_since.is_none()
+    }
+
+    fn reanchor_if_due(&mut self, now: Stamp, out: &mut Outbox) {
+        if !self.rtk_good(now) || self.position_sigma_m() > REANCHOR_SIGMA_M {
+            return;
+        }
+        let periodic = self.p_.reanchor_interval_s > 0.0
+            && self.last_reset.is_none_or(|t| since(now, t) >= self.p_.reanchor_interval_s);
+        let reason = if self.row_end_pending {
+            ResetReason::RowEnd
+        } else if periodic {
+            ResetReason::Periodic
+        } else {
+            return;
+        };
+        self.row_end_pending = false;
+        self.last_reset = Some(now);
+        let (roll, pitch) = (self.tilt.roll_rad, self.tilt.pitch_rad);
+        let pose = self.mounting.lidar_of_base(self.pose_then(now).unwrap_or(self.pose()), self.z_m, roll, pitch);
+        out.actions.push(Action::ResetOdometer { pose, stamp: now, reason });
+        out.events.push(LocEvent::OdometerReset { t_s: now.as_secs_f64(), reason });
+    }
+
+    fn use_fix(&mut self, f: &FixObs, pose: Pose2, tilt: (f64, f64), sigma_m: f64) {
+        let lever = self.mounting.antenna_level_m(tilt.0, tilt.1);
+        let (s, c) = pose.yaw_rad.sin_cos();
+        let arm = Vector2::new(c * lever.x - s * lever.y, s * lever.x + c * lever.y);
+        let y = f.antenna - (Vector2::new(pose.x_m, pose.y_m) + arm);
+        let mut h = SMatrix::<f64, 2, N>::zeros();
+        h[(0, PX)] = 1.0;
+        h[(1, PY)] = 1.0;
+        h[(0, TH)] = -arm.y;
+        h[(1, TH)] = arm.x;
+        let r = Matrix2::identity() * sigma_m * sigma_m;
+        self.correct(&y, &h, &r);
+        if let Some(z) = f.antenna_z_m {
+            self.z_m += 0.2 * ((z - lever.z) - self.z_m);
+        }
+    }
+
+    fn rtk_fix(&mut self, f: &FixObs, out: &mut Outbox) {
+        let Some(pose) = self.pose_for(f.time) else { return };
+        let tilt = f.tilt.unwrap_or((self.tilt.roll_rad, self.tilt.pitch_rad));
+        let lever = self.mounting.antenna_level_m(tilt.0, tilt.1);
+        let (s, c) = pose.yaw_rad.sin_cos();
+        let arm = Vector2::new(c * lever.x - s * lever.y, s * lever.x + c * lever.y);
+        let y = f.antenna - (Vector2::new(pose.x_m, pose.y_m) + arm);
+        let mut h = SMatrix::<f64, 2, N>::zeros();
+        h[(0, PX)] = 1.0;
+        h[(1, PY)] = 1.0;
+        h[(0, TH)] = -arm.y;
+        h[(1, TH)] = arm.x;
+        let sigma = f.sigma_m * self.p_.rtk_sigma_scale;
+        let r = Matrix2::identity() * sigma * sigma;
+        let d2 = self.chi2(&y, &h, &r);
+        let t = f.time;
+        let in_outage = self.rtk.accepted.is_none_or(|a| since(t, a) > RTK_OUTAGE_S);
+        if d2 > self.p_.gate_chi2 {
+            self.counters.rtk_fixes_rejected += 1;
+            self.rtk.passing_since = None;
+            out.events.push(LocEvent::FixRejected { t_s: t.as_secs_f64(), innovation_m: y.norm(), chi2: d2 });
+            match self.rtk.failing {
+                Some((since_t, first)) if (y - first).norm() < REJOIN_AGREEMENT_M => {
+                    if since(t, since_t) >= self.p_.rtk_rejoin_s {
+                        // the fixes agree with each other and not with the estimate, for long: the
+                        // estimate has drifted — re-anchor it on them
+                        self.counters.rejoins += 1;
+                        self.rtk.failing = None;
+                        for i in [PX, PY] {
+                            self.p[(i, i)] += y.norm_squared();
+                        }
+                        self.use_fix(f, pose, tilt, sigma);
+                        self.rtk.accepted = Some(t);
+                        out.events.push(LocEvent::Rejoined { t_s: t.as_secs_f64(), innovation_m: y.norm() });
+                    }
+                }
+                _ => self.rtk.failing = Some((t, y)),
+            }
+            return;
+        }
+        self.rtk.failing = None;
+        if in_outage {
+            let start = *self.rtk.passing_since.get_or_insert(t);
+            if since(t, start) < self.p_.rtk_debounce_s {
+                self.counters.rtk_fixes_held += 1;
+                return;
+            }
+        }
+        if self.rtk.passing_since.take().is_some() || self.rtk.out_reported {
+            self.rtk.out_reported = false;
+            out.events.push(LocEvent::RtkReturned { t_s: t.as_secs_f64(), innovation_m: y.norm() });
+        }
+        self.counters.rtk_fixes_used += 1;
+        self.use_fix(f, pose, tilt, sigma);
+        self.rtk.accepted = Some(t);
+        if let Some(yaw) = f.yaw_rad
+            && let Some(pose) = self.pose_then(t)
+        {
+            let y = SVector::<f64, 1>::new(wrap_pi(yaw - pose.yaw_rad));
+            let mut h = SMatrix::<f64, 1, N>::zeros();
+            h[(0, TH)] = 1.0;
+            let r = SMatrix::<f64, 1, 1>::new(self.p_.heading_sigma_rad.powi(2));
+            if self.chi2(&y, &h, &r) <= GATE_HEADING {
+                self.correct(&y, &h, &r);
+            }
+        }
+        self.reanchor_if_due(t, out);
+    }
+
+    fn other_fix(&mut self, f: &FixObs) {
+        // only when nothing better is left: no scan used lately and the pose uncertain beyond the fix
+        let odometer_alive = self.last_scan_used.is_some_and(|t| since(f.time, t) <= 2.0 * self.p_.max_input_age_s);
+        if odometer_alive || self.position_sigma_m() < 2.0 * f.sigma_m {
+            return;
+        }
+        let Some(pose) = self.pose_for(f.time) else { return };
+        let tilt = f.tilt.unwrap_or((self.tilt.roll_rad, self.tilt.pitch_rad));
+        // correlated errors: weigh as one fix in ten
+        self.use_fix(f, pose, tilt, f.sigma_m * 3.0);
+        self.counters.other_fixes_used += 1;
+    }
+
+    fn start_chain(&mut self, o: &OdomObs, pose: Pose2, out: &mut Outbox) {
+        // o = x ⊕ q⁻¹: the odometer frame that puts this pose where the filter has the vehicle
+        let frame = compose(pose, inverse(o.pose));
+        let rq = {
+            let (s, c) = frame.yaw_rad.sin_cos();
+            Vector2::new(c * o.pose.x_m - s * o.pose.y_m, s * o.pose.x_m + c * o.pose.y_m)
+        };
+        // δo = A δx
+        let a = Matrix3::new(1.0, 0.0, rq.y, 0.0, 1.0, -rq.x, 0.0, 0.0, 1.0);
+        let mut j = SMatrix::<f64, 3, N>::zeros();
+        j.fixed_view_mut::<3, 3>(0, PX).copy_from(&a);
+        let cross = j * self.p;
+        let mut oo = j * self.p * j.transpose();
+        let white = Vector3::new(self.p_.odom_along_m, self.p_.odom_along_m, self.p_.odom_yaw_rad);
+        oo += Matrix3::from_diagonal(&white.component_mul(&white));
+        for r in 0..3 {
+            for c in 0..N {
+                self.p[(OX + r, c)] = cross[(r, c)];
+                self.p[(c, OX + r)] = cross[(r, c)];
+            }
+        }
+        self.p.fixed_view_mut::<3, 3>(OX, OX).copy_from(&oo);
+        self.x[OX] = frame.x_m;
+        self.x[OY] = frame.y_m;
+        self.x[OT] = frame.yaw_rad;
+        self.chain = Some(Chain { anchor: o.anchor, last: Some((o.time, o.pose, o.z_m)), rejects: 0 });
+        self.counters.odometer_frames += 1;
+        out.events.push(LocEvent::OdometerFrame { t_s: o.time.as_secs_f64(), anchor: o.anchor });
+    }
+
+    fn odometer(&mut self, o: &OdomObs, out: &mut Outbox) {
+        if o.predicted_only {
+            self.counters.scans_predicted_only += 1;
+            self.failed_scans += 1;
+            return;
+        }
+        let Some(pose) = self.pose_for(o.time) else { return };
+        let chain = match self.chain {
+            Some(c) if c.anchor == o.anchor => c,
+            _ => return self.start_chain(o, pose, out),
+        };
+        let frame = self.odom_frame();
+        let (sf, cf) = frame.yaw_rad.sin_cos();
+        let dp = Vector2::new(pose.x_m - frame.x_m, pose.y_m - frame.y_m);
+        // h = o⁻¹ ⊕ x
+        let hp = Vector2::new(cf * dp.x + sf * dp.y, -sf * dp.x + cf * dp.y);
+        let hth = wrap_pi(pose.yaw_rad - frame.yaw_rad);
+        let y = Vector3::new(o.pose.x_m - hp.x, o.pose.y_m - hp.y, wrap_pi(o.pose.yaw_rad - hth));
+        let rt = Matrix2::new(cf, sf, -sf, cf); // R(−oθ)
+        let mut h = SMatrix::<f64, 3, N>::zeros();
+        h.fixed_view_mut::<2, 2>(0, PX).copy_from(&rt);
+        h.fixed_view_mut::<2, 2>(0, OX).copy_from(&(-rt));
+        // ∂(R(−oθ)·dp)/∂oθ = −J·h_p
+        h[(0, OT)] = hp.y;
+        h[(1, OT)] = -hp.x;
+        h[(2, TH)] = 1.0;
+        h[(2, OT)] = -1.0;
+        let (sq, cq) = o.pose.yaw_rad.sin_cos();
+        let rq = Matrix2::new(cq, -sq, sq, cq);
+        let (a, cr) = (self.p_.odom_along_m, self.p_.odom_cross_m);
+        let mut rp = rq * Matrix2::new(a * a, 0.0, 0.0, cr * cr) * rq.transpose();
+        if let Some(w) = o.weak {
+            rp += (self.p_.degenerate_factor.powi(2) - 1.0) * a * a * (w * w.transpose());
+        }
+        let mut r = Matrix3::zeros();
+        r.fixed_view_mut::<2, 2>(0, 0).copy_from(&rp);
+        r[(2, 2)] = self.p_.odom_yaw_rad.powi(2);
+        let d2 = self.chi2(&y, &h, &r);
+        if d2 > GATE_ODOM {
+            self.counters.scans_rejected += 1;
+            self.failed_scans += 1;
+            let rejects = chain.rejects + 1;
+            out.events.push(LocEvent::ScanRejected { t_s: o.time.as_secs_f64(), chi2: d2 });
+            if rejects >= ODOM_REJECTS_RESTART {
+                return self.start_chain(o, pose, out);
+            }
+            self.chain = Some(Chain { rejects, ..chain });
+            return;
+        }
+        self.correct(&y, &h, &r);
+        self.counters.scans_used += 1;
+        self.failed_scans = 0;
+        self.degenerate_scans = if o.weak.is_some() { self.degenerate_scans + 1 } else { 0 };
+        self.last_scan_used = Some(o.time);
+        if let Some((t0, p0, z0)) = chain.last {
+            let dt = since(o.time, t0);
+            if dt > 0.0 {
+                let step = Vector2::new(o.pose.x_m - p0.x_m, o.pose.y_m - p0.y_m);
+                let forward = step.dot(&Vector2::new(p0.yaw_rad.cos(), p0.yaw_rad.sin()));
+                self.inputs.odometer_speed = Some((o.time, forward / dt));
+            }
+            self.z_m += o.z_m - z0;
+        }
+        self.chain = Some(Chain { anchor: chain.anchor, last: Some((o.time, o.pose, o.z_m)), rejects: 0 });
+    }
+}
+
+impl Estimator for Fused {
+    fn fix(&mut self, f: &FixObs, out: &mut Outbox) {
+        self.last_fix_time = Some(f.time);
+        if f.is_rtk_fixed() {
+            self.rtk_fix(f, out);
+        } else {
+            if !self.rtk.out_reported && self.rtk.accepted.is_some_and(|a| since(f.time, a) > RTK_OUTAGE_S) {
+                self.rtk.out_reported = true;
+                out.events.push(LocEvent::RtkLost { t_s: f.time.as_secs_f64() });
+            }
+            self.rtk.passing_since = None;
+            self.other_fix(f);
+        }
+    }
+
+    fn odom(&mut self, o: &OdomObs, out: &mut Outbox) {
+        self.odometer(o, out);
+    }
+
+    fn imu(&mut self, s: &ImuSample) {
+        self.advance(s.stamp);
+        let rate = self.tilt.update(s);
+        self.inputs.gyro = Some((s.stamp, rate));
+    }
+
+    fn tracks(&mut self, t: Stamp, speed_mps: f64, turn_radps: f64) {
+        self.advance(t);
+        self.inputs.tracks = Some((t, speed_mps, turn_radps));
+    }
+
+    fn row_end(&mut self, now: Stamp, out: &mut Outbox) {
+        self.row_end_pending = true;
+        self.reanchor_if_due(now, out);
+    }
+
+    fn estimate(&mut self, now: Stamp, out: &mut Outbox) -> Estimate {
+        self.advance(now);
+        self.reanchor_if_due(now, out);
+        let raw = self.pose();
+        // give back at most the allowed correction since the last output
+        if let Some((t0, _)) = self.last_output {
+            let dt = since(now, t0);
+            let (dp, dth) = (self.p_.correction_mps * dt, self.p_.correction_radps * dt);
+            let n = self.offset.xy().norm();
+            if n > dp {
+                let k = (n - dp) / n;
+                self.offset.x *= k;
+                self.offset.y *= k;
+            } else {
+                self.offset.x = 0.0;
+                self.offset.y = 0.0;
+            }
+            self.offset.z = self.offset.z.signum() * (self.offset.z.abs() - dth).max(0.0);
+        } else {
+            self.offset = Vector3::zeros();
+        }
+        self.last_output = Some((now, raw));
+        let pose = Pose2::new(raw.x_m + self.offset.x, raw.y_m + self.offset.y, wrap_pi(raw.yaw_rad + self.offset.z));
+        let mut cov = self.p.fixed_view::<3, 3>(PX, PX).into_owned();
+        cov += self.offset * self.offset.transpose();
+        let (v, _) = self.speed(now);
+        let (w, _, _) = self.turn_rate(now);
+        let mut reasons = Vec::new();
+        let rtk = self.rtk_good(now);
+        if !rtk {
+            reasons.push(HealthReason::NoRtk);
+        }
+        if self.degenerate_scans >= 5 {
+            reasons.push(HealthReason::Degenerate);
+        }
+        if self.failed_scans >= 5 {
+            reasons.push(HealthReason::OdometerFailing);
+        }
+        let scan_fresh = self.last_scan_used.is_some_and(|t| since(now, t) <= self.p_.max_input_age_s);
+        let source = if rtk {
+            PoseSource::Fused
+        } else if scan_fresh {
+            PoseSource::Lidar
+        } else {
+            PoseSource::DeadReckoning
+        };
+        Estimate { pose, z_m: self.z_m, covariance: cov, source, speed_mps: v, yaw_rate_radps: w, reasons, lost: false }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn filter() -> Fused {
+        let m = Mounting::new(&crate::vehicle::VehicleConfig::default());
+        Fused::new(&LocalizerConfig::default(), m, Stamp::ZERO, Pose2::new(0.0, 0.0, 0.0), 0.01, 0.0)
+    }
+
+    #[test]
+    fn the_tracks_carry_the_pose_forward_and_the_covariance_grows() {
+        let mut f = filter();
+        let mut out = Outbox::default();
+        for k in 0..=100u64 {
+            f.tracks(Stamp::from_millis(10 * k), 0.3, 0.0);
+        }
+        let e = f.estimate(Stamp::from_millis(1000), &mut out);
+        assert!((e.pose.x_m - 0.3).abs() < 1e-9 && e.pose.y_m.abs() < 1e-12, "{:?}", e.pose);
+        // a second without a fix: dead reckoning, and the σ along the way grows by the speed's σ
+        assert!(e.covariance[(0, 0)] > 3e-4 && e.source == PoseSource::DeadReckoning, "{e:?}");
+    }
+}

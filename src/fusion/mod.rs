@@ -1,0 +1,645 @@
+//! The localizer: GNSS fixes, odometer poses, IMU samples and track speeds in; one pose of the
+//! chassis out, with its covariance, where it comes from, and whether it may be steered by.
+//!
+//! Pure, like the motor's `DriveMachine`: time is an input (every message carries its stamp, and
+//! [`Localizer::pose_at`] takes the time the pose is wanted for), nothing is read from a clock, a
+//! file or a socket. What the localizer wants done — reset the odometer to a pose — comes out as
+//! [`Action`]s, and what happened inside as [`LocEvent`]s, for whoever runs it to carry out and log.
+//!
+//! **The frame** (eq. 12) is set up once, from the first RTK fixed fix with an INS heading the
+//! receiver vouches for: origin at the chassis' ground point there (the antenna's lever arm from
+//! `[vehicle]` taken off), x along the heading (meridian convergence applied). Until then the pose is
+//! lost (`no_frame`). The odometer is reset to the LiDAR's pose in that frame at once, so that the
+//! methods that read its poses directly (`paper`) find them in the frame.
+//!
+//! **The methods** (`[localizer] method`): [`fused`] (ours, the default), [`paper`] (the paper's
+//! switch, as printed) and [`akf`] (the paper's GNSS/INS comparison). Each module's documentation
+//! says what it does.
+//!
+//! **Health**: `lost` without a frame, when the method has nothing current to go on, or beyond
+//! `lost_sigma95_m`; `degraded` beyond `degraded_sigma95_m` or with a reason to watch (no RTK,
+//! degenerate or failing scans, a silent device); `ok` otherwise.
+
+pub mod akf;
+mod config;
+pub mod fused;
+pub mod geometry;
+pub mod paper;
+#[cfg(test)]
+pub(crate) mod testbed;
+
+pub use config::{LocalizerConfig, Method};
+
+use nalgebra::{Isometry3, Matrix3};
+use serde::Serialize;
+
+use self::geometry::{FixObs, Mounting, NavFrame, OdomObs, base_from_antenna, can_set_up, fix_time, receiver_tilt};
+use crate::geo::{Pose2, ZoneChoice};
+use crate::msg::{FixQuality, GnssFix, Health, HealthReason, ImuSample, NavPose, OdomPose, PoseSource, TrackSpeeds};
+use crate::time::{Stamp, TimeBase};
+use crate::vehicle::VehicleConfig;
+
+/// Why the odometer is reset.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ResetReason {
+    /// The frame was just set up: the odometer starts in it.
+    Setup,
+    /// A row end with RTK good.
+    RowEnd,
+    /// RTK has been good for `reanchor_interval_s` since the last reset.
+    Periodic,
+}
+
+/// What the localizer asks of whoever runs it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Action {
+    /// Clear the odometer's keyframes and restart it with the LiDAR at `pose` (the navigation
+    /// frame), as of `stamp`.
+    ResetOdometer { pose: Isometry3<f64>, stamp: Stamp, reason: ResetReason },
+}
+
+/// What happened inside, for the run's event log.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(tag = "event", rename_all = "snake_case")]
+pub enum LocEvent {
+    FrameSet {
+        t_s: f64,
+    },
+    OdometerReset {
+        t_s: f64,
+        reason: ResetReason,
+    },
+    /// The filter took the odometer's frame afresh (after a reset, or after a run of rejections).
+    OdometerFrame {
+        t_s: f64,
+        anchor: u32,
+    },
+    ScanRejected {
+        t_s: f64,
+        chi2: f64,
+    },
+    FixRejected {
+        t_s: f64,
+        innovation_m: f64,
+        chi2: f64,
+    },
+    RtkLost {
+        t_s: f64,
+    },
+    RtkReturned {
+        t_s: f64,
+        innovation_m: f64,
+    },
+    Rejoined {
+        t_s: f64,
+        innovation_m: f64,
+    },
+    SourceChanged {
+        t_s: f64,
+        from: PoseSource,
+        to: PoseSource,
+    },
+}
+
+/// Where a method puts its actions and events.
+#[derive(Debug, Default)]
+pub struct Outbox {
+    pub actions: Vec<Action>,
+    pub events: Vec<LocEvent>,
+}
+
+/// A method's answer for `pose_at`.
+#[derive(Debug, Clone)]
+pub struct Estimate {
+    pub pose: Pose2,
+    pub z_m: f64,
+    pub covariance: Matrix3<f64>,
+    pub source: PoseSource,
+    pub speed_mps: f64,
+    pub yaw_rate_radps: f64,
+    pub reasons: Vec<HealthReason>,
+    /// The method has nothing current to go on.
+    pub lost: bool,
+}
+
+/// A localization method; all in the navigation frame.
+pub trait Estimator: Send {
+    fn fix(&mut self, f: &FixObs, out: &mut Outbox);
+    fn odom(&mut self, o: &OdomObs, out: &mut Outbox);
+    fn imu(&mut self, s: &ImuSample);
+    fn tracks(&mut self, t: Stamp, speed_mps: f64, turn_radps: f64);
+    fn row_end(&mut self, now: Stamp, out: &mut Outbox);
+    fn estimate(&mut self, now: Stamp, out: &mut Outbox) -> Estimate;
+}
+
+/// Everything the localizer counts.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct LocalizerCounts {
+    pub fixes: u64,
+    pub fixes_without_position: u64,
+    pub scans: u64,
+    pub imu_samples: u64,
+    pub track_samples: u64,
+    pub row_ends: u64,
+    pub odometer_resets: u64,
+    /// Messages with a value that is not a finite number, ignored.
+    pub refused_inputs: u64,
+}
+
+/// The localizer; see the module docs.
+pub struct Localizer {
+    config: LocalizerConfig,
+    mounting: Mounting,
+    track_centre_distance_m: f64,
+    zone: ZoneChoice,
+    time_base: Option<TimeBase>,
+    frame: Option<NavFrame>,
+    method: Option<Box<dyn Estimator>>,
+    last_fix: Option<(Stamp, FixQuality)>,
+    last_scan: Option<Stamp>,
+    last_source: PoseSource,
+    last_pose: Option<NavPose>,
+    out: Outbox,
+    counts: LocalizerCounts,
+}
+
+impl Localizer {
+    /// `time_base`: UTC of the stamps' zero, to date fixes by their time of day (without one, a fix
+    /// is dated `fix_latency_s` before it was received).
+    pub fn new(
+        config: &LocalizerConfig,
+        vehicle: &VehicleConfig,
+        zone: ZoneChoice,
+        time_base: Option<TimeBase>,
+    ) -> Localizer {
+        Localizer {
+            config: config.clone(),
+            mounting: Mounting::new(vehicle),
+            track_centre_distance_m: vehicle.track_centre_distance_m,
+            zone,
+            time_base,
+            frame: None,
+            method: None,
+            last_fix: None,
+            last_scan: None,
+            last_source: PoseSource::None,
+            last_pose: None,
+            out: Outbox::default(),
+            counts: LocalizerCounts::default(),
+        }
+    }
+
+    pub fn method(&self) -> Method {
+        self.config.method
+    }
+
+    /// The navigation frame, once set up.
+    pub fn frame(&self) -> Option<&NavFrame> {
+        self.frame.as_ref()
+    }
+
+    pub fn counts(&self) -> LocalizerCounts {
+        self.counts
+    }
+
+    /// What the localizer wants done, oldest first.
+    pub fn take_actions(&mut self) -> Vec<Action> {
+        let actions = std::mem::take(&mut self.out.actions);
+        self.counts.odometer_resets += actions.len() as u64;
+        actions
+    }
+
+    pub fn take_events(&mut self) -> Vec<LocEvent> {
+        std::mem::take(&mut self.out.events)
+    }
+
+    fn set_up(&mut self, fix: &GnssFix) {
+        let Ok(frame) = NavFrame::set_up(fix, &self.mounting, self.zone) else { return };
+        let time = fix_time(fix, self.time_base, self.config.fix_latency_s);
+        let Some(obs) = FixObs::new(fix, &frame, time, self.config.rtk_sigma_m) else { return };
+        let (roll, pitch) = receiver_tilt(fix).unwrap_or((0.0, 0.0));
+        let lever = self.mounting.antenna_level_m(roll, pitch);
+        let yaw = obs.yaw_rad.unwrap_or(0.0);
+        let base = base_from_antenna(obs.antenna, yaw, &lever);
+        let z = obs.antenna_z_m.unwrap_or(lever.z) - lever.z;
+        let c = &self.config;
+        let method: Box<dyn Estimator> = match c.method {
+            Method::Fused => Box::new(fused::Fused::new(c, self.mounting, time, base, obs.sigma_m, z)),
+            Method::Paper => Box::new(paper::Paper::new(c, self.mounting, &obs, base, z)),
+            Method::GnssInsAkf => Box::new(akf::Akf::new(c, self.mounting, time, base, obs.sigma_m)),
+        };
+        self.frame = Some(frame);
+        self.method = Some(method);
+        self.out.events.push(LocEvent::FrameSet { t_s: time.as_secs_f64() });
+        if c.method.uses_lidar() {
+            let pose = self.mounting.lidar_of_base(base, z, roll, pitch);
+            self.out.actions.push(Action::ResetOdometer { pose, stamp: time, reason: ResetReason::Setup });
+            self.out.events.push(LocEvent::OdometerReset { t_s: time.as_secs_f64(), reason: ResetReason::Setup });
+        }
+    }
+
+    pub fn handle_fix(&mut self, fix: &GnssFix) {
+        self.counts.fixes += 1;
+        let finite = |v: Option<f64>| v.is_none_or(f64::is_finite);
+        let position_finite = fix.position.is_none_or(|p| p.lat_deg.is_finite() && p.lon_deg.is_finite());
+        if !(position_finite
+            && finite(fix.height_m)
+            && finite(fix.heading_true_deg)
+            && finite(fix.pitch_deg)
+            && finite(fix.roll_deg)
+            && finite(fix.horizontal_sigma_m)
+            && fix.velocity_enu_mps.is_none_or(|v| v.iter().all(|c| c.is_finite())))
+        {
+            self.counts.refused_inputs += 1;
+            return;
+        }
+        self.last_fix = Some((fix.stamp, fix.quality));
+        let Some(frame) = self.frame else {
+            if can_set_up(fix) {
+                self.set_up(fix);
+            }
+            return;
+        };
+        let time = fix_time(fix, self.time_base, self.config.fix_latency_s);
+        let Some(obs) = FixObs::new(fix, &frame, time, self.config.rtk_sigma_m) else {
+            self.counts.fixes_without_position += 1;
+            return;
+        };
+        if let Some(m) = self.method.as_mut() {
+            m.fix(&obs, &mut self.out);
+        }
+    }
+
+    pub fn handle_odom(&mut self, odom: &OdomPose) {
+        self.counts.scans += 1;
+        let p = &odom.pose;
+        if !(p.translation.vector.iter().all(|v| v.is_finite()) && p.rotation.coords.iter().all(|v| v.is_finite())) {
+            self.counts.refused_inputs += 1;
+            return;
+        }
+        self.last_scan = Some(odom.stamp);
+        if let Some(m) = self.method.as_mut() {
+            m.odom(&OdomObs::new(odom, &self.mounting), &mut self.out);
+        }
+    }
+
+    pub fn handle_imu(&mut self, s: &ImuSample) {
+        self.counts.imu_samples += 1;
+        if !s.gyro_radps.iter().chain(&s.accel_mps2).all(|v| v.is_finite()) {
+            self.counts.refused_inputs += 1;
+            return;
+        }
+        if let Some(m) = self.method.as_mut() {
+            m.imu(s);
+        }
+    }
+
+    /// Track speeds at `stamp`, measured by the driver or, without telemetry, as commanded.
+    pub fn handle_tracks(&mut self, stamp: Stamp, tracks: TrackSpeeds) {
+        self.counts.track_samples += 1;
+        let v = 0.5 * (tracks.left_mps + tracks.right_mps);
+        let w = (tracks.right_mps - tracks.left_mps) / self.track_centre_distance_m;
+        if let Some(m) = self.method.as_mut()
+            && v.is_finite()
+            && w.is_finite()
+        {
+            m.tracks(stamp, v, w);
+        }
+    }
+
+    /// The vehicle is at a row end (the end of a lane or the start of the next): the moment to
+    /// re-anchor the odometer.
+    pub fn row_end(&mut self, now: Stamp) {
+        self.counts.row_ends += 1;
+        if let Some(m) = self.method.as_mut() {
+            m.row_end(now, &mut self.out);
+        }
+    }
+
+    /// The pose at `now`.
+    pub fn pose_at(&mut self, now: Stamp) -> NavPose {
+        let age = |t: Option<Stamp>| t.map(|t| now.saturating_since(t).as_secs_f64());
+        let fix_age_s = age(self.last_fix.map(|f| f.0));
+        let scan_age_s = age(self.last_scan);
+        let fix_quality = self.last_fix.map_or(FixQuality::NoFix, |f| f.1);
+        let Some(method) = self.method.as_mut() else {
+            return NavPose {
+                stamp: now,
+                fix_quality,
+                fix_age_s,
+                scan_age_s,
+                health: Health::Lost,
+                reasons: vec![HealthReason::NoFrame],
+                ..NavPose::default()
+            };
+        };
+        let e = method.estimate(now, &mut self.out);
+        let silent = 2.0 * self.config.max_input_age_s;
+        let mut reasons = e.reasons;
+        if fix_age_s.is_none_or(|a| a > silent) {
+            reasons.push(HealthReason::GnssSilent);
+        }
+        if self.config.method.uses_lidar() && scan_age_s.is_none_or(|a| a > silent) {
+            reasons.push(HealthReason::LidarSilent);
+        }
+        let c = e.covariance;
+        let mut pose = NavPose {
+            stamp: now,
+            x_m: e.pose.x_m,
+            y_m: e.pose.y_m,
+            z_m: e.z_m,
+            yaw_rad: e.pose.yaw_rad,
+            speed_mps: e.speed_mps,
+            yaw_rate_radps: e.yaw_rate_radps,
+            covariance: [
+                [c[(0, 0)], c[(0, 1)], c[(0, 2)]],
+                [c[(1, 0)], c[(1, 1)], c[(1, 2)]],
+                [c[(2, 0)], c[(2, 1)], c[(2, 2)]],
+            ],
+            source: e.source,
+            fix_quality,
+            fix_age_s,
+            scan_age_s,
+            health: Health::Ok,
+            reasons: Vec::new(),
+        };
+        let sigma95 = pose.position_sigma95_m();
+        let finite = [pose.x_m, pose.y_m, pose.yaw_rad].iter().all(|v| v.is_finite()) && sigma95.is_finite();
+        if sigma95 > self.config.degraded_sigma95_m || !finite {
+            reasons.push(HealthReason::Uncertain);
+        }
+        reasons.sort();
+        reasons.dedup();
+        pose.health = if e.lost || !finite || sigma95 > self.config.lost_sigma95_m {
+            Health::Lost
+        } else if reasons.is_empty() {
+            Health::Ok
+        } else {
+            Health::Degraded
+        };
+        pose.reasons = reasons;
+        if pose.source != self.last_source {
+            self.out.events.push(LocEvent::SourceChanged {
+                t_s: now.as_secs_f64(),
+                from: self.last_source,
+                to: pose.source,
+            });
+            self.last_source = pose.source;
+        }
+        self.last_pose = Some(pose.clone());
+        pose
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::testbed::Drive;
+    use super::*;
+
+    fn localizer(method: Method) -> Localizer {
+        let c = LocalizerConfig { method, ..LocalizerConfig::default() };
+        Localizer::new(&c, &VehicleConfig::default(), ZoneChoice::Auto, None)
+    }
+
+    /// Feeds `seconds` of `drive` (IMU 100 Hz, RTK fixes 10 Hz, odometer 10 Hz, tracks 20 Hz) and
+    /// returns the worst error of the 4 Hz poses.
+    fn worst_error(l: &mut Localizer, drive: &Drive, seconds: f64) -> f64 {
+        let mut worst: f64 = 0.0;
+        for k in 0..=(seconds * 100.0) as u64 {
+            let t = k as f64 * 0.01;
+            l.handle_imu(&drive.imu(t));
+            if k % 10 == 0 {
+                l.handle_fix(&drive.fix(t, FixQuality::RtkFixed, [0.0, 0.0], 0.01));
+                l.handle_odom(&drive.odom(t, Pose2::default(), 1));
+            }
+            if k % 5 == 0 {
+                let v = drive.speed_mps;
+                let w = drive.turn_radps * 0.3;
+                l.handle_tracks(Stamp::from_secs_f64(t), TrackSpeeds { left_mps: v - w, right_mps: v + w });
+            }
+            if k % 25 == 0 && k > 100 {
+                let p = l.pose_at(Stamp::from_secs_f64(t));
+                let truth = drive.pose(t);
+                worst = worst.max((p.x_m - truth.x_m).hypot(p.y_m - truth.y_m));
+            }
+        }
+        worst
+    }
+
+    #[test]
+    fn every_method_follows_an_exactly_measured_vehicle() {
+        for method in Method::ALL {
+            for turn in [0.0, 0.1] {
+                let mut l = localizer(method);
+                let drive = Drive::new(0.3, turn);
+                let worst = worst_error(&mut l, &drive, 20.0);
+                // the paper's switch uses the latest fix as it is: 50 ms old at 10 Hz, up to 4.5 cm behind
+                let limit = if method == Method::Paper { 0.05 } else { 0.01 };
+                assert!(worst < limit, "{method}, turning at {turn} rad/s: {worst} m");
+            }
+        }
+    }
+
+    /// One second of inputs at 100 Hz: IMU every step, a fix and an odometer pose every 10th, track
+    /// speeds every 5th; `fix(t)` and `odom(t)` say what the devices report (None: nothing).
+    struct Feed<'a> {
+        drive: &'a Drive,
+        fix: &'a dyn Fn(f64) -> Option<GnssFix>,
+        odom: &'a dyn Fn(f64) -> Option<OdomPose>,
+    }
+
+    /// Runs `feed` from `from_s` to `to_s`; returns (t, pose, truth) at 4 Hz.
+    fn run(l: &mut Localizer, feed: &Feed, from_s: f64, to_s: f64) -> Vec<(f64, NavPose, Pose2)> {
+        let mut out = Vec::new();
+        let (k0, k1) = ((from_s * 100.0).round() as u64, (to_s * 100.0).round() as u64);
+        for k in k0..k1 {
+            let t = k as f64 * 0.01;
+            l.handle_imu(&feed.drive.imu(t));
+            if k % 10 == 0 {
+                if let Some(f) = (feed.fix)(t) {
+                    l.handle_fix(&f);
+                }
+                // the odometer's pose of a scan ending at t arrives 150 ms later
+                if t >= 0.15
+                    && let Some(o) = (feed.odom)(t - 0.15)
+                {
+                    l.handle_odom(&o);
+                }
+            }
+            if k % 5 == 0 {
+                let v = feed.drive.speed_mps;
+                let w = feed.drive.turn_radps * 0.3;
+                l.handle_tracks(Stamp::from_secs_f64(t), TrackSpeeds { left_mps: v - w, right_mps: v + w });
+            }
+            if k % 25 == 0 {
+                let p = l.pose_at(Stamp::from_secs_f64(t));
+                out.push((t, p, feed.drive.pose(t)));
+            }
+        }
+        out
+    }
+
+    fn error(p: &NavPose, truth: &Pose2) -> f64 {
+        (p.x_m - truth.x_m).hypot(p.y_m - truth.y_m)
+    }
+
+    /// A small deterministic noise in [−1, 1].
+    fn noise(k: f64) -> f64 {
+        ((k * 12.9898).sin() * 43_758.545).fract() * 2.0 - 1.0
+    }
+
+    /// The odometer's frame drifts sideways by 3 mm per second and turns by 0.01° per second.
+    fn drifting(t: f64) -> Pose2 {
+        let d = (t - 20.0).max(0.0);
+        Pose2::new(0.0, 0.003 * d, (0.01 * d).to_radians())
+    }
+
+    #[test]
+    fn rtk_returning_after_the_net_pulls_the_estimate_over_without_a_jump() {
+        let drive = Drive::new(0.3, 0.0);
+        let fix = |t: f64| {
+            let rtk = !(20.0..50.0).contains(&t);
+            let (q, e) = if rtk { (FixQuality::RtkFixed, 0.01) } else { (FixQuality::RtkFloat, 0.5) };
+            Some(drive.fix(t, q, [e * noise(t), e * noise(t + 0.5)], if rtk { 0.01 } else { 0.3 }))
+        };
+        let odom = |t: f64| Some(drive.odom(t, drifting(t.min(50.0)), 1));
+        let mut l = localizer(Method::Fused);
+        let out = run(&mut l, &Feed { drive: &drive, fix: &fix, odom: &odom }, 0.0, 80.0);
+        // under the net the drift shows: 9 cm by the end of it
+        let at_50 = out.iter().find(|(t, ..)| *t >= 49.9).unwrap();
+        assert!(error(&at_50.1, &at_50.2) > 0.05, "{}", error(&at_50.1, &at_50.2));
+        let mut worst_excess: f64 = 0.0;
+        for w in out.windows(2) {
+            let moved = (w[1].1.x_m - w[0].1.x_m).hypot(w[1].1.y_m - w[0].1.y_m);
+            let truth = (w[1].2.x_m - w[0].2.x_m).hypot(w[1].2.y_m - w[0].2.y_m);
+            worst_excess = worst_excess.max(moved - truth);
+        }
+        assert!(worst_excess <= 0.02, "the estimate jumped {worst_excess} m beyond the truth's motion");
+        // and it is pulled over: within 2 cm 10 s after RTK is back
+        let late: f64 = out.iter().filter(|(t, ..)| *t >= 62.0).map(|(_, p, tr)| error(p, tr)).fold(0.0, f64::max);
+        assert!(late < 0.02, "{late}");
+        let events = l.take_events();
+        assert!(events.iter().any(|e| matches!(e, LocEvent::RtkReturned { .. })), "{events:?}");
+    }
+
+    #[test]
+    fn fixed_fixes_a_metre_off_do_not_move_the_estimate() {
+        let drive = Drive::new(0.3, 0.02);
+        for offset in [0.5, 0.7, 1.0] {
+            let fix = |t: f64| {
+                let wrong = (30.0..36.0).contains(&t);
+                let float = (36.0..38.0).contains(&t);
+                let e = if wrong { [0.6 * offset, -0.8 * offset] } else { [0.01 * noise(t), 0.01 * noise(t + 0.3)] };
+                let q = if float { FixQuality::RtkFloat } else { FixQuality::RtkFixed };
+                Some(drive.fix(t, q, e, 0.01))
+            };
+            let odom = |t: f64| Some(drive.odom(t, Pose2::default(), 1));
+            let mut l = localizer(Method::Fused);
+            let out = run(&mut l, &Feed { drive: &drive, fix: &fix, odom: &odom }, 0.0, 50.0);
+            let worst = out.iter().filter(|(t, ..)| *t >= 29.0).map(|(_, p, tr)| error(p, tr)).fold(0.0, f64::max);
+            assert!(worst < 0.10, "a wrong fix {offset} m off moved the estimate {worst} m");
+            assert!(worst < 0.03, "{offset}: {worst}");
+            let rejected = l.take_events().iter().filter(|e| matches!(e, LocEvent::FixRejected { .. })).count();
+            assert!(rejected >= 55, "{rejected}");
+        }
+    }
+
+    #[test]
+    fn the_odometers_scan_to_scan_noise_and_a_jump_do_not_reach_the_tracker() {
+        // under the net: along-track noise of 2.5 cm a scan (an implied speed 0.3 ± 0.35 m/s), and a
+        // 0.58 m jump after a burst of lost packets at 40 s
+        let drive = Drive::new(0.3, 0.0);
+        let fix = |t: f64| {
+            let rtk = t < 20.0;
+            let q = if rtk { FixQuality::RtkFixed } else { FixQuality::Dgps };
+            Some(drive.fix(t, q, if rtk { [0.0, 0.0] } else { [0.8, 0.4] }, if rtk { 0.01 } else { 0.6 }))
+        };
+        let odom = |t: f64| {
+            let jump = if (40.0..40.05).contains(&t) { 0.58 } else { 0.0 };
+            let along = 0.025 * noise(t) + jump;
+            let mut o = drive.odom(t, Pose2::default(), 1);
+            o.pose.translation.vector.x += along;
+            o.degenerate = true;
+            o.weak_direction = Some([1.0, 0.0, 0.0]);
+            Some(o)
+        };
+        let mut l = localizer(Method::Fused);
+        let out = run(&mut l, &Feed { drive: &drive, fix: &fix, odom: &odom }, 0.0, 60.0);
+        let mut speeds: Vec<f64> = out
+            .windows(2)
+            .filter(|w| w[0].0 >= 22.0)
+            .map(|w| (w[1].1.x_m - w[0].1.x_m).hypot(w[1].1.y_m - w[0].1.y_m) / 0.25)
+            .collect();
+        speeds.sort_by(f64::total_cmp);
+        let p95 = speeds[(speeds.len() as f64 * 0.95) as usize];
+        assert!(p95 < 0.36, "implied speed p95 {p95} m/s at a true 0.3 m/s");
+        let worst = out.iter().filter(|(t, ..)| *t >= 22.0).map(|(_, p, tr)| error(p, tr)).fold(0.0, f64::max);
+        assert!(worst < 0.05, "{worst}");
+    }
+
+    #[test]
+    fn the_gyro_and_the_tracks_carry_the_pose_through_failed_scans() {
+        let drive = Drive::new(0.3, 0.05);
+        let fix = |t: f64| {
+            let q = if t < 20.0 { FixQuality::RtkFixed } else { FixQuality::Single };
+            Some(drive.fix(t, q, if t < 20.0 { [0.0, 0.0] } else { [1.0, -1.0] }, if t < 20.0 { 0.01 } else { 1.5 }))
+        };
+        let odom = |t: f64| {
+            let mut o = drive.odom(t, Pose2::default(), 1);
+            o.predicted_only = (25.0..28.0).contains(&t);
+            Some(o)
+        };
+        let mut l = localizer(Method::Fused);
+        let out = run(&mut l, &Feed { drive: &drive, fix: &fix, odom: &odom }, 0.0, 30.0);
+        let worst = out.iter().filter(|(t, ..)| *t >= 20.0).map(|(_, p, tr)| error(p, tr)).fold(0.0, f64::max);
+        assert!(worst < 0.02, "{worst}");
+        let during = out.iter().find(|(t, ..)| (27.0..27.3).contains(t)).unwrap();
+        assert_eq!(during.1.source, PoseSource::DeadReckoning);
+    }
+
+    #[test]
+    fn a_row_end_resets_the_odometer_to_the_estimate_once_rtk_is_good() {
+        let drive = Drive::new(0.3, 0.0);
+        let fix = |t: f64| {
+            let rtk = !(10.0..20.0).contains(&t);
+            Some(drive.fix(t, if rtk { FixQuality::RtkFixed } else { FixQuality::RtkFloat }, [0.0, 0.0], 0.01))
+        };
+        let odom = |t: f64| Some(drive.odom(t, Pose2::default(), 1));
+        let mut l = localizer(Method::Fused);
+        let feed = Feed { drive: &drive, fix: &fix, odom: &odom };
+        run(&mut l, &feed, 0.0, 5.0);
+        let setup = l.take_actions();
+        assert!(matches!(setup[..], [Action::ResetOdometer { reason: ResetReason::Setup, .. }]), "{setup:?}");
+        l.row_end(Stamp::from_secs_f64(5.0));
+        let actions = l.take_actions();
+        let [Action::ResetOdometer { pose, reason: ResetReason::RowEnd, .. }] = actions[..] else {
+            panic!("{actions:?}")
+        };
+        let want = drive.mounting.lidar_of_base(drive.pose(5.0), 0.0, 0.0, 0.0);
+        assert!((pose.translation.vector - want.translation.vector).xy().norm() < 0.01, "{pose:?}");
+        // a row end without RTK waits for it
+        run(&mut l, &feed, 5.0, 12.0);
+        l.row_end(Stamp::from_secs_f64(12.0));
+        assert!(l.take_actions().is_empty());
+        run(&mut l, &feed, 12.0, 20.5);
+        assert!(l.take_actions().is_empty(), "still debouncing RTK's return");
+        run(&mut l, &feed, 20.5, 23.0);
+        let late = l.take_actions();
+        assert!(matches!(late[..], [Action::ResetOdometer { reason: ResetReason::RowEnd, .. }]), "{late:?}");
+    }
+
+    #[test]
+    fn without_a_good_fix_there_is_no_frame_and_the_pose_is_lost() {
+        let drive = Drive::new(0.3, 0.0);
+        let mut l = localizer(Method::Fused);
+        l.handle_fix(&drive.fix(0.0, FixQuality::RtkFloat, [0.0, 0.0], 0.3));
+        let p = l.pose_at(Stamp::from_secs_f64(0.1));
+        assert_eq!((p.health, p.reasons.as_slice()), (Health::Lost, &[HealthReason::NoFrame][..]));
+        assert!(l.frame().is_none());
+        let mut f = drive.fix(0.2, FixQuality::RtkFixed, [0.0, 0.0], 0.01);
+        f.heading_valid = false;
+        l.handle_fix(&f);
+        assert!(l.frame().is_none(), "no heading, no frame");
+    }
+}

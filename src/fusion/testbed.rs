@@ -1,0 +1,91 @@
+//! A synthetic vehicle for the localizer's tests: a chassis driving a known path, and exact (or
+//! noisy) fixes, odometer poses, IMU samples and track speeds of it, in the navigation frame set up
+//! at its start.
+
+use nalgebra::{Isometry3, Matrix6, Point2};
+
+use super::geometry::{GRAVITY_MPS2, Mounting};
+use crate::geo::{GeoPoint, OdomFrame, Pose2, ZoneChoice};
+use crate::msg::{FixQuality, GnssFix, ImuSample, OdomPose};
+use crate::time::Stamp;
+use crate::vehicle::VehicleConfig;
+
+/// A chassis at 0.3 m/s along x turning at `turn_radps`, starting at the frame's origin heading 0.
+pub struct Drive {
+    pub speed_mps: f64,
+    pub turn_radps: f64,
+    pub frame: OdomFrame,
+    pub mounting: Mounting,
+}
+
+impl Drive {
+    pub fn new(speed_mps: f64, turn_radps: f64) -> Drive {
+        let frame =
+            OdomFrame::at_start(GeoPoint::new(40.0, 116.4), 30.0, ZoneChoice::Auto).unwrap_or_else(|_| unreachable!());
+        Drive { speed_mps, turn_radps, frame, mounting: Mounting::new(&VehicleConfig::default()) }
+    }
+
+    pub fn pose(&self, t_s: f64) -> Pose2 {
+        let (v, w) = (self.speed_mps, self.turn_radps);
+        if w.abs() < 1e-12 {
+            return Pose2::new(v * t_s, 0.0, 0.0);
+        }
+        let th = w * t_s;
+        Pose2::new(v / w * th.sin(), v / w * (1.0 - th.cos()), crate::geo::wrap_pi(th))
+    }
+
+    /// The fix of the antenna at `t_s`, offset by `error` (m), received 50 ms later.
+    pub fn fix(&self, t_s: f64, quality: FixQuality, error: [f64; 2], sigma_m: f64) -> GnssFix {
+        let p = self.pose(t_s);
+        let lever = self.mounting.antenna_m;
+        let (s, c) = p.yaw_rad.sin_cos();
+        let ant =
+            Point2::new(p.x_m + c * lever.x - s * lever.y + error[0], p.y_m + s * lever.x + c * lever.y + error[1]);
+        let geo = self.frame.odom_to_geo(ant).unwrap_or_else(|_| unreachable!());
+        let (_, heading) =
+            self.frame.odom_pose_to_geo(Pose2::new(ant.x, ant.y, p.yaw_rad)).unwrap_or_else(|_| unreachable!());
+        GnssFix {
+            stamp: Stamp::from_secs_f64(t_s + 0.05),
+            position: Some(geo),
+            height_m: Some(lever.z),
+            quality,
+            status: quality.nav_sat_status(false),
+            horizontal_sigma_m: Some(sigma_m * std::f64::consts::SQRT_2),
+            heading_true_deg: Some(heading),
+            heading_valid: true,
+            pitch_deg: Some(0.0),
+            roll_deg: Some(0.0),
+            ..GnssFix::default()
+        }
+    }
+
+    pub fn imu(&self, t_s: f64) -> ImuSample {
+        // at the IMU, ahead of the centre: the centripetal acceleration of the path and of the turn about the centre
+        let w = self.turn_radps;
+        let r = self.mounting.imu_m;
+        let accel = [-w * w * r.x, self.speed_mps * w - w * w * r.y, GRAVITY_MPS2];
+        ImuSample { stamp: Stamp::from_secs_f64(t_s), gyro_radps: [0.0, 0.0, w], accel_mps2: accel }
+    }
+
+    /// The odometer's pose at `t_s` in a frame that is the navigation frame moved by `offset`, with
+    /// `anchor` resets before it.
+    pub fn odom(&self, t_s: f64, offset: Pose2, anchor: u32) -> OdomPose {
+        let p = super::geometry::compose(offset, self.pose(t_s));
+        let lidar: Isometry3<f64> = self.mounting.lidar_of_base(p, 0.0, 0.0, 0.0);
+        OdomPose {
+            stamp: Stamp::from_secs_f64(t_s),
+            pose: lidar,
+            covariance: Matrix6::identity() * 1e-4,
+            degenerate: false,
+            weak_direction: None,
+            conditioning: 0.5,
+            quality: 0.9,
+            fitness: 0.01,
+            iterations: 5,
+            points: 10_000,
+            keyframe: false,
+            predicted_only: false,
+            anchor,
+        }
+    }
+}

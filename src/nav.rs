@@ -1,0 +1,237 @@
+//! The navigator: the localizer's pose into the path tracker, once per control period, and the
+//! row ends back into the localizer. The one piece of logic between the devices and the motor that
+//! every way of running the vehicle shares (the daemon, a replay, the experiment).
+//!
+//! Pure: messages in with their stamps, [`Navigator::tick`] at the control period with the time,
+//! track speeds and a report out. Nothing reads a clock.
+//!
+//! - The route (latitude/longitude) is put into the navigation frame when the localizer sets it up;
+//!   until then the vehicle waits (zero speeds).
+//! - The tracker steers on the localizer's pose, never on anything else. It refuses — zero speeds,
+//!   counted, the PID left as it was — a pose that is `lost`, one whose 95 % position radius exceeds
+//!   `[control] max_pose_sigma95_m`, and one built on no fix and no scan younger than
+//!   `[control] max_pose_age_s` (stale).
+//! - Row ends are the two ends of every lane section of the route; when the tracker's progress
+//!   passes one, the localizer hears of it (the paper re-anchors the odometer there).
+
+use serde::Serialize;
+
+use crate::control::config::{ControlConfig, PathConfig};
+use crate::control::route::{Route, Section};
+use crate::control::tracker::{PathTracker, TrackerMode, TrackerOutput, TrackerSettings};
+use crate::control::waypoints::{GeoRoute, WaypointError};
+use crate::fusion::{Action, LocEvent, Localizer};
+use crate::msg::{GnssFix, Health, ImuSample, NavPose, OdomPose, TrackSpeeds};
+use crate::time::Stamp;
+use crate::vehicle::VehicleConfig;
+
+/// What the navigator is doing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NavMode {
+    /// No frame yet: waiting for a good RTK fix with a heading.
+    WaitingForFrame,
+    Tracking,
+    Pivoting,
+    /// The pose may not be steered by: standing still until it may.
+    Holding,
+    Arrived,
+    OffRoute,
+}
+
+impl NavMode {
+    pub fn is_final(self) -> bool {
+        matches!(self, NavMode::Arrived | NavMode::OffRoute)
+    }
+}
+
+/// Why a pose was refused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Refusal {
+    Lost,
+    Uncertain,
+    Stale,
+}
+
+/// What the navigator counts.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct NavCounts {
+    pub ticks: u64,
+    pub refused_lost: u64,
+    pub refused_uncertain: u64,
+    pub refused_stale: u64,
+    pub row_ends: u64,
+}
+
+/// One control period.
+#[derive(Debug, Clone)]
+pub struct Tick {
+    pub pose: NavPose,
+    pub command: TrackSpeeds,
+    pub mode: NavMode,
+    pub refused: Option<Refusal>,
+    /// The tracker's output, when it ran.
+    pub tracker: Option<TrackerOutput>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum NavError {
+    #[error("the route cannot be put into the navigation frame: {0}")]
+    Route(#[from] WaypointError),
+}
+
+/// The navigator; see the module docs.
+pub struct Navigator {
+    localizer: Localizer,
+    geo_route: GeoRoute,
+    route_name: String,
+    path: PathConfig,
+    settings: TrackerSettings,
+    max_sigma95_m: f64,
+    max_age_s: f64,
+    tracker: Option<PathTracker>,
+    row_ends_m: Vec<f64>,
+    next_row_end: usize,
+    counts: NavCounts,
+    mode: NavMode,
+}
+
+/// The two ends of every lane section, in order along the route.
+fn row_ends(route: &Route) -> Vec<f64> {
+    let mut ends = Vec::new();
+    for (section, s0, s1) in route.sections() {
+        if let Section::Lane(_) = section {
+            ends.push(s0);
+            ends.push(s1);
+        }
+    }
+    ends.retain(|&s| s > 0.0);
+    ends
+}
+
+impl Navigator {
+    pub fn new(
+        localizer: Localizer,
+        geo_route: GeoRoute,
+        route_name: &str,
+        vehicle: &VehicleConfig,
+        path: &PathConfig,
+        control: &ControlConfig,
+    ) -> Navigator {
+        Navigator {
+            localizer,
+            geo_route,
+            route_name: route_name.to_owned(),
+            path: path.clone(),
+            settings: TrackerSettings::new(vehicle, path, control),
+            max_sigma95_m: control.max_pose_sigma95_m,
+            max_age_s: control.max_pose_age_s,
+            tracker: None,
+            row_ends_m: Vec::new(),
+            next_row_end: 0,
+            counts: NavCounts::default(),
+            mode: NavMode::WaitingForFrame,
+        }
+    }
+
+    pub fn localizer(&self) -> &Localizer {
+        &self.localizer
+    }
+
+    pub fn counts(&self) -> NavCounts {
+        self.counts
+    }
+
+    pub fn mode(&self) -> NavMode {
+        self.mode
+    }
+
+    /// The route in the navigation frame, once there is one.
+    pub fn route(&self) -> Option<&Route> {
+        self.tracker.as_ref().map(|t| t.route())
+    }
+
+    pub fn handle_fix(&mut self, fix: &GnssFix) -> Result<(), NavError> {
+        self.localizer.handle_fix(fix);
+        if self.tracker.is_none()
+            && let Some(frame) = self.localizer.frame()
+        {
+            let route = self.geo_route.to_route(&frame.frame, &self.route_name, self.path.max_gap_m)?;
+            let tracker = PathTracker::new(route, self.settings);
+            self.row_ends_m = row_ends(tracker.route());
+            self.tracker = Some(tracker);
+            self.mode = NavMode::Tracking;
+        }
+        Ok(())
+    }
+
+    pub fn handle_odom(&mut self, odom: &OdomPose) {
+        self.localizer.handle_odom(odom);
+    }
+
+    pub fn handle_imu(&mut self, s: &ImuSample) {
+        self.localizer.handle_imu(s);
+    }
+
+    pub fn handle_tracks(&mut self, stamp: Stamp, tracks: TrackSpeeds) {
+        self.localizer.handle_tracks(stamp, tracks);
+    }
+
+    pub fn take_actions(&mut self) -> Vec<Action> {
+        self.localizer.take_actions()
+    }
+
+    pub fn take_events(&mut self) -> Vec<LocEvent> {
+        self.localizer.take_events()
+    }
+
+    /// One control period at `now`.
+    pub fn tick(&mut self, now: Stamp) -> Tick {
+        self.counts.ticks += 1;
+        let pose = self.localizer.pose_at(now);
+        let Some(tracker) = self.tracker.as_mut() else {
+            return Tick {
+                pose,
+                command: TrackSpeeds::ZERO,
+                mode: NavMode::WaitingForFrame,
+                refused: None,
+                tracker: None,
+            };
+        };
+        if self.mode.is_final() {
+            return Tick { pose, command: TrackSpeeds::ZERO, mode: self.mode, refused: None, tracker: None };
+        }
+        let stale = |age: Option<f64>| age.is_none_or(|a| a > self.max_age_s);
+        let refused = if pose.health == Health::Lost {
+            self.counts.refused_lost += 1;
+            Some(Refusal::Lost)
+        } else if pose.position_sigma95_m() > self.max_sigma95_m {
+            self.counts.refused_uncertain += 1;
+            Some(Refusal::Uncertain)
+        } else if stale(pose.fix_age_s) && stale(pose.scan_age_s) {
+            self.counts.refused_stale += 1;
+            Some(Refusal::Stale)
+        } else {
+            None
+        };
+        if refused.is_some() {
+            self.mode = NavMode::Holding;
+            return Tick { pose, command: TrackSpeeds::ZERO, mode: NavMode::Holding, refused, tracker: None };
+        }
+        let out = tracker.step(pose.planar());
+        self.mode = match out.mode {
+            TrackerMode::Tracking => NavMode::Tracking,
+            TrackerMode::Pivoting => NavMode::Pivoting,
+            TrackerMode::Arrived => NavMode::Arrived,
+            TrackerMode::OffRoute => NavMode::OffRoute,
+        };
+        while self.row_ends_m.get(self.next_row_end).is_some_and(|&s| out.progress_m >= s) {
+            self.next_row_end += 1;
+            self.counts.row_ends += 1;
+            self.localizer.row_end(now);
+        }
+        let command = if self.mode.is_final() { TrackSpeeds::ZERO } else { out.tracks };
+        Tick { pose, command, mode: self.mode, refused: None, tracker: Some(out) }
+    }
+}
