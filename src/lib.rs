@@ -4,13 +4,14 @@
 //! time as an input; I/O lives in small adapters at the edge.
 //!
 //! ```text
-//!  serial bytes ─► gnss::source ─► GnssDecoder ──── GnssFix ───┐
+//!  serial bytes ─► gnss::source ─► GnssDecoder ──── GnssFix ──────┐
 //!  UDP / pcap   ─► lidar::pipeline (ScanPipeline) ─ Scan ─► odometry (Odometer, its worker thread) ─ OdomPose ─┤
-//!  imu.csv / twin ──────────────────────────────── ImuSample ──┤                                              │
-//!                                                              ▼                                              ▼
-//!                                                   (the localizer: GNSS and odometer in one pose)  ◄──────────┘
-//!                                                              │ NavPose
-//!                                                              ▼
+//!  IMU ─────────────────────────────────────────── ImuSample ─────┤                                              │
+//!  motor telemetry ─────────────────────────────── track speeds ──┤                                              │
+//!                                                                 ▼                                              ▼
+//!                            nav::Navigator = fusion::Localizer (one pose, its health) ◄──────────────────────────┘
+//!                                                 │ NavPose             │ reset the odometer (row ends)
+//!                                                 ▼                     └──────────────► odometry
 //!                        control::tracker (PID, 4 Hz) ─ TrackSpeeds ─► motor::machine / driver ─► CAN (SLCAN, SocketCAN, twin)
 //! ```
 //!
@@ -57,10 +58,10 @@
 //! | `config` | geo, text, validate, vehicle, gnss, lidar, motor, odometry, control, fusion |
 //! | `sim` | time, geo, text, validate, msg, vehicle, record, gnss, lidar, motor, odometry, control, fusion, nav, eval, config |
 //!
-//! The core — the codecs, the odometer, the localizer, the tracker, everything in `geo`, `msg`,
-//! `vehicle`, `gnss`, `lidar`, `motor`, `odometry` and `control` — opens no file, port or socket,
-//! reads no clock, sleeps and spawns nothing. These adapter files are the exceptions, each the
-//! thin edge of its device (the same test holds it):
+//! The core — the codecs, the odometer, the localizer, the navigator, the tracker, everything in
+//! `geo`, `msg`, `vehicle`, `gnss`, `lidar`, `motor`, `odometry`, `control`, `fusion` and `nav` —
+//! opens no file, port or socket, reads no clock, sleeps and spawns nothing. These adapter files are
+//! the exceptions, each the thin edge of its device (the same test holds it):
 //!
 //! | adapter | what it does |
 //! |---|---|

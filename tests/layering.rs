@@ -109,7 +109,7 @@ const FORBIDDEN_IN_CORE: [&str; 11] = [
     "thread::sleep",
     "thread::scope",
 ];
-const CORE: [&str; 8] = ["geo", "msg", "vehicle", "gnss", "lidar", "motor", "odometry", "control"];
+const CORE: [&str; 10] = ["geo", "msg", "vehicle", "gnss", "lidar", "motor", "odometry", "control", "fusion", "nav"];
 
 fn impure(file: &str, text: &str) -> Vec<String> {
     let mut bad = Vec::new();
