@@ -3,18 +3,24 @@
 //!
 //! Layout: one flat `Vec` of nodes in depth-first order (the left child follows its parent), leaves
 //! of at most [`LEAF_SIZE`] points, and the points copied as `f32` in leaf order so that a leaf is
-//! one contiguous run of memory. Inner nodes split at the median of the axis of widest extent.
-//! Queries keep the squared distance from the query to the cell of each node (Arya & Mount's
-//! incremental distance), which prunes more than the plane distance alone.
+//! one contiguous run of memory. Inner nodes split at the median of the axis of widest extent and
+//! keep the largest coordinate of their left child and the smallest of their right one along it.
+//! Queries keep a lower bound of the squared distance from the query to the points of each node
+//! (Arya & Mount's incremental distance, with the children's ranges in place of the split plane:
+//! the gap between them prunes more in sparse regions).
+//!
+//! A k-NN query with a finite bound (the covariances give one from the previous point's
+//! neighbours) appends every point within the bound to a buffer without a branch, shrinks the bound
+//! to the k-th distance when the buffer fills, and sorts the few collected at the end; one without a
+//! bound inserts each point found into a sorted list of the best k. Both give the k nearest,
+//! nearest first, equal distances in leaf order.
 //!
 //! Coordinates are `f32`: a LiDAR point 100 m away is held to 4 µm, far below any voxel or
 //! correspondence distance; callers compute residuals from their own `f64` points (the HDL-32 pair
-//! registers within 1 mm of small_gicp's answer, see `tests/odometry_gicp.rs`). On the HDL-32 target
-//! (6,147 points after a 0.25 m voxel grid; a 2-core machine shared with other jobs, load about 3)
-//! a build takes 0.74–0.85 ms, a 20-NN query 1.6–2.0 µs and a nearest point within 1 m 0.2 µs
-//! (criterion `kdtree_*`). Leaves of 24 points were slower for both queries (11.2 ms against
-//! 10.0 ms for the 6,147 20-NN queries; 1.60 ms against 1.21 ms for the nearest points). The
-//! `kiddo` crate was not compared.
+//! registers within 1 mm of small_gicp's answer, see `tests/odometry_gicp.rs`). Leaves of 24
+//! points were slower for both queries than 12 (11.2 ms against 10.0 ms for the 6,147 20-NN
+//! queries of the HDL-32 target; 1.60 ms against 1.21 ms for the nearest points). The `kiddo` crate
+//! was not compared.
 
 /// Most points in one leaf.
 pub const LEAF_SIZE: usize = 12;
@@ -23,14 +29,35 @@ const LEAF: u32 = 3;
 
 #[derive(Debug, Clone, Copy)]
 struct Node {
-    /// Split value (inner node) or unused (leaf).
-    split: f32,
     /// Split axis 0..=2, or [`LEAF`].
     kind: u32,
     /// Inner: index of the right child (the left one is the next node). Leaf: first point.
     a: u32,
     /// Leaf: one past the last point.
     b: u32,
+    /// Inner: the largest coordinate along the axis in the left child ...
+    lo: f32,
+    /// ... and the smallest in the right child (`lo <= hi`). The gap between them prunes more
+    /// than the split plane alone in sparse regions.
+    hi: f32,
+}
+
+impl Node {
+    /// The child to visit first for `q` (the one whose points' range along the axis is nearer),
+    /// the other one, the distance along the axis from `q` to the other one's points, and the axis.
+    #[inline(always)]
+    fn children(&self, node: usize, q: &[f32; 3]) -> (usize, usize, f32, usize) {
+        let axis = self.kind as usize;
+        let qa = q[axis];
+        let to_left = qa - self.lo;
+        let to_right = self.hi - qa;
+        // whichever is first, the other is at least as far: its distance is >= 0
+        if to_left <= to_right {
+            (node + 1, self.a as usize, to_right, axis)
+        } else {
+            (self.a as usize, node + 1, to_left, axis)
+        }
+    }
 }
 
 /// A KD-tree; see the module documentation.
@@ -89,20 +116,39 @@ impl KdTree {
     }
 
     /// The `k` nearest points to `q` within squared distance `max_d2` (use `f32::INFINITY` for no
-    /// bound), nearest first, as `(squared distance, index)` into `out` (cleared first).
+    /// bound), nearest first, as `(squared distance, index)` into `out` (cleared first). Points at
+    /// equal distance come in leaf order.
+    ///
+    /// With a finite bound the points within it are collected without ordering them (a branch-free
+    /// append per point), the bound shrinking to the k-th distance whenever more than
+    /// `k + LEAF_SIZE` have been collected; they are sorted at the end and the first k kept. Without
+    /// a bound each point found is inserted into a sorted list of the best k.
     pub fn knn(&self, q: &[f32; 3], k: usize, max_d2: f32, out: &mut Vec<(f32, u32)>) {
         out.clear();
         if k == 0 || self.nodes.is_empty() {
             return;
         }
-        // `out` is used as a sorted array of k entries, unfilled ones at infinity; a point must beat
-        // the k-th (ties with the bound count as within it)
-        out.resize(k, (f32::INFINITY, u32::MAX));
-        let worst = if max_d2 < f32::INFINITY { max_d2.next_up() } else { f32::INFINITY };
-        let mut search = Knn { worst, bound: worst, out: out.as_mut_slice() };
-        let mut off = [0.0f32; 3];
-        self.knn_node(0, q, 0.0, &mut off, &mut search);
-        out.retain(|e| e.1 != u32::MAX);
+        if max_d2 < f32::INFINITY {
+            out.resize(k + 2 * LEAF_SIZE, (f32::INFINITY, u32::MAX));
+            let mut c = Collect { bound: max_d2, n: 0, k, buf: out.as_mut_slice() };
+            let mut off = [0.0f32; 3];
+            self.collect_node(0, q, 0.0, &mut off, &mut c);
+            let n = c.n;
+            out.truncate(n);
+            // one sort of the few collected (20-30 for the covariances' bound), then the best k
+            out.sort_unstable_by_key(distance_key);
+            out.truncate(k);
+        } else {
+            // `out` is used as a sorted array of k entries, unfilled ones at infinity; a point must
+            // beat the k-th
+            out.resize(k, (f32::INFINITY, u32::MAX));
+            let mut search = Knn { worst: f32::INFINITY, out: out.as_mut_slice() };
+            let mut off = [0.0f32; 3];
+            self.knn_node(0, q, 0.0, &mut off, &mut search);
+            out.retain(|e| e.1 != u32::MAX);
+            // equal distances in leaf order, as with a bound
+            out.sort_unstable_by_key(distance_key);
+        }
         for e in out.iter_mut() {
             e.1 = self.indices.get(e.1 as usize).copied().unwrap_or(u32::MAX);
         }
@@ -120,15 +166,45 @@ impl KdTree {
             }
             return;
         }
-        let axis = n.kind as usize;
-        let diff = q[axis] - n.split;
-        let (near, far) = if diff < 0.0 { (node + 1, n.a as usize) } else { (n.a as usize, node + 1) };
+        let (near, far, cut, axis) = n.children(node, q);
         self.knn_node(near, q, rd, off, s);
+        // the far child is beyond `cut` along the axis, farther than the bound `off` held for this
+        // node: replace that term (Arya & Mount's incremental distance)
         let old = off[axis];
-        let far_rd = rd - old * old + diff * diff;
+        let far_rd = rd - old * old + cut * cut;
         if far_rd < s.worst {
-            off[axis] = diff;
+            off[axis] = cut;
             self.knn_node(far, q, far_rd, off, s);
+            off[axis] = old;
+        }
+    }
+
+    fn collect_node(&self, node: usize, q: &[f32; 3], rd: f32, off: &mut [f32; 3], c: &mut Collect<'_>) {
+        let Some(n) = self.nodes.get(node) else { return };
+        if n.kind == LEAF {
+            if c.n + LEAF_SIZE > c.buf.len() {
+                c.compact();
+            }
+            let pts = self.points.get(n.a as usize..n.b as usize).unwrap_or(&[]);
+            for (p, slot) in pts.iter().zip(n.a..) {
+                let d = dist2(p, q);
+                // written always, kept when within the bound: no branch to mispredict
+                if let Some(e) = c.buf.get_mut(c.n) {
+                    *e = (d, slot);
+                }
+                c.n += usize::from(d <= c.bound);
+            }
+            return;
+        }
+        let (near, far, cut, axis) = n.children(node, q);
+        self.collect_node(near, q, rd, off, c);
+        // the far child is beyond `cut` along the axis, farther than the bound `off` held for this
+        // node: replace that term (Arya & Mount's incremental distance)
+        let old = off[axis];
+        let far_rd = rd - old * old + cut * cut;
+        if far_rd <= c.bound {
+            off[axis] = cut;
+            self.collect_node(far, q, far_rd, off, c);
             off[axis] = old;
         }
     }
@@ -177,14 +253,14 @@ impl KdTree {
             }
             return;
         }
-        let axis = n.kind as usize;
-        let diff = q[axis] - n.split;
-        let (near, far) = if diff < 0.0 { (node + 1, n.a as usize) } else { (n.a as usize, node + 1) };
+        let (near, far, cut, axis) = n.children(node, q);
         self.nearest_node(near, q, rd, off, best);
+        // the far child is beyond `cut` along the axis, farther than the bound `off` held for this
+        // node: replace that term (Arya & Mount's incremental distance)
         let old = off[axis];
-        let far_rd = rd - old * old + diff * diff;
+        let far_rd = rd - old * old + cut * cut;
         if far_rd <= best.1 {
-            off[axis] = diff;
+            off[axis] = cut;
             self.nearest_node(far, q, far_rd, off, best);
             off[axis] = old;
         }
@@ -192,9 +268,8 @@ impl KdTree {
 }
 
 struct Knn<'a> {
-    /// Squared distance a point must beat: the k-th best so far, or the bound.
+    /// Squared distance a point must beat: the k-th best so far.
     worst: f32,
-    bound: f32,
     /// Sorted, `k` entries; unfilled ones are at infinity.
     out: &'a mut [(f32, u32)],
 }
@@ -212,7 +287,36 @@ impl Knn<'_> {
             j -= 1;
         }
         self.out[j] = (d, slot);
-        self.worst = self.out[self.out.len() - 1].0.min(self.bound);
+        self.worst = self.out[self.out.len() - 1].0;
+    }
+}
+
+/// Orders `(squared distance, slot)` by distance, then slot: the bits of a non-negative `f32` order
+/// as the values do.
+#[inline(always)]
+fn distance_key(e: &(f32, u32)) -> u64 {
+    (u64::from(e.0.to_bits()) << 32) | u64::from(e.1)
+}
+
+/// The points within a bound, unordered: `buf[..n]`.
+struct Collect<'a> {
+    bound: f32,
+    n: usize,
+    k: usize,
+    /// At least `k + 2 * LEAF_SIZE` entries: a leaf is scanned only with room for all its points.
+    buf: &'a mut [(f32, u32)],
+}
+
+impl Collect<'_> {
+    /// Keeps the `k` nearest collected so far and shrinks the bound to the k-th distance.
+    fn compact(&mut self) {
+        let Some(live) = self.buf.get_mut(..self.n) else { return };
+        if self.k == 0 || live.len() <= self.k {
+            return;
+        }
+        let (_, kth, _) = live.select_nth_unstable_by_key(self.k - 1, distance_key);
+        self.bound = self.bound.min(kth.0);
+        self.n = self.k;
     }
 }
 
@@ -220,7 +324,7 @@ impl Knn<'_> {
 fn build_node(pts: &[[f32; 3]], idx: &mut [u32], start: usize, nodes: &mut Vec<Node>) {
     let here = nodes.len();
     if idx.len() <= LEAF_SIZE {
-        nodes.push(Node { split: 0.0, kind: LEAF, a: start as u32, b: (start + idx.len()) as u32 });
+        nodes.push(Node { kind: LEAF, a: start as u32, b: (start + idx.len()) as u32, lo: 0.0, hi: 0.0 });
         return;
     }
     let mut lo = [f32::INFINITY; 3];
@@ -244,9 +348,11 @@ fn build_node(pts: &[[f32; 3]], idx: &mut [u32], start: usize, nodes: &mut Vec<N
     let mid = idx.len() / 2;
     let coord = |i: &u32| pts.get(*i as usize).map_or(0.0, |p| p[axis]);
     idx.select_nth_unstable_by(mid, |a, b| coord(a).total_cmp(&coord(b)));
-    let split = idx.get(mid).map_or(0.0, coord);
-    nodes.push(Node { split, kind: axis as u32, a: 0, b: 0 });
     let (left, right) = idx.split_at_mut(mid);
+    // the right child's smallest coordinate is the median; the left child's largest is found
+    let right_min = right.first().map_or(0.0, coord);
+    let left_max = left.iter().map(coord).fold(f32::NEG_INFINITY, f32::max);
+    nodes.push(Node { kind: axis as u32, a: 0, b: 0, lo: left_max, hi: right_min });
     build_node(pts, left, start, nodes);
     let right_at = nodes.len() as u32;
     if let Some(n) = nodes.get_mut(here) {
