@@ -3,8 +3,10 @@
 //! and one registration ("align" on preprocessed clouds, "full" with the preprocessing of both) at
 //! 1 and 2 threads; and on the simulated paper orchard (scans of the RS-LiDAR-16 twin in a lane,
 //! decoded by the vehicle's decoder): one scan-to-scan registration and one whole odometer step
-//! (deskew, ground split, two registrations against the local map). `cargo bench --bench gicp`. The side-by-side comparison with small_gicp is
-//! `tools/compare_gicp.sh`.
+//! (deskew, ground split, two registrations against the local map), at 1 and 2 threads. The
+//! 2-thread cases run on a `ThreadPool` created once, outside the timed loop, as its owners (the
+//! odometer, the `align` command) do. `cargo bench --bench gicp`. The side-by-side comparison with
+//! small_gicp is `tools/compare_gicp.sh`.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -14,25 +16,26 @@ use orchard_nav::lidar::inspect::Inspector;
 use orchard_nav::lidar::scan::Scan;
 use orchard_nav::lidar::sim::LidarTwin;
 use orchard_nav::odometry::cloud_io::read_cloud;
-use orchard_nav::odometry::covariance::estimate_covariances;
+use orchard_nav::odometry::covariance::estimate_covariances_with;
 use orchard_nav::odometry::kdtree::KdTree;
 use orchard_nav::odometry::odometer::{Odometer, OdometerParams};
 use orchard_nav::odometry::voxel::voxel_downsample;
-use orchard_nav::odometry::{GicpParams, PreprocessParams, PreprocessedCloud, align};
+use orchard_nav::odometry::{GicpParams, Parallel, PreprocessParams, PreprocessedCloud, ThreadPool, align_with};
 use orchard_nav::sim::scenario::Scenario;
 use orchard_nav::sim::vehicle::Pose3;
 use orchard_nav::sim::world::World;
 use orchard_nav::time::Stamp;
 use std::hint::black_box;
 use std::path::Path;
+use std::sync::Arc;
 
 fn load(name: &str) -> Vec<[f64; 3]> {
     read_cloud(&Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/hdl32-small-gicp").join(name)).unwrap()
 }
 
 fn benches(c: &mut Criterion) {
-    let target = load("target.ply");
-    let source = load("source.ply");
+    let target = Arc::new(load("target.ply"));
+    let source = Arc::new(load("source.ply"));
     c.bench_function("voxel", |b| b.iter(|| voxel_downsample(black_box(&target), 0.25).unwrap()));
     let down = voxel_downsample(&target, 0.25).unwrap();
     c.bench_function("kdtree_build", |b| b.iter(|| KdTree::build(black_box(&down))));
@@ -55,25 +58,27 @@ fn benches(c: &mut Criterion) {
         })
     });
     for threads in [1, 2] {
+        let pool = ThreadPool::new(threads).unwrap();
+        let par = Parallel::Pool(&pool);
         let pre = PreprocessParams { voxel_m: 0.25, neighbors: 20, threads };
         let params = GicpParams { threads, ..GicpParams::default() };
-        let tp = PreprocessedCloud::from_raw(&target, &pre).unwrap();
-        let sp = PreprocessedCloud::from_raw(&source, &pre).unwrap();
+        let tp = PreprocessedCloud::from_raw_with(&target, &pre, par).unwrap();
+        let sp = PreprocessedCloud::from_raw_with(&source, &pre, par).unwrap();
+        let (points, tree) = (Arc::new(tp.points().to_vec()), Arc::new(tp.tree().clone()));
         c.bench_function(&format!("covariance_t{threads}"), |b| {
-            let mut out = Vec::new();
-            b.iter(|| estimate_covariances(tp.points(), tp.tree(), 20, threads, &mut out))
+            b.iter(|| estimate_covariances_with(&points, &tree, 20, par))
         });
         c.bench_function(&format!("preprocess_t{threads}"), |b| {
-            b.iter(|| PreprocessedCloud::from_raw(black_box(&target), &pre).unwrap())
+            b.iter(|| PreprocessedCloud::from_raw_with(black_box(&target), &pre, par).unwrap())
         });
         c.bench_function(&format!("align_t{threads}"), |b| {
-            b.iter(|| align(&tp, &sp, &Isometry3::identity(), &params).unwrap())
+            b.iter(|| align_with(&tp, &sp, &Isometry3::identity(), &params, par).unwrap())
         });
         c.bench_function(&format!("full_t{threads}"), |b| {
             b.iter(|| {
-                let tp = PreprocessedCloud::from_raw(&target, &pre).unwrap();
-                let sp = PreprocessedCloud::from_raw(&source, &pre).unwrap();
-                align(&tp, &sp, &Isometry3::identity(), &params).unwrap()
+                let tp = PreprocessedCloud::from_raw_with(&target, &pre, par).unwrap();
+                let sp = PreprocessedCloud::from_raw_with(&source, &pre, par).unwrap();
+                align_with(&tp, &sp, &Isometry3::identity(), &params, par).unwrap()
             })
         });
     }
@@ -110,36 +115,50 @@ fn orchard_scans(n: usize) -> Vec<Scan> {
 
 fn orchard(c: &mut Criterion) {
     let scans = orchard_scans(12);
-    let xyz = |s: &Scan| -> Vec<[f64; 3]> {
-        s.points.iter().map(|p| [f64::from(p.xyz_m[0]), f64::from(p.xyz_m[1]), f64::from(p.xyz_m[2])]).collect()
-    };
-    let pre = PreprocessParams::default();
-    let tp = PreprocessedCloud::from_raw(&xyz(&scans[0]), &pre).unwrap();
-    let sp = PreprocessedCloud::from_raw(&xyz(&scans[1]), &pre).unwrap();
-    c.bench_function("orchard_rs16_align_t1", |b| {
-        b.iter(|| align(&tp, &sp, &Isometry3::identity(), &GicpParams::default()).unwrap())
-    });
-    c.bench_function("orchard_rs16_full_t1", |b| {
-        b.iter(|| {
-            let tp = PreprocessedCloud::from_raw(&xyz(&scans[0]), &pre).unwrap();
-            let sp = PreprocessedCloud::from_raw(&xyz(&scans[1]), &pre).unwrap();
-            align(&tp, &sp, &Isometry3::identity(), &GicpParams::default()).unwrap()
-        })
-    });
-    // the odometer warmed up on the first ten scans, then one step on the next (the map not rebuilt)
-    let params = OdometerParams { keyframe_distance_m: 1e3, keyframe_interval_s: 1e3, ..OdometerParams::default() };
-    let mut odometer = Odometer::new(params, Isometry3::identity());
-    for s in &scans[..10] {
-        odometer.process(s).unwrap();
-    }
-    let next = scans[10].clone();
-    c.bench_function("orchard_odometer_step_split_t1", |b| {
-        b.iter_batched(
-            || (odometer.clone(), next.clone()),
-            |(mut o, s)| o.process(&s).unwrap(),
-            criterion::BatchSize::LargeInput,
+    let xyz = |s: &Scan| -> Arc<Vec<[f64; 3]>> {
+        Arc::new(
+            s.points.iter().map(|p| [f64::from(p.xyz_m[0]), f64::from(p.xyz_m[1]), f64::from(p.xyz_m[2])]).collect(),
         )
-    });
+    };
+    let (t_raw, s_raw) = (xyz(&scans[0]), xyz(&scans[1]));
+    for threads in [1, 2] {
+        let pool = ThreadPool::new(threads).unwrap();
+        let par = Parallel::Pool(&pool);
+        let pre = PreprocessParams { threads, ..PreprocessParams::default() };
+        let params = GicpParams { threads, ..GicpParams::default() };
+        let tp = PreprocessedCloud::from_raw_with(&t_raw, &pre, par).unwrap();
+        let sp = PreprocessedCloud::from_raw_with(&s_raw, &pre, par).unwrap();
+        c.bench_function(&format!("orchard_rs16_align_t{threads}"), |b| {
+            b.iter(|| align_with(&tp, &sp, &Isometry3::identity(), &params, par).unwrap())
+        });
+        c.bench_function(&format!("orchard_rs16_full_t{threads}"), |b| {
+            b.iter(|| {
+                let tp = PreprocessedCloud::from_raw_with(&t_raw, &pre, par).unwrap();
+                let sp = PreprocessedCloud::from_raw_with(&s_raw, &pre, par).unwrap();
+                align_with(&tp, &sp, &Isometry3::identity(), &params, par).unwrap()
+            })
+        });
+    }
+    // the odometer warmed up on the first ten scans, then one step on the next (the map not rebuilt);
+    // a clone shares the original's pool
+    for threads in [1, 2] {
+        let mut params =
+            OdometerParams { keyframe_distance_m: 1e3, keyframe_interval_s: 1e3, ..OdometerParams::default() };
+        params.preprocess.threads = threads;
+        params.gicp.threads = threads;
+        let mut odometer = Odometer::new(params, Isometry3::identity());
+        for s in &scans[..10] {
+            odometer.process(s).unwrap();
+        }
+        let next = scans[10].clone();
+        c.bench_function(&format!("orchard_odometer_step_split_t{threads}"), |b| {
+            b.iter_batched(
+                || (odometer.clone(), next.clone()),
+                |(mut o, s)| o.process(&s).unwrap(),
+                criterion::BatchSize::LargeInput,
+            )
+        });
+    }
 }
 
 criterion_group! {

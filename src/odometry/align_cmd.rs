@@ -6,13 +6,16 @@
 
 use nalgebra::Isometry3;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::Instant;
 
 use super::RegistrationError;
 use super::cloud::PreprocessedCloud;
 use super::cloud_io::{CloudReadError, read_cloud};
 use super::config::OdometryConfig;
-use super::gicp::{Registration, align};
+use super::gicp::{Registration, align_with};
+use super::parallel::Parallel;
+use super::pool::ThreadPool;
 use crate::config::Invalid;
 
 /// Arguments of `orchard-nav align`; unset options take the values of the configuration's `odometry` section.
@@ -50,6 +53,8 @@ pub enum AlignError {
     Preprocess { file: String, error: RegistrationError },
     #[error("registration: {0}")]
     Register(RegistrationError),
+    #[error("cannot start the threads: {0}")]
+    Threads(String),
     #[error("`{}`: found {}, expected {}", .0.key, .0.found, .0.expected)]
     BadArgument(Invalid),
 }
@@ -81,14 +86,20 @@ fn median_ms(mut v: Vec<f64>) -> f64 {
 }
 
 /// Reads, preprocesses and registers, `runs` times each; `config` after the arguments' overrides.
+/// The command owns a pool of `config.threads` threads, started before the first timed run.
 pub fn measure(target: &Path, source: &Path, config: &OdometryConfig, runs: usize) -> Result<AlignReport, AlignError> {
-    let raw_target = read_cloud(target)?;
-    let raw_source = read_cloud(source)?;
+    let raw_target = Arc::new(read_cloud(target)?);
+    let raw_source = Arc::new(read_cloud(source)?);
     let pre = config.preprocess_params();
     let params = config.gicp_params();
-    let prep = |raw: &[[f64; 3]], file: &Path| {
-        PreprocessedCloud::from_raw(raw, &pre)
+    let pool = ThreadPool::new(config.threads).map_err(|e| AlignError::Threads(e.to_string()))?;
+    let par = Parallel::Pool(&pool);
+    let prep = |raw: &Arc<Vec<[f64; 3]>>, file: &Path| {
+        PreprocessedCloud::from_raw_with(raw, &pre, par)
             .map_err(|error| AlignError::Preprocess { file: file.display().to_string(), error })
+    };
+    let align = |tp: &PreprocessedCloud, sp: &PreprocessedCloud| {
+        align_with(tp, sp, &Isometry3::identity(), &params, par).map_err(AlignError::Register)
     };
     let runs = runs.max(1);
     let mut full = Vec::with_capacity(runs);
@@ -97,7 +108,7 @@ pub fn measure(target: &Path, source: &Path, config: &OdometryConfig, runs: usiz
         let t0 = Instant::now();
         let tp = prep(&raw_target, target)?;
         let sp = prep(&raw_source, source)?;
-        let r = align(&tp, &sp, &Isometry3::identity(), &params).map_err(AlignError::Register)?;
+        let r = align(&tp, &sp)?;
         full.push(t0.elapsed().as_secs_f64());
         last = Some((tp, sp, r));
     }
@@ -107,7 +118,7 @@ pub fn measure(target: &Path, source: &Path, config: &OdometryConfig, runs: usiz
     let mut times = Vec::with_capacity(runs);
     for _ in 0..runs {
         let t0 = Instant::now();
-        registration = align(&tp, &sp, &Isometry3::identity(), &params).map_err(AlignError::Register)?;
+        registration = align(&tp, &sp)?;
         times.push(t0.elapsed().as_secs_f64());
     }
     Ok(AlignReport {

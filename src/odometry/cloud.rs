@@ -3,9 +3,12 @@
 //! memory (a registration reads a target point and its covariance from the same few cache lines the
 //! tree search just touched).
 
+use std::sync::Arc;
+
 use super::RegistrationError;
-use super::covariance::{Cov3, estimate_covariances};
+use super::covariance::{Cov3, estimate_covariances_with};
 use super::kdtree::KdTree;
+use super::parallel::Parallel;
 use super::voxel::voxel_downsample;
 
 /// How a raw cloud is prepared.
@@ -15,7 +18,9 @@ pub struct PreprocessParams {
     pub voxel_m: f64,
     /// Neighbours of each point's covariance (the point itself included).
     pub neighbors: usize,
-    /// Threads of the covariance estimation.
+    /// Threads of the pool the owner of the work creates (the odometer, the `align` command). The
+    /// result does not depend on it; [`PreprocessedCloud::from_raw`] runs on the calling thread,
+    /// [`PreprocessedCloud::from_raw_with`] on a given [`Parallel`] policy.
     pub threads: usize,
 }
 
@@ -26,29 +31,61 @@ impl Default for PreprocessParams {
 }
 
 /// Points, covariances and KD-tree of one cloud, in the tree's order. Build one with
-/// [`PreprocessedCloud::from_raw`] (downsample first) or [`PreprocessedCloud::from_points`].
+/// [`PreprocessedCloud::from_raw`] (downsample first) or [`PreprocessedCloud::from_points`]. The
+/// parts are shared: a clone is three reference counts, and a job on a pool's thread holds one.
 #[derive(Debug, Clone)]
 pub struct PreprocessedCloud {
-    points: Vec<[f64; 3]>,
-    covariances: Vec<Cov3>,
-    tree: KdTree,
+    points: Arc<Vec<[f64; 3]>>,
+    covariances: Arc<Vec<Cov3>>,
+    tree: Arc<KdTree>,
 }
 
 impl PreprocessedCloud {
-    /// Voxel-downsamples `raw` (unless `params.voxel_m` is 0), then builds the tree and covariances.
+    /// Voxel-downsamples `raw` (unless `params.voxel_m` is 0), then builds the tree and covariances,
+    /// on the calling thread.
     pub fn from_raw(raw: &[[f64; 3]], params: &PreprocessParams) -> Result<PreprocessedCloud, RegistrationError> {
         if raw.is_empty() {
             return Err(RegistrationError::EmptyCloud);
         }
         let points = if params.voxel_m == 0.0 { raw.to_vec() } else { voxel_downsample(raw, params.voxel_m)? };
-        PreprocessedCloud::from_points(points, params.neighbors, params.threads)
+        PreprocessedCloud::from_points_with(points, params.neighbors, Parallel::Serial)
     }
 
-    /// Builds the tree and covariances (`neighbors` per point) of `points` as they are.
+    /// [`PreprocessedCloud::from_raw`] on the threads of `par` (the same result). `raw` is shared
+    /// with the pool's jobs, not copied: an `Arc<[[f64; 3]]>` or `Arc<Vec<[f64; 3]>>`.
+    pub fn from_raw_with<P>(
+        raw: &Arc<P>,
+        params: &PreprocessParams,
+        par: Parallel<'_>,
+    ) -> Result<PreprocessedCloud, RegistrationError>
+    where
+        P: AsRef<[[f64; 3]]> + Send + Sync + ?Sized + 'static,
+    {
+        let all = (**raw).as_ref();
+        if all.is_empty() {
+            return Err(RegistrationError::EmptyCloud);
+        }
+        let points = if params.voxel_m == 0.0 { all.to_vec() } else { voxel_downsample(all, params.voxel_m)? };
+        PreprocessedCloud::from_points_with(points, params.neighbors, par)
+    }
+
+    /// Builds the tree and covariances (`neighbors` per point) of `points` as they are, on the
+    /// calling thread. `threads` is not used (the result does not depend on it); it is kept for
+    /// callers that pass one. [`PreprocessedCloud::from_points_with`] runs on a policy.
     pub fn from_points(
         points: Vec<[f64; 3]>,
         neighbors: usize,
         threads: usize,
+    ) -> Result<PreprocessedCloud, RegistrationError> {
+        let _ = threads;
+        PreprocessedCloud::from_points_with(points, neighbors, Parallel::Serial)
+    }
+
+    /// [`PreprocessedCloud::from_points`] on the threads of `par` (the same result).
+    pub fn from_points_with(
+        points: Vec<[f64; 3]>,
+        neighbors: usize,
+        par: Parallel<'_>,
     ) -> Result<PreprocessedCloud, RegistrationError> {
         if !(3..=1000).contains(&neighbors) {
             return Err(RegistrationError::InvalidParameter {
@@ -67,10 +104,10 @@ impl PreprocessedCloud {
             return Err(RegistrationError::TooFewPoints { found: points.len(), needed: neighbors });
         }
         let mut tree = KdTree::build(&points);
-        let points: Vec<[f64; 3]> = tree.order().iter().filter_map(|&i| points.get(i as usize).copied()).collect();
+        let points = Arc::new(tree.order().iter().filter_map(|&i| points.get(i as usize).copied()).collect::<Vec<_>>());
         tree.renumber_in_leaf_order();
-        let mut covariances = Vec::new();
-        estimate_covariances(&points, &tree, neighbors, threads, &mut covariances);
+        let tree = Arc::new(tree);
+        let covariances = Arc::new(estimate_covariances_with(&points, &tree, neighbors, par));
         Ok(PreprocessedCloud { points, covariances, tree })
     }
 

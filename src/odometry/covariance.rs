@@ -11,9 +11,11 @@
 //! machine shared with other jobs (criterion `covariance_t1`).
 
 use nalgebra::{Matrix3, SymmetricEigen};
+use std::ops::Range;
+use std::sync::Arc;
 
 use super::kdtree::{KdTree, dist2};
-use super::parallel::for_each_chunk;
+use super::parallel::{Parallel, part};
 
 /// A symmetric 3×3 matrix as its upper triangle: `[xx, xy, xz, yy, yz, zz]`.
 pub type Cov3 = [f64; 6];
@@ -133,37 +135,62 @@ pub fn regularize_plane(c: &Cov3) -> Cov3 {
 }
 
 /// The regularised covariance of every point of `points` (whose tree is `tree`) from its `k` nearest
-/// neighbours, into `out`, on `threads` threads. A point with fewer than 3 neighbours (a cloud of
+/// neighbours, into `out`, on the calling thread. A point with fewer than 3 neighbours (a cloud of
 /// fewer than 3 points) gets the identity.
-pub fn estimate_covariances(points: &[[f64; 3]], tree: &KdTree, k: usize, threads: usize, out: &mut Vec<Cov3>) {
+pub fn estimate_covariances(points: &[[f64; 3]], tree: &KdTree, k: usize, out: &mut Vec<Cov3>) {
     out.clear();
-    out.resize(points.len(), [1.0, 0.0, 0.0, 1.0, 0.0, 1.0]);
-    for_each_chunk(out, threads, |start, chunk| {
-        let mut nn = Vec::with_capacity(k + 1);
-        let f32_of = |i: u32| points.get(i as usize).map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]);
-        for (c, p) in chunk.iter_mut().zip(points.iter().skip(start)) {
-            let q = [p[0] as f32, p[1] as f32, p[2] as f32];
-            // The previous query's k neighbours are k points within the farthest of them: that bounds
-            // this query's k-th distance from the start (consecutive points are near in leaf order),
-            // so the search prunes from its first leaf on. The answer is unchanged.
-            let bound = if nn.len() == k {
-                nn.iter().filter_map(|&(_, i)| f32_of(i)).fold(0.0f32, |m, n| m.max(dist2(&n, &q)))
-            } else {
-                f32::INFINITY
-            };
-            tree.knn(&q, k, bound, &mut nn);
-            if nn.len() < k && bound.is_finite() {
-                tree.knn(&q, k, f32::INFINITY, &mut nn); // not reached: the bound holds k points
-            }
-            if nn.len() < 3 {
-                continue;
-            }
-            let neighbours = nn.iter().filter_map(|&(_, i)| points.get(i as usize).copied());
-            if let Some(cov) = neighbourhood_covariance(neighbours) {
-                *c = regularize_plane(&cov);
-            }
-        }
+    covariances_of(points, tree, k, 0..points.len(), out);
+}
+
+/// [`estimate_covariances`] with the points split into contiguous ranges, one per thread of `par`.
+/// Each point's covariance is computed alone, so the result is the same for any policy.
+pub fn estimate_covariances_with<P>(points: &Arc<P>, tree: &Arc<KdTree>, k: usize, par: Parallel<'_>) -> Vec<Cov3>
+where
+    P: AsRef<[[f64; 3]]> + Send + Sync + ?Sized + 'static,
+{
+    let all = (**points).as_ref();
+    let threads = par.threads().min(all.len() / 64).max(1);
+    if threads == 1 {
+        let mut out = Vec::new();
+        estimate_covariances(all, tree, k, &mut out);
+        return out;
+    }
+    let (p, t) = (points.clone(), tree.clone());
+    let parts = par.map(threads, move |i| {
+        let all = (*p).as_ref();
+        let mut out = Vec::with_capacity(all.len() / threads + 1);
+        covariances_of(all, &t, k, part(all.len(), threads, i), &mut out);
+        out
     });
+    let mut out = Vec::with_capacity(all.len());
+    for c in parts {
+        out.extend(c);
+    }
+    out
+}
+
+/// Appends the covariances of the points of `range` to `out`.
+fn covariances_of(points: &[[f64; 3]], tree: &KdTree, k: usize, range: Range<usize>, out: &mut Vec<Cov3>) {
+    let mut nn = Vec::with_capacity(k + 2 * super::kdtree::LEAF_SIZE);
+    let f32_of = |i: u32| points.get(i as usize).map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]);
+    for p in points.get(range).unwrap_or(&[]) {
+        let q = [p[0] as f32, p[1] as f32, p[2] as f32];
+        // The previous query's k neighbours are k points within the farthest of them: that bounds
+        // this query's k-th distance from the start (consecutive points are near in leaf order),
+        // so the search prunes from its first leaf on. The answer is unchanged.
+        let bound = if nn.len() == k {
+            nn.iter().filter_map(|&(_, i)| f32_of(i)).fold(0.0f32, |m, n| m.max(dist2(&n, &q)))
+        } else {
+            f32::INFINITY
+        };
+        tree.knn(&q, k, bound, &mut nn);
+        if nn.len() < k && bound.is_finite() {
+            tree.knn(&q, k, f32::INFINITY, &mut nn); // not reached: the bound holds k points
+        }
+        let neighbours = nn.iter().filter_map(|&(_, i)| points.get(i as usize).copied());
+        let cov = if nn.len() < 3 { None } else { neighbourhood_covariance(neighbours) };
+        out.push(cov.map_or([1.0, 0.0, 0.0, 1.0, 0.0, 1.0], |c| regularize_plane(&c)));
+    }
 }
 
 #[cfg(test)]
@@ -230,6 +257,25 @@ mod tests {
             let m = cov_to_matrix(&c);
             assert!(m.iter().all(|v| v.is_finite()));
             assert!((m.determinant() - PLANE_EPSILON).abs() < 1e-9, "{m}");
+        }
+    }
+
+    #[test]
+    fn covariances_on_a_pool_are_the_serial_ones() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let pts: Vec<[f64; 3]> = (0..3000)
+            .map(|_| [rng.random_range(-10.0..10.0), rng.random_range(-10.0..10.0), rng.random_range(0.0..0.3)])
+            .collect();
+        let mut tree = KdTree::build(&pts);
+        let pts: Arc<Vec<[f64; 3]>> = Arc::new(tree.order().iter().map(|&i| pts[i as usize]).collect());
+        tree.renumber_in_leaf_order();
+        let tree = Arc::new(tree);
+        let mut serial = Vec::new();
+        estimate_covariances(&pts, &tree, 20, &mut serial);
+        for threads in [2, 3] {
+            let pool = crate::odometry::ThreadPool::new(threads).unwrap();
+            assert_eq!(estimate_covariances_with(&pts, &tree, 20, Parallel::Pool(&pool)), serial);
         }
     }
 }

@@ -15,17 +15,20 @@
 //! stops when a step turns the estimate by less than `rotation_eps_rad` and moves its translation
 //! by less than `translation_eps_m` (small_gicp's defaults: 0.1°, 1 mm), or after `max_iterations`.
 //!
-//! With N threads the source is split into N contiguous chunks (in the tree's order, so each thread
-//! works on one region of space); the threads live for the whole registration and meet at a
-//! barrier twice an iteration. Nothing is allocated inside the iteration loop.
+//! The sums are formed per block of [`BLOCK`] source points (in the tree's order) and the blocks'
+//! sums added in block order. On a pool ([`align_with`]) each thread takes a contiguous run of
+//! blocks — one region of space — for the whole registration, and an iteration is one
+//! [`Parallel::map`] over the threads; the pool's threads were started by its owner, not here. The
+//! answer is the same bits for any policy and thread count.
 
 use nalgebra::{Isometry3, Matrix3, Matrix6, Rotation3, Translation3, UnitQuaternion, Vector3, Vector6};
-use std::sync::{Barrier, Mutex};
+use std::ops::Range;
+use std::sync::{Arc, Mutex};
 
 use super::RegistrationError;
 use super::cloud::PreprocessedCloud;
 use super::covariance::Cov3;
-use super::parallel::{MAX_THREADS, chunk_len};
+use super::parallel::{Parallel, part};
 
 /// A robust kernel ρ on the squared Mahalanobis distance e = rᵀ W r, applied as the IRLS weight.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -52,7 +55,7 @@ impl RobustKernel {
     }
 }
 
-/// Parameters of [`align`].
+/// Parameters of [`align`] and [`align_with`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GicpParams {
     /// A source point without a target point this close (m) has no correspondence.
@@ -63,7 +66,9 @@ pub struct GicpParams {
     /// ... and moves the translation by less than this (m).
     pub translation_eps_m: f64,
     pub kernel: RobustKernel,
-    /// Threads of the linearisation (1..=16).
+    /// Threads (1..=16) of the pool the owner of the work creates (the odometer, the `align`
+    /// command). The answer does not depend on it; [`align`] runs on the calling thread,
+    /// [`align_with`] on a given [`Parallel`] policy.
     pub threads: usize,
 }
 
@@ -98,7 +103,7 @@ pub struct Registration {
     pub fitness: f64,
 }
 
-/// Per-thread Gauss–Newton sums.
+/// Gauss–Newton sums of a block of source points.
 #[derive(Debug, Clone, Copy)]
 struct Partial {
     hww: Matrix3<f64>,
@@ -149,77 +154,66 @@ impl Partial {
 
 const NO_MATCH: u32 = u32::MAX;
 
-/// Registers `source` onto `target` from the initial guess `init` (`T_target_source`).
+/// Source points per block: the Gauss–Newton sums are formed per block and the blocks' sums added in
+/// block order, whichever thread computed them, so the answer does not depend on the threads.
+pub const BLOCK: usize = 64;
+
+/// Registers `source` onto `target` from the initial guess `init` (`T_target_source`), on the
+/// calling thread. The same answer as [`align_with`] on any policy.
 pub fn align(
     target: &PreprocessedCloud,
     source: &PreprocessedCloud,
     init: &Isometry3<f64>,
     params: &GicpParams,
 ) -> Result<Registration, RegistrationError> {
+    align_with(target, source, init, params, Parallel::Serial)
+}
+
+/// [`align`] with each linearisation split over the threads of `par`: each thread takes a
+/// contiguous run of blocks (in the tree's order, so one region of space) for the whole
+/// registration and keeps its correspondences between iterations.
+pub fn align_with(
+    target: &PreprocessedCloud,
+    source: &PreprocessedCloud,
+    init: &Isometry3<f64>,
+    params: &GicpParams,
+    par: Parallel<'_>,
+) -> Result<Registration, RegistrationError> {
     check_params(params)?;
     if target.is_empty() || source.is_empty() {
         return Err(RegistrationError::EmptyCloud);
     }
-    let len = chunk_len(source.len(), params.threads);
-    // the chunks actually made (fewer than asked when the source is small): one thread each
-    let threads = source.len().div_ceil(len);
-    let mut correspondences = vec![NO_MATCH; source.len()];
+    let blocks = source.len().div_ceil(BLOCK);
+    let threads = par.threads().min(blocks).max(1);
+    // thread t: blocks part(blocks, threads, t), their points, and their correspondences
+    let ranges: Vec<Range<usize>> = (0..threads)
+        .map(|t| {
+            let b = part(blocks, threads, t);
+            b.start * BLOCK..(b.end * BLOCK).min(source.len())
+        })
+        .collect();
+    let correspondences = ranges.iter().map(|r| Mutex::new(vec![NO_MATCH; r.len()])).collect();
     let max_d2 = (params.max_correspondence_m * params.max_correspondence_m) as f32;
-    let ctx = Context { target, source, max_d2, kernel: params.kernel };
-    if threads <= 1 {
-        return iterate(init, params, |t| ctx.linearize(0, &mut correspondences, t));
-    }
-    // Worker threads for chunks 1.., alive for the whole registration. Round: the main thread
-    // publishes the transform, everyone meets at `start`, computes its chunk, meets at `done`.
-    let shared: Mutex<(Isometry3<f64>, bool)> = Mutex::new((*init, false));
-    let partials: [Mutex<Partial>; MAX_THREADS] = std::array::from_fn(|_| Mutex::new(Partial::zero()));
-    let start = Barrier::new(threads);
-    let done = Barrier::new(threads);
-    let mut chunks = correspondences.chunks_mut(len);
-    let first = chunks.next().unwrap_or_default();
-    std::thread::scope(|s| {
-        for (i, chunk) in chunks.enumerate() {
-            let (ctx, shared, start, done) = (&ctx, &shared, &start, &done);
-            let slot = partials.get(i + 1);
-            s.spawn(move || {
-                loop {
-                    start.wait();
-                    let (t, stop) = match shared.lock() {
-                        Ok(g) => *g,
-                        Err(_) => return,
-                    };
-                    if stop {
-                        return;
-                    }
-                    let p = ctx.linearize((i + 1) * len, chunk, &t);
-                    if let Some(slot) = slot
-                        && let Ok(mut g) = slot.lock()
-                    {
-                        *g = p;
-                    }
-                    done.wait();
-                }
-            });
+    let ctx = Arc::new(Context {
+        target: target.clone(),
+        source: source.clone(),
+        max_d2,
+        kernel: params.kernel,
+        ranges,
+        correspondences,
+    });
+    let mut sums = Vec::with_capacity(blocks);
+    iterate(init, params, |t| {
+        let c = ctx.clone();
+        let t = *t;
+        let parts = par.map(threads, move |i| c.linearize(i, &t));
+        let mut total = Partial::zero();
+        sums.clear();
+        sums.extend(parts.into_iter().flatten());
+        for p in &sums {
+            total.add(p);
         }
-        let result = iterate(init, params, |t| {
-            if let Ok(mut g) = shared.lock() {
-                *g = (*t, false);
-            }
-            start.wait();
-            let mut total = ctx.linearize(0, first, t);
-            done.wait();
-            for slot in partials.iter().take(threads).skip(1) {
-                if let Ok(g) = slot.lock() {
-                    total.add(&g);
-                }
-            }
-            total
-        });
-        if let Ok(mut g) = shared.lock() {
-            g.1 = true;
-        }
-        start.wait();
-        result
+        total
     })
 }
 
@@ -288,11 +282,15 @@ fn iterate(
     })
 }
 
-struct Context<'a> {
-    target: &'a PreprocessedCloud,
-    source: &'a PreprocessedCloud,
+/// What the threads of a registration share: the clouds, and each thread's run of source points
+/// with its correspondences (the previous iteration's, which warm-start the search).
+struct Context {
+    target: PreprocessedCloud,
+    source: PreprocessedCloud,
     max_d2: f32,
     kernel: RobustKernel,
+    ranges: Vec<Range<usize>>,
+    correspondences: Vec<Mutex<Vec<u32>>>,
 }
 
 #[inline(always)]
@@ -323,17 +321,29 @@ fn inverse_sym(m: &Matrix3<f64>) -> Option<Matrix3<f64>> {
     Some(Matrix3::new(c00, c01, c02, c01, c11, c12, c02, c12, c22) * inv)
 }
 
-impl Context<'_> {
-    /// Finds correspondences for source points `start..start + corr.len()` under `t` and returns
-    /// their Gauss–Newton sums; `corr` holds the previous correspondences and receives the new ones.
-    fn linearize(&self, start: usize, corr: &mut [u32], t: &Isometry3<f64>) -> Partial {
+impl Context {
+    /// The Gauss–Newton sums of each block of thread `i`'s run of source points under `t`, finding
+    /// their correspondences.
+    fn linearize(&self, i: usize, t: &Isometry3<f64>) -> Vec<Partial> {
+        let (Some(range), Some(corr)) = (self.ranges.get(i), self.correspondences.get(i)) else { return Vec::new() };
+        // only thread i takes this lock; a poisoned one (a panic in a test) holds valid indices
+        let mut corr = corr.lock().unwrap_or_else(|e| e.into_inner());
+        let spts = self.source.points().get(range.clone()).unwrap_or(&[]);
+        let scov = self.source.covariances().get(range.clone()).unwrap_or(&[]);
+        corr.chunks_mut(BLOCK)
+            .zip(spts.chunks(BLOCK).zip(scov.chunks(BLOCK)))
+            .map(|(c, (p, cov))| self.linearize_block(c, p, cov, t))
+            .collect()
+    }
+
+    /// The sums of the source points `spts` (covariances `scov`) under `t`; `corr` holds their
+    /// previous correspondences and receives the new ones.
+    fn linearize_block(&self, corr: &mut [u32], spts: &[[f64; 3]], scov: &[Cov3], t: &Isometry3<f64>) -> Partial {
         let r = t.rotation.to_rotation_matrix().into_inner();
         let tr = t.translation.vector;
         let tree = self.target.tree();
         let tpts = self.target.points();
         let tcov = self.target.covariances();
-        let spts = self.source.points().get(start..).unwrap_or(&[]);
-        let scov = self.source.covariances().get(start..).unwrap_or(&[]);
         let mut acc = Partial::zero();
         for ((c, a), cs) in corr.iter_mut().zip(spts).zip(scov) {
             let q = r * Vector3::new(a[0], a[1], a[2]) + tr;
@@ -396,5 +406,33 @@ mod tests {
         assert!(matches!(check_params(&p), Err(RegistrationError::InvalidParameter { name: "max_iterations", .. })));
         let p = GicpParams { kernel: RobustKernel::Cauchy { width: f64::NAN }, ..GicpParams::default() };
         assert!(check_params(&p).is_err());
+    }
+
+    #[test]
+    fn the_hdl32_pair_gives_the_same_bits_on_a_pool_and_serially() {
+        use crate::odometry::cloud_io::read_cloud;
+        use crate::odometry::{PreprocessParams, ThreadPool};
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/hdl32-small-gicp");
+        let target = Arc::new(read_cloud(&dir.join("target.ply")).unwrap());
+        let source = Arc::new(read_cloud(&dir.join("source.ply")).unwrap());
+        let pre = PreprocessParams::default();
+        let params = GicpParams::default();
+        let tp = PreprocessedCloud::from_raw(&target, &pre).unwrap();
+        let sp = PreprocessedCloud::from_raw(&source, &pre).unwrap();
+        let serial = align(&tp, &sp, &Isometry3::identity(), &params).unwrap();
+        for threads in [2, 3] {
+            let pool = ThreadPool::new(threads).unwrap();
+            let par = Parallel::Pool(&pool);
+            let tq = PreprocessedCloud::from_raw_with(&target, &pre, par).unwrap();
+            let sq = PreprocessedCloud::from_raw_with(&source, &pre, par).unwrap();
+            assert_eq!(tq.points(), tp.points());
+            assert_eq!(tq.covariances(), tp.covariances());
+            assert_eq!(sq.covariances(), sp.covariances());
+            // the pool twice: the second registration reuses the threads of the first
+            for _ in 0..2 {
+                let r = align_with(&tq, &sq, &Isometry3::identity(), &params, par).unwrap();
+                assert_eq!(r, serial, "{threads} threads");
+            }
+        }
     }
 }

@@ -117,7 +117,8 @@ impl KdTree {
 
     /// The `k` nearest points to `q` within squared distance `max_d2` (use `f32::INFINITY` for no
     /// bound), nearest first, as `(squared distance, index)` into `out` (cleared first). Points at
-    /// equal distance come in leaf order.
+    /// equal distance are taken and come in leaf order, so the answer does not depend on how the
+    /// tree is searched.
     ///
     /// With a finite bound the points within it are collected without ordering them (a branch-free
     /// append per point), the bound shrinking to the k-th distance whenever more than
@@ -142,12 +143,10 @@ impl KdTree {
             // `out` is used as a sorted array of k entries, unfilled ones at infinity; a point must
             // beat the k-th
             out.resize(k, (f32::INFINITY, u32::MAX));
-            let mut search = Knn { worst: f32::INFINITY, out: out.as_mut_slice() };
+            let mut search = Knn { worst: f32::INFINITY, worst_key: u64::MAX, out: out.as_mut_slice() };
             let mut off = [0.0f32; 3];
             self.knn_node(0, q, 0.0, &mut off, &mut search);
             out.retain(|e| e.1 != u32::MAX);
-            // equal distances in leaf order, as with a bound
-            out.sort_unstable_by_key(distance_key);
         }
         for e in out.iter_mut() {
             e.1 = self.indices.get(e.1 as usize).copied().unwrap_or(u32::MAX);
@@ -160,7 +159,7 @@ impl KdTree {
             let pts = self.points.get(n.a as usize..n.b as usize).unwrap_or(&[]);
             for (p, slot) in pts.iter().zip(n.a..) {
                 let d = dist2(p, q);
-                if d < s.worst {
+                if d <= s.worst && distance_key(&(d, slot)) < s.worst_key {
                     s.insert(d, slot);
                 }
             }
@@ -172,7 +171,7 @@ impl KdTree {
         // node: replace that term (Arya & Mount's incremental distance)
         let old = off[axis];
         let far_rd = rd - old * old + cut * cut;
-        if far_rd < s.worst {
+        if far_rd <= s.worst {
             off[axis] = cut;
             self.knn_node(far, q, far_rd, off, s);
             off[axis] = old;
@@ -268,26 +267,33 @@ impl KdTree {
 }
 
 struct Knn<'a> {
-    /// Squared distance a point must beat: the k-th best so far.
+    /// The k-th best so far (infinity until k are found): a point farther cannot enter ...
     worst: f32,
-    /// Sorted, `k` entries; unfilled ones are at infinity.
+    /// ... nor one as far in a later slot: the k-th best's [`distance_key`].
+    worst_key: u64,
+    /// Sorted by [`distance_key`], `k` entries; unfilled ones are at infinity.
     out: &'a mut [(f32, u32)],
 }
 
 impl Knn<'_> {
     #[inline(always)]
     fn insert(&mut self, d: f32, slot: u32) {
+        let key = distance_key(&(d, slot));
         let mut j = self.out.len() - 1;
         while j > 0 {
             let prev = self.out[j - 1];
-            if prev.0 <= d {
+            if distance_key(&prev) <= key {
                 break;
             }
             self.out[j] = prev;
             j -= 1;
         }
         self.out[j] = (d, slot);
-        self.worst = self.out[self.out.len() - 1].0;
+        let last = self.out[self.out.len() - 1];
+        if last.1 != u32::MAX {
+            self.worst = last.0;
+            self.worst_key = distance_key(&last);
+        }
     }
 }
 
@@ -320,13 +326,9 @@ impl Collect<'_> {
     }
 }
 
-/// Builds the subtree over `idx` (indices into `pts`) and appends its nodes.
-fn build_node(pts: &[[f32; 3]], idx: &mut [u32], start: usize, nodes: &mut Vec<Node>) {
-    let here = nodes.len();
-    if idx.len() <= LEAF_SIZE {
-        nodes.push(Node { kind: LEAF, a: start as u32, b: (start + idx.len()) as u32, lo: 0.0, hi: 0.0 });
-        return;
-    }
+/// Splits `idx` (more than [`LEAF_SIZE`] indices into `pts`) at the median of the axis of widest
+/// extent: the inner node (without its right child yet) and the left child's length.
+fn split(pts: &[[f32; 3]], idx: &mut [u32]) -> (Node, usize) {
     let mut lo = [f32::INFINITY; 3];
     let mut hi = [f32::NEG_INFINITY; 3];
     for &i in idx.iter() {
@@ -348,11 +350,28 @@ fn build_node(pts: &[[f32; 3]], idx: &mut [u32], start: usize, nodes: &mut Vec<N
     let mid = idx.len() / 2;
     let coord = |i: &u32| pts.get(*i as usize).map_or(0.0, |p| p[axis]);
     idx.select_nth_unstable_by(mid, |a, b| coord(a).total_cmp(&coord(b)));
-    let (left, right) = idx.split_at_mut(mid);
+    let (left, right) = idx.split_at(mid);
     // the right child's smallest coordinate is the median; the left child's largest is found
     let right_min = right.first().map_or(0.0, coord);
     let left_max = left.iter().map(coord).fold(f32::NEG_INFINITY, f32::max);
-    nodes.push(Node { kind: axis as u32, a: 0, b: 0, lo: left_max, hi: right_min });
+    (Node { kind: axis as u32, a: 0, b: 0, lo: left_max, hi: right_min }, mid)
+}
+
+fn leaf(start: usize, len: usize) -> Node {
+    Node { kind: LEAF, a: start as u32, b: (start + len) as u32, lo: 0.0, hi: 0.0 }
+}
+
+/// Builds the subtree over `idx` (indices into `pts`, the points `start..` in leaf order) and
+/// appends its nodes.
+fn build_node(pts: &[[f32; 3]], idx: &mut [u32], start: usize, nodes: &mut Vec<Node>) {
+    if idx.len() <= LEAF_SIZE {
+        nodes.push(leaf(start, idx.len()));
+        return;
+    }
+    let here = nodes.len();
+    let (node, mid) = split(pts, idx);
+    nodes.push(node);
+    let (left, right) = idx.split_at_mut(mid);
     build_node(pts, left, start, nodes);
     let right_at = nodes.len() as u32;
     if let Some(n) = nodes.get_mut(here) {
@@ -432,5 +451,21 @@ mod tests {
         tree.knn(&[0.0; 3], 5, f32::INFINITY, &mut out);
         assert!(out.is_empty());
         assert_eq!(tree.nearest_within(&[0.0; 3], 100.0), None);
+    }
+
+    #[test]
+    fn equal_distances_are_taken_in_leaf_order_with_and_without_a_bound() {
+        // a grid: many neighbours at exactly equal distances
+        let pts: Vec<[f64; 3]> = (0..400).map(|i| [(i % 20) as f64, (i / 20) as f64, 0.0]).collect();
+        let tree = KdTree::build(&pts);
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        for q in [[5.0f32, 5.0, 0.0], [0.0, 0.0, 0.0], [9.5, 3.0, 0.0]] {
+            for k in [1, 4, 5, 9, 13, 20] {
+                tree.knn(&q, k, f32::INFINITY, &mut a);
+                tree.knn(&q, k, 30.0, &mut b);
+                assert_eq!(a, b, "{q:?} k={k}");
+                assert_eq!(a.len(), k);
+            }
+        }
     }
 }

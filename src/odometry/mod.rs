@@ -20,12 +20,15 @@ pub mod kdtree;
 pub mod odometer;
 pub mod odometry_cmd;
 pub mod parallel;
+pub mod pool;
 pub mod voxel;
 pub mod worker;
 
 pub use cloud::{PreprocessParams, PreprocessedCloud};
 pub use config::{OdometryConfig, RobustKernelSetting};
-pub use gicp::{GicpParams, Registration, RobustKernel, align};
+pub use gicp::{GicpParams, Registration, RobustKernel, align, align_with};
+pub use parallel::Parallel;
+pub use pool::ThreadPool;
 
 /// Why a cloud cannot be prepared or registered.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

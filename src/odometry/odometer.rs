@@ -29,11 +29,14 @@
 
 use nalgebra::{Isometry3, Matrix3, Matrix6, SymmetricEigen, Translation3, UnitQuaternion, Vector3};
 use std::collections::VecDeque;
+use std::sync::Arc;
 
 use super::deskew::deskew_to_end;
 use super::ground::{GroundParams, segment_ground};
+use super::parallel::Parallel;
+use super::pool::ThreadPool;
 use super::voxel::voxel_downsample;
-use super::{GicpParams, PreprocessParams, PreprocessedCloud, RegistrationError, align};
+use super::{GicpParams, PreprocessParams, PreprocessedCloud, RegistrationError, align_with};
 use crate::lidar::scan::{Scan, ScanPoint};
 use crate::time::Stamp;
 
@@ -146,10 +149,13 @@ fn beyond(a: &Isometry3<f64>, b: &Isometry3<f64>, limit: (f64, f64)) -> bool {
 /// Scans failing registration in a row before the map is dropped and restarted at the prediction.
 const LOST_LIMIT: u32 = 3;
 
-/// The odometer.
+/// The odometer. It owns the thread pool its registrations and preprocessing run on, created with
+/// it (`threads` of its parameters' `preprocess` and `gicp`, the larger) and stopped when the last
+/// clone is dropped; clones share it.
 #[derive(Debug, Clone)]
 pub struct Odometer {
     params: OdometerParams,
+    pool: Arc<ThreadPool>,
     pose: Isometry3<f64>,
     /// Motion over the last scan interval (previous ← current) and that interval (ns).
     velocity: Option<(Isometry3<f64>, u64)>,
@@ -167,10 +173,17 @@ pub struct Odometer {
 }
 
 impl Odometer {
-    /// An odometer whose first scan is at `pose`.
+    /// An odometer whose first scan is at `pose`. If the pool's threads cannot be started it runs
+    /// on the calling thread alone (logged): slower, the same poses.
     pub fn new(params: OdometerParams, pose: Isometry3<f64>) -> Odometer {
+        let threads = params.preprocess.threads.max(params.gicp.threads);
+        let pool = ThreadPool::new(threads).unwrap_or_else(|e| {
+            tracing::warn!("odometry: cannot start {threads} threads ({e}); running on one");
+            ThreadPool::serial()
+        });
         Odometer {
             params,
+            pool: Arc::new(pool),
             pose,
             velocity: None,
             last_stamp: None,
@@ -230,10 +243,11 @@ impl Odometer {
         if source_points.len() < needed {
             return Err(OdometryError::TooFewPoints { found: source_points.len(), needed });
         }
-        let (k, threads) = (self.params.preprocess.neighbors, self.params.preprocess.threads);
-        let source = PreprocessedCloud::from_points(source_points, k, threads)?;
+        let k = self.params.preprocess.neighbors;
+        let par = Parallel::Pool(&self.pool);
+        let source = PreprocessedCloud::from_points_with(source_points, k, par)?;
         let source_all = match all_points {
-            Some(points) if points.len() >= needed => Some(PreprocessedCloud::from_points(points, k, threads)?),
+            Some(points) if points.len() >= needed => Some(PreprocessedCloud::from_points_with(points, k, par)?),
             _ => None,
         };
         let all_of = |c: &Option<PreprocessedCloud>| c.as_ref().map(|c| c.points().to_vec()).unwrap_or_default();
@@ -245,7 +259,7 @@ impl Odometer {
             self.last_stamp = Some(scan.end);
             return Ok(self.output(scan.end, Matrix6::zeros(), None, 1.0, 0.0, 0, source.len(), true, false, 1.0));
         };
-        let reg = match align(map, &source, &init, &self.params.gicp) {
+        let reg = match align_with(map, &source, &init, &self.params.gicp, par) {
             // a registration that ran out of iterations far from the motion model's prediction is
             // not believed (seen once at the start of a headland turn: 20 iterations, 0.27 m off)
             Ok(r) if !r.converged && beyond(&init, &r.t_target_source, UNCONVERGED_JUMP) => None,
@@ -269,7 +283,7 @@ impl Odometer {
         let degenerate = conditioning < self.params.degeneracy_ratio;
         let mut pose = reg.t_target_source;
         if let (Some(map_all), Some(src_all)) = (&self.map_all, &source_all)
-            && let Ok(with_ground) = align(map_all, src_all, &init, &self.params.gicp)
+            && let Ok(with_ground) = align_with(map_all, src_all, &init, &self.params.gicp, par)
         {
             pose = combine(&pose, &with_ground.t_target_source);
         }
@@ -370,14 +384,14 @@ impl Odometer {
             self.keyframes.pop_front();
         }
         self.counts.keyframes += 1;
-        let (k, threads, voxel) =
-            (self.params.preprocess.neighbors, self.params.preprocess.threads, self.params.preprocess.voxel_m);
+        let (k, voxel) = (self.params.preprocess.neighbors, self.params.preprocess.voxel_m);
+        let par = Parallel::Pool(&self.pool);
         let merge = |all: Vec<[f64; 3]>| -> Result<Option<PreprocessedCloud>, OdometryError> {
             if all.is_empty() {
                 return Ok(None);
             }
             let merged = voxel_downsample(&all, voxel)?;
-            Ok(Some(PreprocessedCloud::from_points(merged, k, threads)?))
+            Ok(Some(PreprocessedCloud::from_points_with(merged, k, par)?))
         };
         self.map = merge(self.keyframes.iter().flat_map(|k| k.points.iter().copied()).collect())?;
         self.map_all = merge(self.keyframes.iter().flat_map(|k| k.all_points.iter().copied()).collect())?;

@@ -1,36 +1,91 @@
-//! Splitting work over threads with `std::thread::scope`: contiguous chunks, the calling thread
-//! takes the first one. rayon was not measured against it: two call sites (covariances, and GICP,
-//! which keeps its threads alive across iterations) did not justify a dependency, and the thread
-//! count stays explicit.
+//! How an algorithm of the odometry core spreads its work: the policy is the caller's, handed in as
+//! a [`Parallel`] — [`Parallel::Serial`] (the calling thread alone) or [`Parallel::Pool`] (a
+//! [`ThreadPool`] its owner created once; see [`super::pool`]). No algorithm starts threads.
+//!
+//! Results never depend on the policy: work is split into pieces whose boundaries depend on the
+//! input alone (GICP's blocks of source points, one covariance per point), and pieces are combined
+//! in a fixed order, so the same input gives the same bits serially, on one thread or on sixteen, however
+//! the threads are scheduled.
 
-/// Most threads any call uses.
+use std::ops::Range;
+
+pub use super::pool::ThreadPool;
+
+/// Most threads a pool has.
 pub const MAX_THREADS: usize = 16;
 
-/// The chunk length that splits `len` items over `threads` threads.
-pub fn chunk_len(len: usize, threads: usize) -> usize {
-    len.div_ceil(threads.clamp(1, MAX_THREADS)).max(1)
+/// Where the work of a call runs.
+#[derive(Debug, Clone, Copy, Default)]
+pub enum Parallel<'a> {
+    /// On the calling thread.
+    #[default]
+    Serial,
+    /// On the pool's threads and the calling thread.
+    Pool(&'a ThreadPool),
 }
 
-/// Calls `f(start, chunk)` for contiguous chunks of `data` on up to `threads` threads; `start` is
-/// the index of the chunk's first item.
-pub fn for_each_chunk<T: Send, F>(data: &mut [T], threads: usize, f: F)
-where
-    F: Fn(usize, &mut [T]) + Sync,
-{
-    let len = chunk_len(data.len(), threads);
-    if threads <= 1 || data.len() <= len {
-        f(0, data);
-        return;
+impl Parallel<'_> {
+    /// Threads the work can use, the caller's included.
+    pub fn threads(self) -> usize {
+        match self {
+            Parallel::Serial => 1,
+            Parallel::Pool(pool) => pool.threads(),
+        }
     }
-    std::thread::scope(|s| {
-        let mut chunks = data.chunks_mut(len).enumerate();
-        let first = chunks.next();
-        for (i, chunk) in chunks {
-            let f = &f;
-            s.spawn(move || f(i * len, chunk));
+
+    /// `job(i)` for every `i` in `0..tasks`, the results in the order of `i` (see
+    /// [`ThreadPool::map`]).
+    pub fn map<R, F>(self, tasks: usize, job: F) -> Vec<R>
+    where
+        R: Send + 'static,
+        F: Fn(usize) -> R + Send + Sync + 'static,
+    {
+        match self {
+            Parallel::Serial => (0..tasks).map(job).collect(),
+            Parallel::Pool(pool) => pool.map(tasks, job),
         }
-        if let Some((_, chunk)) = first {
-            f(0, chunk);
+    }
+}
+
+/// Part `i` of `0..len` split into `parts` contiguous ranges of nearly equal length (the first
+/// ones one longer); empty when `i >= parts`.
+pub fn part(len: usize, parts: usize, i: usize) -> Range<usize> {
+    let parts = parts.max(1);
+    if i >= parts {
+        return len..len;
+    }
+    let (q, r) = (len / parts, len % parts);
+    let start = i * q + i.min(r);
+    start..start + q + usize::from(i < r)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parts_cover_the_range_in_order() {
+        for len in [0, 1, 5, 16, 17, 1000] {
+            for parts in 1..=5 {
+                let ranges: Vec<Range<usize>> = (0..parts).map(|i| part(len, parts, i)).collect();
+                assert_eq!(ranges.first().map(|r| r.start), Some(0));
+                assert_eq!(ranges.last().map(|r| r.end), Some(len));
+                for w in ranges.windows(2) {
+                    assert_eq!(w[0].end, w[1].start);
+                    assert!(w[0].len() >= w[1].len() && w[0].len() <= w[1].len() + 1);
+                }
+            }
         }
-    });
+        assert!(part(10, 2, 2).is_empty());
+    }
+
+    #[test]
+    fn serial_and_pool_give_the_same_results() {
+        let pool = ThreadPool::new(2).unwrap();
+        for par in [Parallel::Serial, Parallel::Pool(&pool)] {
+            assert_eq!(par.map(5, |i| i * 3), vec![0, 3, 6, 9, 12]);
+        }
+        assert_eq!(Parallel::Pool(&pool).threads(), 2);
+        assert_eq!(Parallel::Serial.threads(), 1);
+    }
 }
