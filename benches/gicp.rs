@@ -19,7 +19,7 @@ use orchard_nav::odometry::cloud_io::read_cloud;
 use orchard_nav::odometry::covariance::estimate_covariances_with;
 use orchard_nav::odometry::kdtree::KdTree;
 use orchard_nav::odometry::odometer::{Odometer, OdometerParams};
-use orchard_nav::odometry::voxel::voxel_downsample;
+use orchard_nav::odometry::voxel::{voxel_downsample, voxel_downsample_with};
 use orchard_nav::odometry::{GicpParams, Parallel, PreprocessParams, PreprocessedCloud, ThreadPool, align_with};
 use orchard_nav::sim::scenario::Scenario;
 use orchard_nav::sim::vehicle::Pose3;
@@ -36,7 +36,11 @@ fn load(name: &str) -> Vec<[f64; 3]> {
 fn benches(c: &mut Criterion) {
     let target = Arc::new(load("target.ply"));
     let source = Arc::new(load("source.ply"));
+    let pool2 = ThreadPool::new(2).unwrap();
     c.bench_function("voxel", |b| b.iter(|| voxel_downsample(black_box(&target), 0.25).unwrap()));
+    c.bench_function("voxel_t2", |b| {
+        b.iter(|| voxel_downsample_with(black_box(&target), 0.25, Parallel::Pool(&pool2)).unwrap())
+    });
     let down = voxel_downsample(&target, 0.25).unwrap();
     c.bench_function("kdtree_build", |b| b.iter(|| KdTree::build(black_box(&down))));
     let tree = KdTree::build(&down);

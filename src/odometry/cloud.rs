@@ -9,7 +9,7 @@ use super::RegistrationError;
 use super::covariance::{Cov3, estimate_covariances_with};
 use super::kdtree::KdTree;
 use super::parallel::Parallel;
-use super::voxel::voxel_downsample;
+use super::voxel::{voxel_downsample, voxel_downsample_with};
 
 /// How a raw cloud is prepared.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -65,7 +65,8 @@ impl PreprocessedCloud {
         if all.is_empty() {
             return Err(RegistrationError::EmptyCloud);
         }
-        let points = if params.voxel_m == 0.0 { all.to_vec() } else { voxel_downsample(all, params.voxel_m)? };
+        let points =
+            if params.voxel_m == 0.0 { all.to_vec() } else { voxel_downsample_with(raw, params.voxel_m, par)? };
         PreprocessedCloud::from_points_with(points, params.neighbors, par)
     }
 

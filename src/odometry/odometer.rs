@@ -35,7 +35,7 @@ use super::deskew::deskew_to_end;
 use super::ground::{GroundParams, segment_ground};
 use super::parallel::Parallel;
 use super::pool::ThreadPool;
-use super::voxel::voxel_downsample;
+use super::voxel::voxel_downsample_with;
 use super::{GicpParams, PreprocessParams, PreprocessedCloud, RegistrationError, align_with};
 use crate::lidar::scan::{Scan, ScanPoint};
 use crate::time::Stamp;
@@ -390,7 +390,7 @@ impl Odometer {
             if all.is_empty() {
                 return Ok(None);
             }
-            let merged = voxel_downsample(&all, voxel)?;
+            let merged = voxel_downsample_with(&Arc::new(all), voxel, par)?;
             Ok(Some(PreprocessedCloud::from_points_with(merged, k, par)?))
         };
         self.map = merge(self.keyframes.iter().flat_map(|k| k.points.iter().copied()).collect())?;
@@ -424,7 +424,7 @@ impl Odometer {
         self.xyz.clear();
         self.xyz.extend(self.points.iter().map(|q| q.xyz_m));
         let to64 = |q: &[f32; 3]| [f64::from(q[0]), f64::from(q[1]), f64::from(q[2])];
-        let (mut kept, ground): (Vec<[f64; 3]>, Vec<[f64; 3]>) = match p.ground {
+        let (kept, ground): (Vec<[f64; 3]>, Vec<[f64; 3]>) = match p.ground {
             GroundHandling::Keep => (self.xyz.iter().map(to64).collect(), Vec::new()),
             _ => {
                 segment_ground(&self.xyz, &p.ground_params, &mut self.is_ground);
@@ -436,16 +436,21 @@ impl Odometer {
                 (kept, ground)
             }
         };
-        let mut out = voxel_downsample(&kept, p.preprocess.voxel_m).unwrap_or_default();
+        let par = Parallel::Pool(&self.pool);
+        let voxel = p.preprocess.voxel_m;
+        // shared with the pool's jobs for the grid, then taken back (no job holds it after the call)
+        let kept = Arc::new(kept);
+        let mut out = voxel_downsample_with(&kept, voxel, par).unwrap_or_default();
         let all = match p.ground {
             GroundHandling::Split => {
+                let mut kept = Arc::try_unwrap(kept).unwrap_or_else(|k| k.as_ref().clone());
                 kept.extend(ground.iter().copied());
-                Some(voxel_downsample(&kept, p.preprocess.voxel_m).unwrap_or_default())
+                Some(voxel_downsample_with(&Arc::new(kept), voxel, par).unwrap_or_default())
             }
             _ => None,
         };
         if p.ground == GroundHandling::Sparse && !ground.is_empty() {
-            out.extend(voxel_downsample(&ground, p.ground_voxel_m).unwrap_or_default());
+            out.extend(voxel_downsample_with(&Arc::new(ground), p.ground_voxel_m, par).unwrap_or_default());
         }
         (out, all)
     }

@@ -3,8 +3,8 @@
 //! [`ThreadPool`] its owner created once; see [`super::pool`]). No algorithm starts threads.
 //!
 //! Results never depend on the policy: work is split into pieces whose boundaries depend on the
-//! input alone (GICP's blocks of source points, one covariance per point), and pieces are combined
-//! in a fixed order, so the same input gives the same bits serially, on one thread or on sixteen, however
+//! input alone (GICP's blocks of source points, the voxel grid's hash partitions whose sums keep the
+//! points' order, one covariance per point), and pieces are combined in a fixed order, so the same input gives the same bits serially, on one thread or on sixteen, however
 //! the threads are scheduled.
 
 use std::ops::Range;
