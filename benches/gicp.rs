@@ -43,6 +43,7 @@ fn benches(c: &mut Criterion) {
     });
     let down = voxel_downsample(&target, 0.25).unwrap();
     c.bench_function("kdtree_build", |b| b.iter(|| KdTree::build(black_box(&down))));
+    c.bench_function("kdtree_build_t2", |b| b.iter(|| KdTree::build_with(black_box(&down), Parallel::Pool(&pool2))));
     let tree = KdTree::build(&down);
     let queries: Vec<[f32; 3]> = down.iter().map(|p| [p[0] as f32 + 0.05, p[1] as f32, p[2] as f32]).collect();
     c.bench_function("kdtree_knn20_all", |b| {

@@ -104,7 +104,7 @@ impl PreprocessedCloud {
         if points.len() < neighbors || points.len() > u32::MAX as usize {
             return Err(RegistrationError::TooFewPoints { found: points.len(), needed: neighbors });
         }
-        let mut tree = KdTree::build(&points);
+        let mut tree = KdTree::build_with(&points, par);
         let points = Arc::new(tree.order().iter().filter_map(|&i| points.get(i as usize).copied()).collect::<Vec<_>>());
         tree.renumber_in_leaf_order();
         let tree = Arc::new(tree);

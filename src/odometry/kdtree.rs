@@ -22,6 +22,10 @@
 //! queries of the HDL-32 target; 1.60 ms against 1.21 ms for the nearest points). The `kiddo` crate
 //! was not compared.
 
+use std::sync::Arc;
+
+use super::parallel::Parallel;
+
 /// Most points in one leaf.
 pub const LEAF_SIZE: usize = 12;
 
@@ -85,6 +89,41 @@ impl KdTree {
         if n > 0 {
             build_node(&pts32, &mut indices, 0, &mut nodes);
         }
+        let points = indices.iter().filter_map(|&i| pts32.get(i as usize).copied()).collect();
+        KdTree { nodes, points, indices }
+    }
+
+    /// [`KdTree::build`] with the subtrees below the first levels built on the threads of `par`:
+    /// the same tree.
+    pub fn build_with(points: &[[f64; 3]], par: Parallel<'_>) -> KdTree {
+        let threads = par.threads();
+        let n = points.len().min(u32::MAX as usize);
+        if threads == 1 || n < 2048 {
+            return KdTree::build(points);
+        }
+        let pts32: Arc<Vec<[f32; 3]>> =
+            Arc::new(points.iter().take(n).map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]).collect());
+        let mut indices: Vec<u32> = (0..n as u32).collect();
+        let mut top = Vec::new();
+        let mut subtrees = Vec::new();
+        build_top(&pts32, &mut indices, 0, threads.next_power_of_two().trailing_zeros(), &mut top, &mut subtrees);
+        let subtrees = Arc::new(subtrees);
+        let (pts, jobs) = (pts32.clone(), subtrees.clone());
+        let built: Vec<(Vec<u32>, Vec<Node>)> = par.map(subtrees.len(), move |j| {
+            let Some((start, idx)) = jobs.get(j) else { return (Vec::new(), Vec::new()) };
+            let mut idx = idx.clone();
+            let mut nodes = Vec::with_capacity(2 * idx.len() / LEAF_SIZE + 2);
+            build_node(&pts, &mut idx, *start, &mut nodes);
+            (idx, nodes)
+        });
+        for ((start, _), (idx, _)) in subtrees.iter().zip(&built) {
+            if let Some(dst) = indices.get_mut(*start..*start + idx.len()) {
+                dst.copy_from_slice(idx);
+            }
+        }
+        let built: Vec<Vec<Node>> = built.into_iter().map(|(_, nodes)| nodes).collect();
+        let mut nodes = Vec::with_capacity(top.len() + built.iter().map(Vec::len).sum::<usize>());
+        splice(&top, 0, &built, &mut nodes);
         let points = indices.iter().filter_map(|&i| pts32.get(i as usize).copied()).collect();
         KdTree { nodes, points, indices }
     }
@@ -380,6 +419,65 @@ fn build_node(pts: &[[f32; 3]], idx: &mut [u32], start: usize, nodes: &mut Vec<N
     build_node(pts, right, start + mid, nodes);
 }
 
+/// A subtree left to a task: the node stands for subtree `a` of the list.
+const SUBTREE: u32 = 4;
+
+/// [`build_node`] down to `depth` levels; below, each subtree becomes a [`SUBTREE`] node and an
+/// entry `(start, indices)` of `subtrees`.
+fn build_top(
+    pts: &[[f32; 3]],
+    idx: &mut [u32],
+    start: usize,
+    depth: u32,
+    nodes: &mut Vec<Node>,
+    subtrees: &mut Vec<(usize, Vec<u32>)>,
+) {
+    if idx.len() <= LEAF_SIZE {
+        nodes.push(leaf(start, idx.len()));
+        return;
+    }
+    if depth == 0 {
+        nodes.push(Node { kind: SUBTREE, a: subtrees.len() as u32, b: 0, lo: 0.0, hi: 0.0 });
+        subtrees.push((start, idx.to_vec()));
+        return;
+    }
+    let here = nodes.len();
+    let (node, mid) = split(pts, idx);
+    nodes.push(node);
+    let (left, right) = idx.split_at_mut(mid);
+    build_top(pts, left, start, depth - 1, nodes, subtrees);
+    let right_at = nodes.len() as u32;
+    if let Some(n) = nodes.get_mut(here) {
+        n.a = right_at;
+    }
+    build_top(pts, right, start + mid, depth - 1, nodes, subtrees);
+}
+
+/// Appends the subtree of `top` at `at` to `out` in depth-first order, each [`SUBTREE`] node
+/// replaced by the nodes built for it (their right-child indices moved by where they land).
+fn splice(top: &[Node], at: usize, built: &[Vec<Node>], out: &mut Vec<Node>) {
+    let Some(&n) = top.get(at) else { return };
+    match n.kind {
+        SUBTREE => {
+            let base = out.len() as u32;
+            for m in built.get(n.a as usize).map_or(&[][..], Vec::as_slice) {
+                out.push(if m.kind == LEAF { *m } else { Node { a: m.a + base, ..*m } });
+            }
+        }
+        LEAF => out.push(n),
+        _ => {
+            let here = out.len();
+            out.push(n);
+            splice(top, at + 1, built, out);
+            let right_at = out.len() as u32;
+            if let Some(m) = out.get_mut(here) {
+                m.a = right_at;
+            }
+            splice(top, n.a as usize, built, out);
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -451,6 +549,25 @@ mod tests {
         tree.knn(&[0.0; 3], 5, f32::INFINITY, &mut out);
         assert!(out.is_empty());
         assert_eq!(tree.nearest_within(&[0.0; 3], 100.0), None);
+    }
+
+    #[test]
+    fn a_tree_built_on_a_pool_is_the_tree_built_serially() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        for n in [0, 10, 2047, 2048, 5000, 20_011] {
+            let pts: Vec<[f64; 3]> = (0..n)
+                .map(|_| [rng.random_range(-50.0..50.0), rng.random_range(-50.0..50.0), rng.random_range(-2.0..6.0)])
+                .collect();
+            let serial = KdTree::build(&pts);
+            for threads in [2, 3, 4] {
+                let pool = crate::odometry::ThreadPool::new(threads).unwrap();
+                let par = KdTree::build_with(&pts, Parallel::Pool(&pool));
+                assert_eq!(par.indices, serial.indices, "{n} points, {threads} threads");
+                assert_eq!(par.points, serial.points);
+                assert_eq!(format!("{:?}", par.nodes), format!("{:?}", serial.nodes));
+            }
+        }
     }
 
     #[test]

@@ -4,7 +4,8 @@
 //!
 //! Results never depend on the policy: work is split into pieces whose boundaries depend on the
 //! input alone (GICP's blocks of source points, the voxel grid's hash partitions whose sums keep the
-//! points' order, one covariance per point), and pieces are combined in a fixed order, so the same input gives the same bits serially, on one thread or on sixteen, however
+//! points' order, the KD-tree's subtrees, one covariance per point), and pieces are combined in a
+//! fixed order, so the same input gives the same bits serially, on one thread or on sixteen, however
 //! the threads are scheduled.
 
 use std::ops::Range;
