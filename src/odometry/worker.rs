@@ -179,7 +179,10 @@ pub enum OdometerOutput {
 }
 
 impl OdometerWorker {
-    /// Starts `odometer` on a thread named "odometry" with room for `capacity` results.
+    /// Starts `odometer` on a thread named "odometry" with room for `capacity` results. The
+    /// odometer brings its own thread pool (see [`super::odometer::Odometer`]): that thread is the
+    /// pool's calling thread, the `odometry-pool-N` threads its workers, alive as long as the
+    /// odometer.
     pub fn spawn(mut odometer: super::odometer::Odometer, capacity: usize) -> std::io::Result<OdometerWorker> {
         let (resets, reset_rx) = bounded::<nalgebra::Isometry3<f64>>(4);
         let worker = Worker::spawn("odometry", capacity, move |scan: crate::lidar::scan::Scan| {
