@@ -7,8 +7,13 @@
 //! trigonometric solution for the eigenvalue, cross products of the rows of `A − λI` for the
 //! vector), with nalgebra's iterative solver as the fallback when the two smallest eigenvalues are
 //! too close for the closed form to be accurate. On the HDL-32 target (6,147 points, k = 20) the
-//! covariances take 11–12.7 ms on one thread, 80 % of it in the k-NN queries (perf), on a 2-core
-//! machine shared with other jobs (criterion `covariance_t1`).
+//! covariances take 7.2–7.6 ms on one thread (criterion `covariance_t1`; 9.4–10.4 ms, run
+//! alternately with it, before the k-NN collected its candidates without a branch) and 3.8–4.2 ms on
+//! two (`covariance_t2`), most of it in the k-NN queries, on a 2-core machine shared with other jobs.
+//!
+//! Each point's neighbours are the k nearest with equal distances taken in leaf order, and are
+//! summed nearest first: a point's covariance does not depend on which thread computed it nor on
+//! where its chunk starts.
 
 use nalgebra::{Matrix3, SymmetricEigen};
 use std::ops::Range;

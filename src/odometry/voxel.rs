@@ -8,7 +8,9 @@
 //! second pass divides. Voxels come out in the order of their first point (deterministic for a
 //! given input). An LSD radix sort of the keys carrying the points was 2–3× slower here (4.2–6.8 ms
 //! against 2.1 ms for the HDL-32 target): its scattered writes and fresh buffers cost more than the
-//! hash table, which stays in cache.
+//! hash table, which stays in cache. The HDL-32 target (69,088 points → 6,147 voxels of 0.25 m)
+//! takes 1.5–1.7 ms on one thread (2.0–2.1 ms with the dividing first pass, run alternately) and
+//! 1.1–1.2 ms on two (criterion `voxel`, `voxel_t2`; a 2-core machine shared with other jobs).
 //!
 //! On a pool ([`voxel_downsample_with`]) the points are keyed in contiguous chunks, one per
 //! thread, each key sent to one of as many partitions as threads by a hash of the key; each
