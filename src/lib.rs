@@ -74,6 +74,7 @@
 //! | `motor/socketcan.rs` | SocketCAN |
 //! | `motor/sim.rs` | the driver twin's pseudo-terminal server |
 //! | `odometry/worker.rs` | the odometer's thread |
+//! | `odometry/pool.rs` | the odometer's and `align`'s persistent thread pool |
 //! | `odometry/files.rs` | cloud files by path |
 //! | `control/files.rs` | route files by path |
 

@@ -3,18 +3,30 @@
 //!
 //! Layout: one flat `Vec` of nodes in depth-first order (the left child follows its parent), leaves
 //! of at most [`LEAF_SIZE`] points, and the points copied as `f32` in leaf order so that a leaf is
-//! one contiguous run of memory. Inner nodes split at the median of the axis of widest extent.
-//! Queries keep the squared distance from the query to the cell of each node (Arya & Mount's
-//! incremental distance), which prunes more than the plane distance alone.
+//! one contiguous run of memory. Inner nodes split at the median of the axis of widest extent and
+//! keep the largest coordinate of their left child and the smallest of their right one along it.
+//! Queries keep a lower bound of the squared distance from the query to the points of each node
+//! (Arya & Mount's incremental distance, with the children's ranges in place of the split plane:
+//! the gap between them prunes more in sparse regions).
+//!
+//! A k-NN query with a finite bound (the covariances give one from the previous point's
+//! neighbours) appends every point within the bound to a buffer without a branch, shrinks the bound
+//! to the k-th distance when the buffer fills, and sorts the few collected at the end; one without a
+//! bound inserts each point found into a sorted list of the best k. Both give the k nearest,
+//! nearest first, equal distances in leaf order.
 //!
 //! Coordinates are `f32`: a LiDAR point 100 m away is held to 4 µm, far below any voxel or
 //! correspondence distance; callers compute residuals from their own `f64` points (the HDL-32 pair
-//! registers within 1 mm of small_gicp's answer, see `tests/odometry_gicp.rs`). On the HDL-32 target
-//! (6,147 points after a 0.25 m voxel grid; a 2-core machine shared with other jobs, load about 3)
-//! a build takes 0.74–0.85 ms, a 20-NN query 1.6–2.0 µs and a nearest point within 1 m 0.2 µs
-//! (criterion `kdtree_*`). Leaves of 24 points were slower for both queries (11.2 ms against
-//! 10.0 ms for the 6,147 20-NN queries; 1.60 ms against 1.21 ms for the nearest points). The
-//! `kiddo` crate was not compared.
+//! registers within 1 mm of small_gicp's answer, see `tests/odometry_gicp.rs`). On the HDL-32
+//! target (6,147 points) a build takes 0.57–0.61 ms, 0.38 ms on two threads ([`KdTree::build_with`],
+//! criterion `kdtree_build`, `kdtree_build_t2`). Leaves of 24
+//! points were slower for both queries than 12 (11.2 ms against 10.0 ms for the 6,147 20-NN
+//! queries of the HDL-32 target; 1.60 ms against 1.21 ms for the nearest points). The `kiddo` crate
+//! was not compared.
+
+use std::sync::Arc;
+
+use super::parallel::Parallel;
 
 /// Most points in one leaf.
 pub const LEAF_SIZE: usize = 12;
@@ -23,14 +35,35 @@ const LEAF: u32 = 3;
 
 #[derive(Debug, Clone, Copy)]
 struct Node {
-    /// Split value (inner node) or unused (leaf).
-    split: f32,
     /// Split axis 0..=2, or [`LEAF`].
     kind: u32,
     /// Inner: index of the right child (the left one is the next node). Leaf: first point.
     a: u32,
     /// Leaf: one past the last point.
     b: u32,
+    /// Inner: the largest coordinate along the axis in the left child ...
+    lo: f32,
+    /// ... and the smallest in the right child (`lo <= hi`). The gap between them prunes more
+    /// than the split plane alone in sparse regions.
+    hi: f32,
+}
+
+impl Node {
+    /// The child to visit first for `q` (the one whose points' range along the axis is nearer),
+    /// the other one, the distance along the axis from `q` to the other one's points, and the axis.
+    #[inline(always)]
+    fn children(&self, node: usize, q: &[f32; 3]) -> (usize, usize, f32, usize) {
+        let axis = self.kind as usize;
+        let qa = q[axis];
+        let to_left = qa - self.lo;
+        let to_right = self.hi - qa;
+        // whichever is first, the other is at least as far: its distance is >= 0
+        if to_left <= to_right {
+            (node + 1, self.a as usize, to_right, axis)
+        } else {
+            (self.a as usize, node + 1, to_left, axis)
+        }
+    }
 }
 
 /// A KD-tree; see the module documentation.
@@ -62,6 +95,41 @@ impl KdTree {
         KdTree { nodes, points, indices }
     }
 
+    /// [`KdTree::build`] with the subtrees below the first levels built on the threads of `par`:
+    /// the same tree.
+    pub fn build_with(points: &[[f64; 3]], par: Parallel<'_>) -> KdTree {
+        let threads = par.threads();
+        let n = points.len().min(u32::MAX as usize);
+        if threads == 1 || n < 2048 {
+            return KdTree::build(points);
+        }
+        let pts32: Arc<Vec<[f32; 3]>> =
+            Arc::new(points.iter().take(n).map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]).collect());
+        let mut indices: Vec<u32> = (0..n as u32).collect();
+        let mut top = Vec::new();
+        let mut subtrees = Vec::new();
+        build_top(&pts32, &mut indices, 0, threads.next_power_of_two().trailing_zeros(), &mut top, &mut subtrees);
+        let subtrees = Arc::new(subtrees);
+        let (pts, jobs) = (pts32.clone(), subtrees.clone());
+        let built: Vec<(Vec<u32>, Vec<Node>)> = par.map(subtrees.len(), move |j| {
+            let Some((start, idx)) = jobs.get(j) else { return (Vec::new(), Vec::new()) };
+            let mut idx = idx.clone();
+            let mut nodes = Vec::with_capacity(2 * idx.len() / LEAF_SIZE + 2);
+            build_node(&pts, &mut idx, *start, &mut nodes);
+            (idx, nodes)
+        });
+        for ((start, _), (idx, _)) in subtrees.iter().zip(&built) {
+            if let Some(dst) = indices.get_mut(*start..*start + idx.len()) {
+                dst.copy_from_slice(idx);
+            }
+        }
+        let built: Vec<Vec<Node>> = built.into_iter().map(|(_, nodes)| nodes).collect();
+        let mut nodes = Vec::with_capacity(top.len() + built.iter().map(Vec::len).sum::<usize>());
+        splice(&top, 0, &built, &mut nodes);
+        let points = indices.iter().filter_map(|&i| pts32.get(i as usize).copied()).collect();
+        KdTree { nodes, points, indices }
+    }
+
     pub fn len(&self) -> usize {
         self.points.len()
     }
@@ -89,20 +157,38 @@ impl KdTree {
     }
 
     /// The `k` nearest points to `q` within squared distance `max_d2` (use `f32::INFINITY` for no
-    /// bound), nearest first, as `(squared distance, index)` into `out` (cleared first).
+    /// bound), nearest first, as `(squared distance, index)` into `out` (cleared first). Points at
+    /// equal distance are taken and come in leaf order, so the answer does not depend on how the
+    /// tree is searched.
+    ///
+    /// With a finite bound the points within it are collected without ordering them (a branch-free
+    /// append per point), the bound shrinking to the k-th distance whenever more than
+    /// `k + LEAF_SIZE` have been collected; they are sorted at the end and the first k kept. Without
+    /// a bound each point found is inserted into a sorted list of the best k.
     pub fn knn(&self, q: &[f32; 3], k: usize, max_d2: f32, out: &mut Vec<(f32, u32)>) {
         out.clear();
         if k == 0 || self.nodes.is_empty() {
             return;
         }
-        // `out` is used as a sorted array of k entries, unfilled ones at infinity; a point must beat
-        // the k-th (ties with the bound count as within it)
-        out.resize(k, (f32::INFINITY, u32::MAX));
-        let worst = if max_d2 < f32::INFINITY { max_d2.next_up() } else { f32::INFINITY };
-        let mut search = Knn { worst, bound: worst, out: out.as_mut_slice() };
-        let mut off = [0.0f32; 3];
-        self.knn_node(0, q, 0.0, &mut off, &mut search);
-        out.retain(|e| e.1 != u32::MAX);
+        if max_d2 < f32::INFINITY {
+            out.resize(k + 2 * LEAF_SIZE, (f32::INFINITY, u32::MAX));
+            let mut c = Collect { bound: max_d2, n: 0, k, buf: out.as_mut_slice() };
+            let mut off = [0.0f32; 3];
+            self.collect_node(0, q, 0.0, &mut off, &mut c);
+            let n = c.n;
+            out.truncate(n);
+            // one sort of the few collected (20-30 for the covariances' bound), then the best k
+            out.sort_unstable_by_key(distance_key);
+            out.truncate(k);
+        } else {
+            // `out` is used as a sorted array of k entries, unfilled ones at infinity; a point must
+            // beat the k-th
+            out.resize(k, (f32::INFINITY, u32::MAX));
+            let mut search = Knn { worst: f32::INFINITY, worst_key: u64::MAX, out: out.as_mut_slice() };
+            let mut off = [0.0f32; 3];
+            self.knn_node(0, q, 0.0, &mut off, &mut search);
+            out.retain(|e| e.1 != u32::MAX);
+        }
         for e in out.iter_mut() {
             e.1 = self.indices.get(e.1 as usize).copied().unwrap_or(u32::MAX);
         }
@@ -114,21 +200,51 @@ impl KdTree {
             let pts = self.points.get(n.a as usize..n.b as usize).unwrap_or(&[]);
             for (p, slot) in pts.iter().zip(n.a..) {
                 let d = dist2(p, q);
-                if d < s.worst {
+                if d <= s.worst && distance_key(&(d, slot)) < s.worst_key {
                     s.insert(d, slot);
                 }
             }
             return;
         }
-        let axis = n.kind as usize;
-        let diff = q[axis] - n.split;
-        let (near, far) = if diff < 0.0 { (node + 1, n.a as usize) } else { (n.a as usize, node + 1) };
+        let (near, far, cut, axis) = n.children(node, q);
         self.knn_node(near, q, rd, off, s);
+        // the far child is beyond `cut` along the axis, farther than the bound `off` held for this
+        // node: replace that term (Arya & Mount's incremental distance)
         let old = off[axis];
-        let far_rd = rd - old * old + diff * diff;
-        if far_rd < s.worst {
-            off[axis] = diff;
+        let far_rd = rd - old * old + cut * cut;
+        if far_rd <= s.worst {
+            off[axis] = cut;
             self.knn_node(far, q, far_rd, off, s);
+            off[axis] = old;
+        }
+    }
+
+    fn collect_node(&self, node: usize, q: &[f32; 3], rd: f32, off: &mut [f32; 3], c: &mut Collect<'_>) {
+        let Some(n) = self.nodes.get(node) else { return };
+        if n.kind == LEAF {
+            if c.n + LEAF_SIZE > c.buf.len() {
+                c.compact();
+            }
+            let pts = self.points.get(n.a as usize..n.b as usize).unwrap_or(&[]);
+            for (p, slot) in pts.iter().zip(n.a..) {
+                let d = dist2(p, q);
+                // written always, kept when within the bound: no branch to mispredict
+                if let Some(e) = c.buf.get_mut(c.n) {
+                    *e = (d, slot);
+                }
+                c.n += usize::from(d <= c.bound);
+            }
+            return;
+        }
+        let (near, far, cut, axis) = n.children(node, q);
+        self.collect_node(near, q, rd, off, c);
+        // the far child is beyond `cut` along the axis, farther than the bound `off` held for this
+        // node: replace that term (Arya & Mount's incremental distance)
+        let old = off[axis];
+        let far_rd = rd - old * old + cut * cut;
+        if far_rd <= c.bound {
+            off[axis] = cut;
+            self.collect_node(far, q, far_rd, off, c);
             off[axis] = old;
         }
     }
@@ -177,14 +293,14 @@ impl KdTree {
             }
             return;
         }
-        let axis = n.kind as usize;
-        let diff = q[axis] - n.split;
-        let (near, far) = if diff < 0.0 { (node + 1, n.a as usize) } else { (n.a as usize, node + 1) };
+        let (near, far, cut, axis) = n.children(node, q);
         self.nearest_node(near, q, rd, off, best);
+        // the far child is beyond `cut` along the axis, farther than the bound `off` held for this
+        // node: replace that term (Arya & Mount's incremental distance)
         let old = off[axis];
-        let far_rd = rd - old * old + diff * diff;
+        let far_rd = rd - old * old + cut * cut;
         if far_rd <= best.1 {
-            off[axis] = diff;
+            off[axis] = cut;
             self.nearest_node(far, q, far_rd, off, best);
             off[axis] = old;
         }
@@ -192,37 +308,68 @@ impl KdTree {
 }
 
 struct Knn<'a> {
-    /// Squared distance a point must beat: the k-th best so far, or the bound.
+    /// The k-th best so far (infinity until k are found): a point farther cannot enter ...
     worst: f32,
-    bound: f32,
-    /// Sorted, `k` entries; unfilled ones are at infinity.
+    /// ... nor one as far in a later slot: the k-th best's [`distance_key`].
+    worst_key: u64,
+    /// Sorted by [`distance_key`], `k` entries; unfilled ones are at infinity.
     out: &'a mut [(f32, u32)],
 }
 
 impl Knn<'_> {
     #[inline(always)]
     fn insert(&mut self, d: f32, slot: u32) {
+        let key = distance_key(&(d, slot));
         let mut j = self.out.len() - 1;
         while j > 0 {
             let prev = self.out[j - 1];
-            if prev.0 <= d {
+            if distance_key(&prev) <= key {
                 break;
             }
             self.out[j] = prev;
             j -= 1;
         }
         self.out[j] = (d, slot);
-        self.worst = self.out[self.out.len() - 1].0.min(self.bound);
+        let last = self.out[self.out.len() - 1];
+        if last.1 != u32::MAX {
+            self.worst = last.0;
+            self.worst_key = distance_key(&last);
+        }
     }
 }
 
-/// Builds the subtree over `idx` (indices into `pts`) and appends its nodes.
-fn build_node(pts: &[[f32; 3]], idx: &mut [u32], start: usize, nodes: &mut Vec<Node>) {
-    let here = nodes.len();
-    if idx.len() <= LEAF_SIZE {
-        nodes.push(Node { split: 0.0, kind: LEAF, a: start as u32, b: (start + idx.len()) as u32 });
-        return;
+/// Orders `(squared distance, slot)` by distance, then slot: the bits of a non-negative `f32` order
+/// as the values do.
+#[inline(always)]
+fn distance_key(e: &(f32, u32)) -> u64 {
+    (u64::from(e.0.to_bits()) << 32) | u64::from(e.1)
+}
+
+/// The points within a bound, unordered: `buf[..n]`.
+struct Collect<'a> {
+    bound: f32,
+    n: usize,
+    k: usize,
+    /// At least `k + 2 * LEAF_SIZE` entries: a leaf is scanned only with room for all its points.
+    buf: &'a mut [(f32, u32)],
+}
+
+impl Collect<'_> {
+    /// Keeps the `k` nearest collected so far and shrinks the bound to the k-th distance.
+    fn compact(&mut self) {
+        let Some(live) = self.buf.get_mut(..self.n) else { return };
+        if self.k == 0 || live.len() <= self.k {
+            return;
+        }
+        let (_, kth, _) = live.select_nth_unstable_by_key(self.k - 1, distance_key);
+        self.bound = self.bound.min(kth.0);
+        self.n = self.k;
     }
+}
+
+/// Splits `idx` (more than [`LEAF_SIZE`] indices into `pts`) at the median of the axis of widest
+/// extent: the inner node (without its right child yet) and the left child's length.
+fn split(pts: &[[f32; 3]], idx: &mut [u32]) -> (Node, usize) {
     let mut lo = [f32::INFINITY; 3];
     let mut hi = [f32::NEG_INFINITY; 3];
     for &i in idx.iter() {
@@ -244,8 +391,27 @@ fn build_node(pts: &[[f32; 3]], idx: &mut [u32], start: usize, nodes: &mut Vec<N
     let mid = idx.len() / 2;
     let coord = |i: &u32| pts.get(*i as usize).map_or(0.0, |p| p[axis]);
     idx.select_nth_unstable_by(mid, |a, b| coord(a).total_cmp(&coord(b)));
-    let split = idx.get(mid).map_or(0.0, coord);
-    nodes.push(Node { split, kind: axis as u32, a: 0, b: 0 });
+    let (left, right) = idx.split_at(mid);
+    // the right child's smallest coordinate is the median; the left child's largest is found
+    let right_min = right.first().map_or(0.0, coord);
+    let left_max = left.iter().map(coord).fold(f32::NEG_INFINITY, f32::max);
+    (Node { kind: axis as u32, a: 0, b: 0, lo: left_max, hi: right_min }, mid)
+}
+
+fn leaf(start: usize, len: usize) -> Node {
+    Node { kind: LEAF, a: start as u32, b: (start + len) as u32, lo: 0.0, hi: 0.0 }
+}
+
+/// Builds the subtree over `idx` (indices into `pts`, the points `start..` in leaf order) and
+/// appends its nodes.
+fn build_node(pts: &[[f32; 3]], idx: &mut [u32], start: usize, nodes: &mut Vec<Node>) {
+    if idx.len() <= LEAF_SIZE {
+        nodes.push(leaf(start, idx.len()));
+        return;
+    }
+    let here = nodes.len();
+    let (node, mid) = split(pts, idx);
+    nodes.push(node);
     let (left, right) = idx.split_at_mut(mid);
     build_node(pts, left, start, nodes);
     let right_at = nodes.len() as u32;
@@ -253,6 +419,65 @@ fn build_node(pts: &[[f32; 3]], idx: &mut [u32], start: usize, nodes: &mut Vec<N
         n.a = right_at;
     }
     build_node(pts, right, start + mid, nodes);
+}
+
+/// A subtree left to a task: the node stands for subtree `a` of the list.
+const SUBTREE: u32 = 4;
+
+/// [`build_node`] down to `depth` levels; below, each subtree becomes a [`SUBTREE`] node and an
+/// entry `(start, indices)` of `subtrees`.
+fn build_top(
+    pts: &[[f32; 3]],
+    idx: &mut [u32],
+    start: usize,
+    depth: u32,
+    nodes: &mut Vec<Node>,
+    subtrees: &mut Vec<(usize, Vec<u32>)>,
+) {
+    if idx.len() <= LEAF_SIZE {
+        nodes.push(leaf(start, idx.len()));
+        return;
+    }
+    if depth == 0 {
+        nodes.push(Node { kind: SUBTREE, a: subtrees.len() as u32, b: 0, lo: 0.0, hi: 0.0 });
+        subtrees.push((start, idx.to_vec()));
+        return;
+    }
+    let here = nodes.len();
+    let (node, mid) = split(pts, idx);
+    nodes.push(node);
+    let (left, right) = idx.split_at_mut(mid);
+    build_top(pts, left, start, depth - 1, nodes, subtrees);
+    let right_at = nodes.len() as u32;
+    if let Some(n) = nodes.get_mut(here) {
+        n.a = right_at;
+    }
+    build_top(pts, right, start + mid, depth - 1, nodes, subtrees);
+}
+
+/// Appends the subtree of `top` at `at` to `out` in depth-first order, each [`SUBTREE`] node
+/// replaced by the nodes built for it (their right-child indices moved by where they land).
+fn splice(top: &[Node], at: usize, built: &[Vec<Node>], out: &mut Vec<Node>) {
+    let Some(&n) = top.get(at) else { return };
+    match n.kind {
+        SUBTREE => {
+            let base = out.len() as u32;
+            for m in built.get(n.a as usize).map_or(&[][..], Vec::as_slice) {
+                out.push(if m.kind == LEAF { *m } else { Node { a: m.a + base, ..*m } });
+            }
+        }
+        LEAF => out.push(n),
+        _ => {
+            let here = out.len();
+            out.push(n);
+            splice(top, at + 1, built, out);
+            let right_at = out.len() as u32;
+            if let Some(m) = out.get_mut(here) {
+                m.a = right_at;
+            }
+            splice(top, n.a as usize, built, out);
+        }
+    }
 }
 
 #[cfg(test)]
@@ -326,5 +551,40 @@ mod tests {
         tree.knn(&[0.0; 3], 5, f32::INFINITY, &mut out);
         assert!(out.is_empty());
         assert_eq!(tree.nearest_within(&[0.0; 3], 100.0), None);
+    }
+
+    #[test]
+    fn a_tree_built_on_a_pool_is_the_tree_built_serially() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        for n in [0, 10, 2047, 2048, 5000, 20_011] {
+            let pts: Vec<[f64; 3]> = (0..n)
+                .map(|_| [rng.random_range(-50.0..50.0), rng.random_range(-50.0..50.0), rng.random_range(-2.0..6.0)])
+                .collect();
+            let serial = KdTree::build(&pts);
+            for threads in [2, 3, 4] {
+                let pool = crate::odometry::ThreadPool::new(threads).unwrap();
+                let par = KdTree::build_with(&pts, Parallel::Pool(&pool));
+                assert_eq!(par.indices, serial.indices, "{n} points, {threads} threads");
+                assert_eq!(par.points, serial.points);
+                assert_eq!(format!("{:?}", par.nodes), format!("{:?}", serial.nodes));
+            }
+        }
+    }
+
+    #[test]
+    fn equal_distances_are_taken_in_leaf_order_with_and_without_a_bound() {
+        // a grid: many neighbours at exactly equal distances
+        let pts: Vec<[f64; 3]> = (0..400).map(|i| [(i % 20) as f64, (i / 20) as f64, 0.0]).collect();
+        let tree = KdTree::build(&pts);
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        for q in [[5.0f32, 5.0, 0.0], [0.0, 0.0, 0.0], [9.5, 3.0, 0.0]] {
+            for k in [1, 4, 5, 9, 13, 20] {
+                tree.knn(&q, k, f32::INFINITY, &mut a);
+                tree.knn(&q, k, 30.0, &mut b);
+                assert_eq!(a, b, "{q:?} k={k}");
+                assert_eq!(a.len(), k);
+            }
+        }
     }
 }
