@@ -111,6 +111,70 @@ pub enum Command {
     /// SVG figures for the whole. The same arguments give the same bytes. Without --scenario it runs
     /// the paper's orchard (built in), seed 1, every method: about ten minutes on two cores.
     Experiment(ExperimentArgs),
+    /// The daemon: drive the robot along a route on its own estimate (GNSS receiver on [gnss] port,
+    /// LiDAR on [lidar] UDP ports, motor driver on [motor]), until stopped.
+    ///
+    /// One process: a tokio runtime for the LiDAR sockets, the 4 Hz control tick, signals and the
+    /// service manager (Type=notify: READY once GNSS, LiDAR and the motor driver answer and the frame
+    /// is set; WATCHDOG from the control tick while healthy); the serial reads, the odometer, the
+    /// motor driver and the recorder on their own threads. SIGTERM or SIGINT: zero track speed,
+    /// disable, the driver's answer, exit 0. The route is latitude/longitude (GeoJSON or CSV), from
+    /// --route or [path] route_file. Logs go to stderr (RUST_LOG filters them) or, under systemd, to
+    /// the journal.
+    Run(RunArgs),
+    /// Replay a recording folder (of `run --record`, or of `simulate`) through the daemon's wiring on
+    /// a manual clock and write the decisions (decisions.jsonl, events.jsonl) into --out.
+    ///
+    /// Deterministic: two replays write the same bytes. A recording of `run` is replayed as the run
+    /// saw it (its ticks, the scans its odometer took, when their poses came back), and the replay
+    /// says how many of the run's decisions it reproduced.
+    Replay(ReplayArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// The route (GeoJSON or CSV of latitude/longitude); default: [path] route_file.
+    #[arg(long)]
+    pub route: Option<PathBuf>,
+    /// Record what the daemon received and decided into this folder (created; lidar.pcap,
+    /// gnss.raw, inputs.jsonl, decisions.jsonl, events.jsonl, recording.json).
+    #[arg(long)]
+    pub record: Option<PathBuf>,
+    /// Serve the live view (Foxglove WebSocket) on this address (localhost by default).
+    #[arg(long, num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    pub foxglove: Option<std::net::SocketAddr>,
+    /// Stop after this many seconds (a bounded trial).
+    #[arg(long, value_parser = seconds_above_zero)]
+    pub max_duration: Option<f64>,
+    /// End once the route is done (exit 0 on arrival, 1 off the route) instead of holding still
+    /// until stopped.
+    #[arg(long)]
+    pub exit_at_end: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct ReplayArgs {
+    /// The recording folder.
+    pub dir: PathBuf,
+    /// Where the decisions go (a folder; not the recording's own).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// The route the run drove; default: [path] route_file, or the recording's route.geojson.
+    #[arg(long)]
+    pub route: Option<PathBuf>,
+    /// Replay at this many times real time.
+    #[arg(long, value_parser = replay_speed, conflicts_with = "fast")]
+    pub speed: Option<f64>,
+    /// Replay as fast as the odometer allows (the default).
+    #[arg(long)]
+    pub fast: bool,
+    /// For a recording without inputs.jsonl (of `simulate`): scan end → its odometer pose (ms).
+    #[arg(long, default_value_t = 150, value_parser = clap::value_parser!(u64).range(0..=2000))]
+    pub odometer_latency_ms: u64,
+}
+
+fn replay_speed(s: &str) -> Result<f64, String> {
+    above(s, 0.0, 1000.0, "times real time")
 }
 
 #[derive(Debug, Subcommand)]
@@ -328,6 +392,13 @@ pub struct SimVehicleArgs {
     /// until stopped).
     #[arg(long, value_parser = seconds_above_zero)]
     pub duration: Option<f64>,
+    /// Write the truth here, one CSV row per 10 ms step: t_s,x_m,y_m,yaw_rad,lateral_m,progress_m
+    /// (lateral_m: the true chassis' signed distance from the scenario's route).
+    #[arg(long)]
+    pub truth_out: Option<PathBuf>,
+    /// Write the scenario's route here as GeoJSON (what `run --route` takes).
+    #[arg(long)]
+    pub route_out: Option<PathBuf>,
 }
 
 /// Arguments of `orchard-nav align`; unset options take the values of the configuration's `odometry` section.
@@ -634,6 +705,8 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
             refuse_config(config, "experiment", "the scenario file describes the vehicle and its devices")?;
             cmd::experiment::run(&a)
         }
+        Command::Run(a) => cmd::run::run(&a, cmd::load_config(config)?),
+        Command::Replay(a) => cmd::replay::run(&a, cmd::load_config(config)?),
     }
 }
 

@@ -30,6 +30,8 @@
 //! - [`control`]: kinematics (eq. 20–24), routes with their lanes and turns, the PID tracker (eq. 25–28).
 //! - [`eval`]: the paper's metrics, report files and plots.
 //! - [`config`]: the vehicle's configuration, assembled from each module's section.
+//! - [`daemon`]: `run` (the process on the vehicle: tokio, the device threads, the service manager)
+//!   and `replay`, both on [`daemon::core::NavCore`].
 //! - [`sim`]: the simulated orchard — world, vehicle, and what the device twins see of them.
 //!
 //! # Layering
@@ -57,6 +59,7 @@
 //! | `nav` | time, geo, text, validate, msg, vehicle, control, fusion |
 //! | `config` | geo, text, validate, vehicle, gnss, lidar, motor, odometry, control, fusion |
 //! | `sim` | time, geo, text, validate, msg, vehicle, record, gnss, lidar, motor, odometry, control, fusion, nav, eval, config |
+//! | `daemon` | time, geo, text, validate, msg, vehicle, record, gnss, lidar, motor, odometry, control, fusion, nav, eval, config |
 //!
 //! The core — the codecs, the odometer, the localizer, the navigator, the tracker, everything in
 //! `geo`, `msg`, `vehicle`, `gnss`, `lidar`, `motor`, `odometry`, `control`, `fusion` and `nav` —
@@ -79,6 +82,7 @@
 //! | `control/files.rs` | route files by path |
 
 pub mod config;
+pub mod daemon;
 pub mod control;
 pub mod eval;
 pub mod fusion;

@@ -9,7 +9,9 @@ pub mod experiment;
 pub mod geo;
 pub mod inspect;
 pub mod odometry;
+pub mod replay;
 pub mod route;
+pub mod run;
 pub mod sim_vehicle;
 pub mod simulate;
 

@@ -33,6 +33,9 @@ pub struct PathConfig {
     pub smoothing_m: f64,
     /// ... and resampled every this many metres.
     pub resample_m: f64,
+    /// The route file (GeoJSON or CSV, latitude/longitude) that `run` drives when no `--route` is
+    /// given; empty for none.
+    pub route_file: String,
 }
 
 impl Default for PathConfig {
@@ -46,6 +49,7 @@ impl Default for PathConfig {
             max_gap_m: 1.0,
             smoothing_m: 0.25,
             resample_m: 0.1,
+            route_file: String::new(),
         }
     }
 }

@@ -98,6 +98,9 @@ pub struct LidarConfig {
     pub difop_port: u16,
     /// Kernel receive buffer asked for on each socket (SO_RCVBUF).
     pub receive_buffer_bytes: u32,
+    /// The sensor's IPv4 address: datagrams from any other sender are dropped and counted by the
+    /// daemon; "any" takes every sender.
+    pub source_address: String,
     /// Distance LSB: "auto" or metres.
     pub distance_resolution_m: ResolutionSetting,
     /// "auto", "single" or "dual".
@@ -125,6 +128,7 @@ impl Default for LidarConfig {
             msop_port: 6699,
             difop_port: 7788,
             receive_buffer_bytes: 4 * 1024 * 1024,
+            source_address: "192.168.1.200".into(),
             distance_resolution_m: ResolutionSetting::Auto,
             return_mode: ReturnModeSetting::Auto,
             min_range_m: 0.4,
@@ -153,6 +157,13 @@ impl LidarConfig {
             "lidar.receive_buffer_bytes",
             self.receive_buffer_bytes,
             "a size in 65536..=268435456".into(),
+        );
+        check(
+            e,
+            self.source_address == "any" || self.source_address.parse::<Ipv4Addr>().is_ok(),
+            "lidar.source_address",
+            &self.source_address,
+            "the sensor's IPv4 address (e.g. \"192.168.1.200\") or \"any\"".into(),
         );
         if let ResolutionSetting::Metres(m) = self.distance_resolution_m {
             check(
@@ -184,6 +195,11 @@ impl LidarConfig {
             self.split_azimuth_deg,
             "an angle in [0, 360)".into(),
         );
+    }
+
+    /// The only sender whose datagrams are taken; `None`: any.
+    pub fn source(&self) -> Option<Ipv4Addr> {
+        self.source_address.parse().ok()
     }
 
     /// What the decoders take from this section.

@@ -68,6 +68,12 @@ impl LidarReceiver {
         Ok(LidarReceiver { msop, difop, packet_len })
     }
 
+    /// The bound sockets (MSOP, DIFOP) and the packet length, for a caller that waits on them its
+    /// own way (the daemon's tokio reactor).
+    pub fn into_sockets(self) -> (UdpSocket, Option<UdpSocket>, usize) {
+        (self.msop, self.difop, self.packet_len)
+    }
+
     /// The bound (MSOP, DIFOP) ports.
     pub fn local_ports(&self) -> io::Result<(u16, Option<u16>)> {
         let difop = match &self.difop {

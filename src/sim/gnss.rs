@@ -314,6 +314,12 @@ pub struct ReceiverTwin {
 }
 
 impl ReceiverTwin {
+    /// Dates the receiver's epochs from `start_unix_s` (UTC at simulated time 0) from now on: the
+    /// live vehicle reports the wall clock's time, as a real receiver does.
+    pub fn set_start_unix_s(&mut self, start_unix_s: f64) {
+        self.start_ms = (start_unix_s * 1000.0).round() as i64;
+    }
+
     /// A receiver whose antenna phase centre sits at `antenna_m` in the vehicle frame, with stamp 0
     /// at `start_unix_s` (UTC) and the default wiring ([`ReceiverOptions`]). It starts RTK fixed, as
     /// after an initialisation in the open; started under a net it loses the fix after the loss delay.

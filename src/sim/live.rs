@@ -70,6 +70,16 @@ impl LiveProgress {
     }
 }
 
+/// What a live run writes besides its devices' output, for whoever checks the daemon against it.
+#[derive(Debug, Clone, Default)]
+pub struct LiveFiles {
+    /// The truth, one CSV row per step: `t_s,x_m,y_m,yaw_rad,lateral_m,progress_m` (orchard frame;
+    /// `lateral_m`: signed distance of the true chassis from the scenario's route, left positive).
+    pub truth: Option<std::path::PathBuf>,
+    /// The scenario's route as GeoJSON (latitude/longitude), what `run --route` takes.
+    pub route: Option<std::path::PathBuf>,
+}
+
 /// Runs until `stop` is set or `duration` of simulated time has passed (counted from the first
 /// step, after the world is built). `motor` describes the driver the twin plays (its bit rate, scale
 /// and mirrored side must match the daemon's `[motor]`).
@@ -80,6 +90,7 @@ pub fn run_live(
     msop: SocketAddr,
     difop: SocketAddr,
     duration: Option<Duration>,
+    files: &LiveFiles,
     stop: &AtomicBool,
     progress: &LiveProgress,
     on_ready: &mut dyn FnMut(&Endpoints),
@@ -88,7 +99,21 @@ pub fn run_live(
         let path = std::path::PathBuf::from(what);
         move |source| SimError::Io { path: path.clone(), source }
     };
-    let Rig { world, mut vehicle, mut lidar, mut gnss, .. } = Rig::build(s)?;
+    let Rig { world, route, geo_route, mut vehicle, mut lidar, mut gnss } = Rig::build(s)?;
+    if let Some(path) = &files.route {
+        let text = geo_route.to_geojson(serde_json::json!({ "name": s.name, "length_m": route.length_m() }));
+        crate::record::atomic::write_atomic(path, text.as_bytes())
+            .map_err(|e| SimError::Io { path: path.clone(), source: std::io::Error::other(e.to_string()) })?;
+    }
+    let mut truth_out = match &files.truth {
+        Some(path) => {
+            let mut f = std::io::BufWriter::new(std::fs::File::create(path).map_err(io(&path.display().to_string()))?);
+            f.write_all(b"t_s,x_m,y_m,yaw_rad,lateral_m,progress_m\n").map_err(io(&path.display().to_string()))?;
+            Some((f, path.clone()))
+        }
+        None => None,
+    };
+    let mut cursor = crate::control::route::RouteCursor::default();
     let clock: Arc<dyn Clock> = Arc::new(SystemClock::new());
     // the ground the sensor sees from the start, sampled before the clock starts
     let start = vehicle.pose().position;
@@ -108,6 +133,9 @@ pub fn run_live(
     let mut truth = TruthBuffer::new(Duration::from_secs(2));
     truth.push(vehicle.pose());
     let mut summary = LiveSummary::default();
+    // the receiver tells the time of day as a real one does: the wall clock's, from the first step
+    let now_unix_s = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64());
+    gnss.set_start_unix_s(now_unix_s + STEP.as_secs_f64());
     let mut next = Instant::now() + STEP;
     let mut k: u64 = 0;
     while !stop.load(Ordering::Relaxed) {
@@ -139,6 +167,23 @@ pub fn run_live(
         let pose = vehicle.step(&world, command, STEP.as_secs_f64());
         summary.driven_m += (pose.position - before).xy().norm();
         truth.push(pose);
+        if let Some((f, path)) = truth_out.as_mut() {
+            let p = route.project_heading(nalgebra::Point2::from(pose.position.xy()), pose.yaw_rad, cursor, 2.0);
+            cursor = p.cursor;
+            let line = format!(
+                "{:.2},{:.4},{:.4},{:.5},{:.4},{:.3}\n",
+                t.as_secs_f64(),
+                pose.position.x,
+                pose.position.y,
+                pose.yaw_rad,
+                p.cross_track_m,
+                p.cursor.s_m
+            );
+            f.write_all(line.as_bytes()).map_err(|e| SimError::Io { path: path.clone(), source: e })?;
+            if k % 100 == 0 {
+                f.flush().map_err(|e| SimError::Io { path: path.clone(), source: e })?;
+            }
+        }
         let pose_at = |q: Stamp| truth.pose_at(q).unwrap_or(pose);
         let mut send_error = None;
         lidar.run_until(t, &pose_at, &mut |p: LidarPacket| {
@@ -167,5 +212,8 @@ pub fn run_live(
     }
     drop(gnss_slave);
     let _ = twin.stop();
+    if let Some((mut f, path)) = truth_out {
+        f.flush().map_err(|e| SimError::Io { path, source: e })?;
+    }
     Ok(summary)
 }

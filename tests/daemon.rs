@@ -1,0 +1,248 @@
+//! `orchard-nav run` against the live twins of `sim-vehicle` (GNSS on a pseudo-terminal, LiDAR on
+//! UDP, the motor driver on a pseudo-terminal), in real time: the safety stops, and (ignored by
+//! default: two minutes) the whole drive of a lane and a U-turn.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::io::{BufRead, BufReader};
+use std::net::UdpSocket;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+const BIN: &str = env!("CARGO_BIN_EXE_orchard-nav");
+
+fn scenario() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/scenarios/lane-and-turn.toml")
+}
+
+fn free_port() -> u16 {
+    UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+struct Rig {
+    sim: Child,
+    dir: tempfile::TempDir,
+    config: PathBuf,
+    motor: String,
+}
+
+impl Drop for Rig {
+    fn drop(&mut self) {
+        let _ = self.sim.kill();
+        let _ = self.sim.wait();
+    }
+}
+
+/// Starts sim-vehicle and writes the daemon's configuration for its devices.
+fn rig() -> Rig {
+    let dir = tempfile::tempdir().unwrap();
+    let (msop, difop) = (free_port(), free_port());
+    let mut sim = Command::new(BIN)
+        .args(["sim-vehicle", "--scenario"])
+        .arg(scenario())
+        .args(["--msop", &format!("127.0.0.1:{msop}"), "--difop", &format!("127.0.0.1:{difop}")])
+        .arg("--truth-out")
+        .arg(dir.path().join("truth.csv"))
+        .arg("--route-out")
+        .arg(dir.path().join("route.geojson"))
+        .args(["--duration", "600"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(sim.stdout.take().unwrap()).lines();
+    let (mut gnss, mut motor) = (String::new(), String::new());
+    for line in lines.by_ref() {
+        let line = line.unwrap();
+        if line.contains("GNSS receiver") {
+            gnss = line.split_whitespace().last().unwrap().to_owned();
+        }
+        if line.contains("motor driver") {
+            motor = line.split_whitespace().rev().nth(3).unwrap().to_owned();
+        }
+        if line.contains("stop with") {
+            break;
+        }
+    }
+    // keep reading its output so that it never blocks on a full pipe
+    std::thread::spawn(move || for _ in lines {});
+    assert!(gnss.starts_with("/dev/") && motor.starts_with("/dev/"), "{gnss} {motor}");
+    let config = dir.path().join("config.toml");
+    std::fs::write(
+        &config,
+        format!(
+            "[gnss]\nport = \"{gnss}\"\n[motor]\nport = \"{motor}\"\n[lidar]\nsource_address = \"127.0.0.1\"\nmsop_port = {msop}\ndifop_port = {difop}\n"
+        ),
+    )
+    .unwrap();
+    Rig { sim, dir, config, motor }
+}
+
+fn start_run(rig: &Rig, extra: &[&str]) -> Child {
+    Command::new(BIN)
+        .arg("--config")
+        .arg(&rig.config)
+        .arg("run")
+        .arg("--route")
+        .arg(rig.dir.path().join("route.geojson"))
+        .args(extra)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+/// The latest truth row: (t_s, lateral_m, progress_m).
+fn truth(rig: &Rig) -> Vec<(f64, f64, f64)> {
+    let text = std::fs::read_to_string(rig.dir.path().join("truth.csv")).unwrap_or_default();
+    text.lines()
+        .skip(1)
+        .filter_map(|l| {
+            let f: Vec<f64> = l.split(',').filter_map(|x| x.parse().ok()).collect();
+            (f.len() == 6).then(|| (f[0], f[4], f[5]))
+        })
+        .collect()
+}
+
+fn wait_until_moved(rig: &Rig, metres: f64, within: Duration) {
+    let start = Instant::now();
+    while start.elapsed() < within {
+        if truth(rig).last().is_some_and(|r| r.2 >= metres) {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    panic!("the vehicle did not drive {metres} m within {within:?}: {:?}", truth(rig).last());
+}
+
+/// Progress at the end of the truth, after waiting `settle`, and whether it still moves.
+fn standing_after(rig: &Rig, settle: Duration) -> (f64, f64) {
+    std::thread::sleep(settle);
+    let a = truth(rig).last().map_or(0.0, |r| r.2);
+    std::thread::sleep(Duration::from_millis(1500));
+    let b = truth(rig).last().map_or(0.0, |r| r.2);
+    (a, b)
+}
+
+fn stderr_of(child: &mut Child) -> String {
+    let mut s = String::new();
+    if let Some(mut e) = child.stderr.take() {
+        let _ = std::io::Read::read_to_string(&mut e, &mut s);
+    }
+    s
+}
+
+#[test]
+fn on_sigterm_the_daemon_stops_the_tracks_confirmed_and_exits_0() {
+    let rig = rig();
+    let mut run = start_run(&rig, &[]);
+    wait_until_moved(&rig, 0.5, Duration::from_secs(60));
+    let asked = Instant::now();
+    nix::sys::signal::kill(nix::unistd::Pid::from_raw(run.id() as i32), nix::sys::signal::Signal::SIGTERM).unwrap();
+    let status = run.wait().unwrap();
+    let took = asked.elapsed();
+    let log = stderr_of(&mut run);
+    assert!(status.success(), "{status:?}\n{log}");
+    // the driver confirmed the stop: its final phase is `Stopped` with zero commanded
+    assert!(log.contains(r#""phase":"Stopped","commanded":{"left_mps":0.0,"right_mps":0.0}"#), "{log}");
+    println!("SIGTERM to exit: {took:?}");
+    let (a, b) = standing_after(&rig, Duration::from_millis(500));
+    assert!((b - a).abs() < 0.005, "the vehicle still moves after the stop: {a} → {b}");
+}
+
+#[test]
+fn killed_with_sigkill_the_drivers_own_watchdog_stops_the_tracks() {
+    let rig = rig();
+    let mut run = start_run(&rig, &[]);
+    wait_until_moved(&rig, 0.5, Duration::from_secs(60));
+    run.kill().unwrap();
+    let _ = run.wait();
+    // the KEYA's 1 s communication watchdog (the twin's) stops the tracks
+    let (a, b) = standing_after(&rig, Duration::from_millis(1500));
+    assert!((b - a).abs() < 0.005, "the tracks did not stop after the daemon died: {a} → {b}");
+}
+
+#[test]
+fn a_motor_driver_that_is_not_there_is_an_error() {
+    let rig = rig();
+    let config = std::fs::read_to_string(&rig.config).unwrap();
+    let bad = rig.dir.path().join("bad.toml");
+    let text = config.replace(&format!("port = \"{}\"", rig.motor), "port = \"/nonexistent/can\"");
+    assert_ne!(text, config);
+    std::fs::write(&bad, text).unwrap();
+    let out = Command::new(BIN)
+        .arg("--config")
+        .arg(&bad)
+        .arg("run")
+        .arg("--route")
+        .arg(rig.dir.path().join("route.geojson"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("/nonexistent/can"), "{err}");
+}
+
+#[test]
+fn datagrams_from_another_sender_are_dropped_and_a_record_replays_the_same_decisions() {
+    let rig = rig();
+    let rec = rig.dir.path().join("rec");
+    let mut run = start_run(&rig, &["--record", rec.to_str().unwrap(), "--max-duration", "25"]);
+    // a stranger on the MSOP port
+    let config = std::fs::read_to_string(&rig.config).unwrap();
+    let msop: u16 = config.lines().find(|l| l.starts_with("msop_port")).unwrap().split('=').nth(1).unwrap().trim().parse().unwrap();
+    std::thread::sleep(Duration::from_secs(3));
+    let stranger = UdpSocket::bind("127.0.0.2:0").unwrap();
+    for _ in 0..10 {
+        let _ = stranger.send_to(&[0u8; 1248], ("127.0.0.1", msop));
+    }
+    let status = run.wait().unwrap();
+    let log = stderr_of(&mut run);
+    assert!(status.success(), "{log}");
+    assert!(log.contains(r#""foreign_datagrams":10"#), "{log}");
+    // two replays: the same bytes, and the run's decisions
+    let replay = |out: &Path| {
+        let o = Command::new(BIN)
+            .arg("--config")
+            .arg(&rig.config)
+            .arg("replay")
+            .arg(&rec)
+            .arg("--out")
+            .arg(out)
+            .arg("--route")
+            .arg(rig.dir.path().join("route.geojson"))
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        (String::from_utf8_lossy(&o.stdout).into_owned(), std::fs::read(out.join("decisions.jsonl")).unwrap())
+    };
+    let (s1, d1) = replay(&rig.dir.path().join("r1"));
+    let (_, d2) = replay(&rig.dir.path().join("r2"));
+    assert_eq!(d1, d2, "two replays differ");
+    println!("{s1}");
+    let recorded = std::fs::read(rec.join("decisions.jsonl")).unwrap();
+    let n = recorded.iter().filter(|&&b| b == b'\n').count();
+    assert!(n > 50, "{n} decisions recorded");
+    assert_eq!(d1, recorded, "the replay does not reproduce the run's decisions:\n{s1}");
+}
+
+/// The whole drive (about two minutes in real time): run on a release build with
+/// `cargo test --release --test daemon -- --ignored`.
+#[test]
+#[ignore]
+fn the_daemon_drives_a_lane_and_a_u_turn_within_the_open_sky_goal() {
+    let rig = rig();
+    let mut run = start_run(&rig, &["--exit-at-end", "--max-duration", "400"]);
+    let status = run.wait().unwrap();
+    let log = stderr_of(&mut run);
+    assert!(status.success(), "{log}");
+    let t = truth(&rig);
+    let moving: Vec<&(f64, f64, f64)> = t.iter().filter(|r| r.2 > 0.3).collect();
+    let max = moving.iter().map(|r| r.1.abs()).fold(0.0, f64::max);
+    let mean = moving.iter().map(|r| r.1.abs()).sum::<f64>() / moving.len().max(1) as f64;
+    let last = t.last().unwrap();
+    println!("true lateral deviation: max {max:.3} m, mean {mean:.3} m over {:.1} m, {:.0} s", last.2, last.0);
+    println!("{}", log.lines().filter(|l| l.contains("stopped:")).collect::<Vec<_>>().join("\n"));
+    assert!(log.contains(r#""reason":"arrived""#), "{log}");
+    assert!(max < 0.10 && mean < 0.03, "max {max} mean {mean}");
+}
