@@ -30,6 +30,8 @@
 //! - [`control`]: kinematics (eq. 20–24), routes with their lanes and turns, the PID tracker (eq. 25–28).
 //! - [`eval`]: the paper's metrics, report files and plots.
 //! - [`config`]: the vehicle's configuration, assembled from each module's section.
+//! - [`daemon`]: `orchard-nav run`, the service on the vehicle — the wiring on real devices and the
+//!   system clock, and its notifications to systemd.
 //! - [`sim`]: the simulated orchard — world, vehicle, and what the device twins see of them.
 //!
 //! # Layering
@@ -56,6 +58,7 @@
 //! | `eval` | time, geo, text, msg, record, control |
 //! | `nav` | time, geo, text, validate, msg, vehicle, control, fusion |
 //! | `config` | geo, text, validate, vehicle, gnss, lidar, motor, odometry, control, fusion |
+//! | `daemon` | time, geo, text, validate, msg, vehicle, record, gnss, lidar, motor, odometry, control, fusion, nav, eval, config |
 //! | `sim` | time, geo, text, validate, msg, vehicle, record, gnss, lidar, motor, odometry, control, fusion, nav, eval, config |
 //!
 //! The core — the codecs, the odometer, the localizer, the navigator, the tracker, everything in
@@ -80,6 +83,7 @@
 
 pub mod config;
 pub mod control;
+pub mod daemon;
 pub mod eval;
 pub mod fusion;
 pub mod geo;
