@@ -30,8 +30,8 @@
 //! - [`control`]: kinematics (eq. 20–24), routes with their lanes and turns, the PID tracker (eq. 25–28).
 //! - [`eval`]: the paper's metrics, report files and plots.
 //! - [`config`]: the vehicle's configuration, assembled from each module's section.
-//! - [`daemon`]: `run` (the process on the vehicle: tokio, the device threads, the service manager)
-//!   and `replay`, both on [`daemon::core::NavCore`].
+//! - [`daemon`]: `run` (the process on the vehicle: tokio, the device threads, its notifications to
+//!   systemd) and `replay`, both on [`daemon::core::NavCore`].
 //! - [`sim`]: the simulated orchard — world, vehicle, and what the device twins see of them.
 //!
 //! # Layering
@@ -82,8 +82,8 @@
 //! | `control/files.rs` | route files by path |
 
 pub mod config;
-pub mod daemon;
 pub mod control;
+pub mod daemon;
 pub mod eval;
 pub mod fusion;
 pub mod geo;
