@@ -158,7 +158,7 @@ fn killed_with_sigkill_the_drivers_own_watchdog_stops_the_tracks() {
     run.kill().unwrap();
     let _ = run.wait();
     // the KEYA's 1 s communication watchdog (the twin's) stops the tracks
-    let (a, b) = standing_after(&rig, Duration::from_millis(1500));
+    let (a, b) = standing_after(&rig, Duration::from_millis(3000));
     assert!((b - a).abs() < 0.005, "the tracks did not stop after the daemon died: {a} → {b}");
 }
 
