@@ -31,6 +31,7 @@
 //! - [`eval`]: the paper's metrics, report files and plots.
 //! - [`config`]: the vehicle's configuration, assembled from each module's section.
 //! - [`sim`]: the simulated orchard — world, vehicle, and what the device twins see of them.
+//! - [`daemon`]: `orchard-nav run` — the navigator wired to the devices; its view for Foxglove.
 //!
 //! # Layering
 //!
@@ -56,6 +57,7 @@
 //! | `eval` | time, geo, text, msg, record, control |
 //! | `nav` | time, geo, text, validate, msg, vehicle, control, fusion |
 //! | `config` | geo, text, validate, vehicle, gnss, lidar, motor, odometry, control, fusion |
+//! | `daemon` | time, geo, text, validate, msg, vehicle, record, gnss, lidar, motor, odometry, control, fusion, nav, eval, config |
 //! | `sim` | time, geo, text, validate, msg, vehicle, record, gnss, lidar, motor, odometry, control, fusion, nav, eval, config |
 //!
 //! The core — the codecs, the odometer, the localizer, the navigator, the tracker, everything in
@@ -77,9 +79,11 @@
 //! | `odometry/pool.rs` | the odometer's and `align`'s persistent thread pool |
 //! | `odometry/files.rs` | cloud files by path |
 //! | `control/files.rs` | route files by path |
+//! | `daemon/view.rs` | the MCAP file and the live WebSocket view (their threads) |
 
 pub mod config;
 pub mod control;
+pub mod daemon;
 pub mod eval;
 pub mod fusion;
 pub mod geo;
