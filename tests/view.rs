@@ -366,3 +366,28 @@ fn a_client_that_stops_reading_costs_the_publisher_nothing() {
     assert!(t.elapsed() < Duration::from_secs(5), "finish took {:?}", t.elapsed());
     drop(stalled);
 }
+
+#[test]
+fn the_driven_path_stays_bounded_and_covers_the_whole_run() {
+    use foxglove::schemas::PosesInFrame;
+    use orchard_nav::daemon::view::{PATH_MAX_POSES, PATH_SPACING_M};
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("long.mcap");
+    let mut view = View::new(Some(&path), None, BASE).unwrap();
+    let n = 10_000u64;
+    for k in 0..n {
+        view.pose(&NavPose { stamp: ms(100 * k), x_m: 0.3 * k as f64, ..NavPose::default() });
+        if k % 500 == 0 {
+            wait_for(|| view.stats().published.get("/pose").is_some_and(|p| *p > k));
+        }
+    }
+    view.finish().unwrap();
+    let (topics, error) = read_mcap(&std::fs::read(&path).unwrap(), false);
+    assert_eq!(error, None);
+    let last = PosesInFrame::decode(topics["/path"].data.last().unwrap().as_slice()).unwrap();
+    assert!(last.poses.len() <= PATH_MAX_POSES + 1 && last.poses.len() > PATH_MAX_POSES / 4, "{}", last.poses.len());
+    let xs: Vec<f64> = last.poses.iter().map(|p| p.position.unwrap().x).collect();
+    assert_eq!(xs[0], 0.0);
+    assert!((xs[xs.len() - 1] - 0.3 * (n - 1) as f64).abs() < 1e-9, "the last pose is kept");
+    assert!(xs[..xs.len() - 1].windows(2).all(|w| w[1] - w[0] >= PATH_SPACING_M - 1e-9));
+}

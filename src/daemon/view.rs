@@ -70,7 +70,7 @@ use crate::time::{Stamp, TimeBase};
 /// Spacing of the driven path's poses (doubled each time the path reaches [`PATH_MAX_POSES`]).
 pub const PATH_SPACING_M: f64 = 0.2;
 /// Most poses the driven path keeps: when full, every other pose is dropped and the spacing doubles,
-/// so the path covers the whole run in bounded memory.
+/// so the path covers the whole run in bounded memory (the published path ends with the latest pose).
 pub const PATH_MAX_POSES: usize = 2000;
 /// `/path` is republished at most this often (by the poses' stamps), and once more at the end.
 pub const PATH_PERIOD: Duration = Duration::from_secs(2);
@@ -367,15 +367,27 @@ struct Trail {
     published_at: Option<Stamp>,
     /// The stamp of the latest pose pushed.
     latest: Stamp,
+    /// The latest pose pushed, which ends the published path even when closer than the spacing.
+    last_pose: Option<Pose>,
 }
 
 impl Trail {
     fn new(spacing_m: f64, max: usize) -> Trail {
-        Trail { poses: Vec::new(), spacing_m, max: max.max(2), changed: false, published_at: None, latest: Stamp::ZERO }
+        Trail {
+            poses: Vec::new(),
+            spacing_m,
+            max: max.max(2),
+            changed: false,
+            published_at: None,
+            latest: Stamp::ZERO,
+            last_pose: None,
+        }
     }
 
     fn push(&mut self, stamp: Stamp, pose: Pose) {
         self.latest = self.latest.max(stamp);
+        self.last_pose = Some(pose);
+        self.changed = true;
         let far = match (self.poses.last().and_then(|p| p.position.as_ref()), pose.position.as_ref()) {
             (Some(a), Some(b)) => (a.x - b.x).hypot(a.y - b.y) >= self.spacing_m,
             _ => true,
@@ -384,7 +396,6 @@ impl Trail {
             return;
         }
         self.poses.push(pose);
-        self.changed = true;
         if self.poses.len() > self.max {
             let last = self.poses.len() - 1;
             let mut i = 0;
@@ -395,6 +406,17 @@ impl Trail {
             });
             self.spacing_m *= 2.0;
         }
+    }
+
+    /// The kept poses, ended by the latest one.
+    fn path(&self) -> Vec<Pose> {
+        let mut poses = self.poses.clone();
+        if let Some(last) = self.last_pose
+            && poses.last() != Some(&last)
+        {
+            poses.push(last);
+        }
+        poses
     }
 
     /// Whether to republish at `stamp`.
@@ -596,8 +618,7 @@ impl View {
 
     fn publish_path(&mut self, stamp: Stamp) {
         let unix = self.time_base.unix_ns(stamp);
-        let msg =
-            PosesInFrame { timestamp: Some(timestamp(unix)), frame_id: "odom".into(), poses: self.trail.poses.clone() };
+        let msg = PosesInFrame { timestamp: Some(timestamp(unix)), frame_id: "odom".into(), poses: self.trail.path() };
         self.send(Topic::Path, &msg, unix);
         self.trail.changed = false;
         self.trail.published_at = Some(stamp);
