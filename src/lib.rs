@@ -31,7 +31,7 @@
 //! - [`eval`]: the paper's metrics, report files and plots.
 //! - [`config`]: the vehicle's configuration, assembled from each module's section.
 //! - [`daemon`]: `run` (the process on the vehicle: tokio, the device threads, its notifications to
-//!   systemd) and `replay`, both on [`daemon::core::NavCore`].
+//!   systemd, its view for Foxglove) and `replay`, both on [`daemon::core::NavCore`].
 //! - [`sim`]: the simulated orchard — world, vehicle, and what the device twins see of them.
 //!
 //! # Layering
@@ -80,6 +80,7 @@
 //! | `odometry/pool.rs` | the odometer's and `align`'s persistent thread pool |
 //! | `odometry/files.rs` | cloud files by path |
 //! | `control/files.rs` | route files by path |
+//! | `daemon/view.rs` | the MCAP file and the live WebSocket view (their threads) |
 
 pub mod config;
 pub mod control;

@@ -42,6 +42,7 @@ use super::core::NavCore;
 use super::journal::{Input, Item, Recorder};
 use super::notify::Notifier;
 use super::slot::{CommandSlot, Heartbeat};
+use super::view::View;
 use crate::config::Config;
 use crate::control::waypoints::GeoRoute;
 use crate::gnss::reader::{ReaderStats, SerialOpener, SerialSource};
@@ -58,6 +59,11 @@ use crate::time::{Clock, Stamp, SystemClock, TimeBase};
 const MOTOR_THREAD_SILENT_S: f64 = 1.0;
 /// The driver not answering for this long ends the run with an error (it has been stopped by then).
 const MOTOR_LOST_EXIT_S: f64 = 3.0;
+/// The MCAP file in a recording folder.
+pub const MCAP_FILE: &str = "run.mcap";
+/// One scan in this many goes to the view (2 Hz of a 10 Hz LiDAR: what a person watches, at a fifth
+/// of the encoding cost).
+const VIEW_SCAN_EVERY: u64 = 5;
 /// Service status lines this often.
 const STATUS_EVERY: Duration = Duration::from_secs(1);
 
@@ -213,7 +219,7 @@ impl Threads {
 }
 
 async fn run_loop(options: RunOptions) -> Result<RunSummary, RunError> {
-    let RunOptions { config, route, route_name, record, foxglove: _, max_duration, exit_at_end } = options;
+    let RunOptions { config, route, route_name, record, foxglove, max_duration, exit_at_end } = options;
     let clock: Arc<SystemClock> = Arc::new(SystemClock::new());
     let started = clock.now();
     let time_base = TimeBase::live(started);
@@ -246,6 +252,21 @@ async fn run_loop(options: RunOptions) -> Result<RunSummary, RunError> {
         }
         None => None,
     };
+
+    // the view: an MCAP file beside the recording, and/or the live WebSocket view
+    let mcap = record.as_ref().map(|d| d.join(MCAP_FILE));
+    let mut view = if mcap.is_some() || foxglove.is_some() {
+        let mut v = View::new(mcap.as_deref(), foxglove, time_base).map_err(|e| RunError::Setup(e.to_string()))?;
+        v.set_lidar_mount(&config.vehicle.t_base_lidar());
+        if let Some(addr) = v.serving() {
+            tracing::info!("live view (Foxglove WebSocket) on ws://{addr}");
+        }
+        Some(v)
+    } else {
+        None
+    };
+    let mut route_shown = false;
+    let mut scans_seen: u64 = 0;
 
     let stop = Arc::new(AtomicBool::new(false));
     let mut threads = Threads { stop: stop.clone(), gnss: None, bridge: None, motor: None };
@@ -382,7 +403,9 @@ async fn run_loop(options: RunOptions) -> Result<RunSummary, RunError> {
                     Chunk::End(t) => (Chunk::End(core.admit(t)), None),
                 };
                 if let Some((t, b)) = bytes { record(Item::Gnss(t, b)); }
-                match core.gnss(&chunk) {
+                let fixes = core.gnss(&chunk);
+                if let (Ok(n), Some(v)) = (&fixes, view.as_mut()) && *n > 0 && let Some(f) = core.last_fix() { v.fix(f); }
+                match fixes {
                     Ok(n) => match chunk {
                         Chunk::Quiet(t) if n > 0 => record(Item::Input(Input::Quiet { t_ns: t.as_nanos() })),
                         Chunk::End(t) => record(Item::Input(Input::GnssEnd { t_ns: t.as_nanos() })),
@@ -394,7 +417,11 @@ async fn run_loop(options: RunOptions) -> Result<RunSummary, RunError> {
             r = msop.recv_from(&mut mbuf) => {
                 if let Some(d) = datagram(r, &mbuf, packet_len, config.lidar.msop_port, lidar_source, clock.as_ref(), &mut summary) {
                     let d = Datagram { stamp: core.admit(d.stamp), ..d };
-                    if let Some(scan) = core.datagram(&d) { worker.submit(scan); }
+                    if let Some(scan) = core.datagram(&d) {
+                        scans_seen += 1;
+                        if let Some(v) = view.as_mut() && scans_seen % VIEW_SCAN_EVERY == 0 { v.scan(&scan); }
+                        worker.submit(scan);
+                    }
                     record(Item::Datagram(d));
                 }
             }
@@ -444,7 +471,18 @@ async fn run_loop(options: RunOptions) -> Result<RunSummary, RunError> {
                     if !worker.reset(*pose) { tracing::warn!("odometer reset queue full: a reset was dropped"); }
                 }
                 for e in &out.events {
-                    record(Item::Event(serde_json::to_string(e).unwrap_or_default()));
+                    let line = serde_json::to_string(e).unwrap_or_default();
+                    if let Some(v) = view.as_mut() { v.log(now, tracing::Level::INFO, &line); }
+                    record(Item::Event(line));
+                }
+                if let Some(v) = view.as_mut() {
+                    v.pose(&out.pose);
+                    v.mode(now, &name(&out.decision.mode), &name(&out.decision.source), out.decision.fix_quality);
+                    v.command(now, out.command);
+                    if !route_shown && let Some(r) = core.navigator().route() {
+                        v.route_of(now, r);
+                        route_shown = true;
+                    }
                 }
                 record(Item::Decision(out.decision.to_line()));
                 summary.mode = out.decision.mode;
@@ -509,6 +547,13 @@ async fn run_loop(options: RunOptions) -> Result<RunSummary, RunError> {
     summary.odometer_poses = counts.odometer_poses;
     summary.scans_skipped = odometry.dropped_inputs;
     summary.scan_to_pose_ms = scan_latency.p50_p99();
+    if let Some(v) = view.take() {
+        match v.finish() {
+            Ok(Some(path)) => tracing::info!("wrote {}", path.display()),
+            Ok(None) => {}
+            Err(e) => tracing::error!("the view: {e}"),
+        }
+    }
     if let Some(r) = recorder {
         let stats = r.finish();
         summary.recorder_drops = stats.dropped.load(Ordering::Relaxed);
@@ -519,6 +564,11 @@ async fn run_loop(options: RunOptions) -> Result<RunSummary, RunError> {
         Some(e) => Err(e),
         None => Ok(summary),
     }
+}
+
+/// A value's serde name (`"tracking"`, `"fused"`).
+fn name<T: Serialize>(v: &T) -> String {
+    serde_json::to_value(v).ok().and_then(|j| j.as_str().map(str::to_owned)).unwrap_or_default()
 }
 
 /// A received datagram, or `None` for one to drop (counted: the wrong size, a foreign sender).

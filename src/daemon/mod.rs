@@ -10,3 +10,4 @@ pub mod live;
 pub mod notify;
 pub mod replay;
 pub mod slot;
+pub mod view;
