@@ -1,8 +1,10 @@
 //! The LiDAR odometer: scans in, the sensor's pose in the odometer frame out.
 //!
 //! Per scan:
-//! 1. **Prediction** from a constant-velocity model: the motion of the last scan interval, scaled to
-//!    this one's length.
+//! 1. **Prediction** from a constant-velocity model: the mean motion over the last
+//!    [`MOTION_WINDOW`] scan intervals, scaled to this one's length. Over one interval alone the
+//!    registration's scan-to-scan noise (±1–2 cm, ±0.2° among an orchard's leaves, of a 3 cm step at
+//!    0.3 m/s) went into the prediction and into the next scan's deskew whole.
 //! 2. **Deskew** ([`super::deskew`]): each point moved into the sensor frame at the scan's end with
 //!    the predicted motion over the scan.
 //! 3. **Selection**: points within `[min_range_m, max_range_m]`; the ground found by
@@ -149,6 +151,9 @@ fn beyond(a: &Isometry3<f64>, b: &Isometry3<f64>, limit: (f64, f64)) -> bool {
     d.translation.vector.norm() > limit.0 || d.rotation.angle() > limit.1
 }
 
+/// Scan intervals the motion model averages over (0.5 s at 10 Hz).
+pub const MOTION_WINDOW: usize = 5;
+
 /// Scans failing registration in a row before the map is dropped and restarted at the prediction.
 const LOST_LIMIT: u32 = 3;
 
@@ -160,8 +165,11 @@ pub struct Odometer {
     params: OdometerParams,
     pool: Arc<ThreadPool>,
     pose: Isometry3<f64>,
-    /// Motion over the last scan interval (previous ← current) and that interval (ns).
+    /// Motion over the motion model's window (its oldest pose ← current) and that window's length
+    /// (ns).
     velocity: Option<(Isometry3<f64>, u64)>,
+    /// The last poses and their stamps, oldest first: the motion model's window.
+    trail: VecDeque<(Stamp, Isometry3<f64>)>,
     last_stamp: Option<Stamp>,
     keyframes: VecDeque<Keyframe>,
     map: Option<PreprocessedCloud>,
@@ -189,6 +197,7 @@ impl Odometer {
             pool: Arc::new(pool),
             pose,
             velocity: None,
+            trail: VecDeque::new(),
             last_stamp: None,
             keyframes: VecDeque::new(),
             map: None,
@@ -205,6 +214,7 @@ impl Odometer {
     pub fn reset(&mut self, pose: Isometry3<f64>) {
         self.pose = pose;
         self.velocity = None;
+        self.trail.clear();
         self.last_stamp = None;
         self.keyframes.clear();
         self.map = None;
@@ -241,7 +251,7 @@ impl Odometer {
         self.counts.scans += 1;
         let motion = self.predicted(scan.end);
         let duration_ns = scan.end.as_nanos().saturating_sub(scan.start.as_nanos());
-        let (source_points, all_points) = self.select(scan, &motion, duration_ns);
+        let (source_points, all_points) = self.select(scan, duration_ns);
         let needed = self.params.preprocess.neighbors.max(10);
         if source_points.len() < needed {
             return Err(OdometryError::TooFewPoints { found: source_points.len(), needed });
@@ -356,7 +366,16 @@ impl Odometer {
         if let Some(last) = self.last_stamp
             && stamp > last
         {
-            self.velocity = Some((self.pose.inverse() * pose, stamp.as_nanos() - last.as_nanos()));
+            if self.trail.is_empty() {
+                self.trail.push_back((last, self.pose));
+            }
+            self.trail.push_back((stamp, pose));
+            while self.trail.len() > MOTION_WINDOW + 1 {
+                self.trail.pop_front();
+            }
+            if let Some(&(t0, p0)) = self.trail.front() {
+                self.velocity = Some((p0.inverse() * pose, stamp.as_nanos() - t0.as_nanos()));
+            }
         }
         self.pose = pose;
         self.last_stamp = Some(stamp);
@@ -404,12 +423,7 @@ impl Odometer {
 
     /// The scan's points to register, deskewed, range-filtered, ground handled, downsampled.
     /// The second set is every point, for [`GroundHandling::Split`].
-    fn select(
-        &mut self,
-        scan: &Scan,
-        motion: &Isometry3<f64>,
-        duration_ns: u64,
-    ) -> (Vec<[f64; 3]>, Option<Vec<[f64; 3]>>) {
+    fn select(&mut self, scan: &Scan, duration_ns: u64) -> (Vec<[f64; 3]>, Option<Vec<[f64; 3]>>) {
         let p = &self.params;
         let (r0, r1) = (p.min_range_m * p.min_range_m, p.max_range_m * p.max_range_m);
         self.points.clear();
@@ -418,11 +432,12 @@ impl Odometer {
             d2 >= r0 && d2 <= r1
         }));
         if p.deskew && duration_ns > 0 {
-            // the motion over the scan: the predicted motion is over the interval between scan ends,
-            // which is the scan's own length for a sensor turning continuously
-            let interval = self.velocity.map_or(duration_ns, |(_, dt)| dt).max(1);
-            // (no motion model yet: the prediction is the identity, and so is this)
-            let over_scan = scale(motion, duration_ns as f64 / interval as f64);
+            // the motion over the scan: the motion model's, scaled to the scan's length (no motion
+            // model yet: the identity)
+            let over_scan = match self.velocity {
+                Some((v, dt)) if dt > 0 => scale(&v, duration_ns as f64 / dt as f64),
+                _ => Isometry3::identity(),
+            };
             deskew_to_end(&mut self.points, duration_ns, &over_scan);
         }
         self.xyz.clear();
