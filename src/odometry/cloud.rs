@@ -26,7 +26,7 @@ pub struct PreprocessParams {
 
 impl Default for PreprocessParams {
     fn default() -> Self {
-        PreprocessParams { voxel_m: 0.25, neighbors: 20, threads: 1 }
+        PreprocessParams { voxel_m: 0.25, neighbors: 10, threads: 1 }
     }
 }
 

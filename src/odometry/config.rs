@@ -68,7 +68,7 @@ impl Default for OdometryConfig {
     fn default() -> Self {
         OdometryConfig {
             voxel_m: 0.25,
-            neighbors: 20,
+            neighbors: 10,
             max_correspondence_m: 1.0,
             max_iterations: 20,
             rotation_eps_deg: 0.1,
