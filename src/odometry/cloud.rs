@@ -112,6 +112,12 @@ impl PreprocessedCloud {
         Ok(PreprocessedCloud { points, covariances, tree })
     }
 
+    /// A cloud from its parts: `points` and `covariances` in the leaf order of `tree`, which is
+    /// renumbered in that order (as [`PreprocessedCloud::from_points_with`] leaves them).
+    pub(crate) fn from_ordered(points: Vec<[f64; 3]>, covariances: Vec<Cov3>, tree: KdTree) -> PreprocessedCloud {
+        PreprocessedCloud { points: Arc::new(points), covariances: Arc::new(covariances), tree: Arc::new(tree) }
+    }
+
     pub fn len(&self) -> usize {
         self.points.len()
     }

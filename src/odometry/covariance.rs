@@ -174,6 +174,22 @@ where
     out
 }
 
+/// The regularised covariance at each of `queries` from its `k` nearest neighbours among `points`
+/// (whose tree is `tree`, renumbered in leaf order), on the calling thread: for points that are not
+/// in the tree, such as a scan's against a map it joins. Fewer than 3 neighbours give the identity.
+pub fn covariances_at(queries: &[[f64; 3]], points: &[[f64; 3]], tree: &KdTree, k: usize) -> Vec<Cov3> {
+    let mut nn = Vec::with_capacity(k + 2 * super::kdtree::LEAF_SIZE);
+    queries
+        .iter()
+        .map(|p| {
+            tree.knn(&[p[0] as f32, p[1] as f32, p[2] as f32], k, f32::INFINITY, &mut nn);
+            let neighbours = nn.iter().filter_map(|&(_, i)| points.get(i as usize).copied());
+            let cov = if nn.len() < 3 { None } else { neighbourhood_covariance(neighbours) };
+            cov.map_or([1.0, 0.0, 0.0, 1.0, 0.0, 1.0], |c| regularize_plane(&c))
+        })
+        .collect()
+}
+
 /// Appends the covariances of the points of `range` to `out`.
 fn covariances_of(points: &[[f64; 3]], tree: &KdTree, k: usize, range: Range<usize>, out: &mut Vec<Cov3>) {
     let mut nn = Vec::with_capacity(k + 2 * super::kdtree::LEAF_SIZE);
