@@ -187,7 +187,7 @@ fn empty_small_and_non_finite_clouds_are_typed_errors() {
     let few: Vec<[f64; 3]> = (0..5).map(|i| [i as f64, 0.0, 0.0]).collect();
     assert_eq!(
         PreprocessedCloud::from_raw(&few, &pre).unwrap_err(),
-        RegistrationError::TooFewPoints { found: 5, needed: 20 }
+        RegistrationError::TooFewPoints { found: 5, needed: pre.neighbors }
     );
     let mut bad = orchard_scene();
     bad[17][2] = f64::NAN;
