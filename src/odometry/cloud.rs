@@ -26,7 +26,7 @@ pub struct PreprocessParams {
 
 impl Default for PreprocessParams {
     fn default() -> Self {
-        PreprocessParams { voxel_m: 0.25, neighbors: 20, threads: 1 }
+        PreprocessParams { voxel_m: 0.25, neighbors: 10, threads: 1 }
     }
 }
 
@@ -110,6 +110,12 @@ impl PreprocessedCloud {
         let tree = Arc::new(tree);
         let covariances = Arc::new(estimate_covariances_with(&points, &tree, neighbors, par));
         Ok(PreprocessedCloud { points, covariances, tree })
+    }
+
+    /// A cloud from its parts: `points` and `covariances` in the leaf order of `tree`, which is
+    /// renumbered in that order (as [`PreprocessedCloud::from_points_with`] leaves them).
+    pub(crate) fn from_ordered(points: Vec<[f64; 3]>, covariances: Vec<Cov3>, tree: KdTree) -> PreprocessedCloud {
+        PreprocessedCloud { points: Arc::new(points), covariances: Arc::new(covariances), tree: Arc::new(tree) }
     }
 
     pub fn len(&self) -> usize {
