@@ -190,7 +190,8 @@ fn datagrams_from_another_sender_are_dropped_and_a_record_replays_the_same_decis
     let mut run = start_run(&rig, &["--record", rec.to_str().unwrap(), "--max-duration", "25"]);
     // a stranger on the MSOP port
     let config = std::fs::read_to_string(&rig.config).unwrap();
-    let msop: u16 = config.lines().find(|l| l.starts_with("msop_port")).unwrap().split('=').nth(1).unwrap().trim().parse().unwrap();
+    let msop: u16 =
+        config.lines().find(|l| l.starts_with("msop_port")).unwrap().split('=').nth(1).unwrap().trim().parse().unwrap();
     std::thread::sleep(Duration::from_secs(3));
     let stranger = UdpSocket::bind("127.0.0.2:0").unwrap();
     for _ in 0..10 {

@@ -98,7 +98,12 @@ pub struct NavCore {
 }
 
 impl NavCore {
-    pub fn new(config: &Config, route: GeoRoute, route_name: &str, time_base: Option<TimeBase>) -> Result<NavCore, String> {
+    pub fn new(
+        config: &Config,
+        route: GeoRoute,
+        route_name: &str,
+        time_base: Option<TimeBase>,
+    ) -> Result<NavCore, String> {
         let localizer = Localizer::new(&config.localizer, &config.vehicle, config.geo.zone.0, time_base);
         let nav = Navigator::new(localizer, route, route_name, &config.vehicle, &config.path, &config.control);
         Ok(NavCore {

@@ -51,7 +51,11 @@ pub enum Input {
 impl Input {
     pub fn t_ns(&self) -> u64 {
         match self {
-            Input::Quiet { t_ns } | Input::GnssEnd { t_ns } | Input::Odom { t_ns, .. } | Input::Tracks { t_ns, .. } | Input::Tick { t_ns } => *t_ns,
+            Input::Quiet { t_ns }
+            | Input::GnssEnd { t_ns }
+            | Input::Odom { t_ns, .. }
+            | Input::Tracks { t_ns, .. }
+            | Input::Tick { t_ns } => *t_ns,
         }
     }
 }
@@ -163,7 +167,10 @@ impl Files {
                 None => Ok(()),
             },
             Item::Datagram(d) => {
-                let src = Endpoint { mac: [0x40, 0x2c, 0x76, 0, 0, 1], addr: d.src.unwrap_or(SocketAddrV4::new(Ipv4Addr::UNSPECIFIED, 0)) };
+                let src = Endpoint {
+                    mac: [0x40, 0x2c, 0x76, 0, 0, 1],
+                    addr: d.src.unwrap_or(SocketAddrV4::new(Ipv4Addr::UNSPECIFIED, 0)),
+                };
                 let dst = Endpoint { mac: [0x02, 0, 0, 0, 0, 1], addr: SocketAddrV4::new(self.lidar_dst, d.dst_port) };
                 let at = Duration::from_nanos(self.time_base.unix_ns(d.stamp));
                 match &mut self.lidar {

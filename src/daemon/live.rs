@@ -245,10 +245,15 @@ async fn run_loop(options: RunOptions) -> Result<RunSummary, RunError> {
 
     let recorder = match &record {
         Some(dir) => {
-            let bind = if config.lidar.bind_address.is_unspecified() { Ipv4Addr::LOCALHOST } else { config.lidar.bind_address };
-            Some(Recorder::start(dir, time_base, "orchard-nav run", bind).map_err(|e| {
-                RunError::Setup(format!("cannot record into {}: {e}", dir.display()))
-            })?)
+            let bind = if config.lidar.bind_address.is_unspecified() {
+                Ipv4Addr::LOCALHOST
+            } else {
+                config.lidar.bind_address
+            };
+            Some(
+                Recorder::start(dir, time_base, "orchard-nav run", bind)
+                    .map_err(|e| RunError::Setup(format!("cannot record into {}: {e}", dir.display())))?,
+            )
         }
         None => None,
     };
@@ -273,13 +278,15 @@ async fn run_loop(options: RunOptions) -> Result<RunSummary, RunError> {
 
     // the motor driver, on its own thread
     let drive_clock: Arc<dyn Clock> = clock.clone();
-    let mut drive = crate::motor::driver::open(&config.motor, drive_clock).map_err(|e| RunError::Motor(e.to_string()))?;
+    let mut drive =
+        crate::motor::driver::open(&config.motor, drive_clock).map_err(|e| RunError::Motor(e.to_string()))?;
     let slot = Arc::new(CommandSlot::default());
     let motor_beat = Arc::new(Heartbeat::default());
     let motor_shared = Arc::new(MotorShared::default());
     let (tracks_tx, mut tracks_rx) = mpsc::channel::<(Stamp, TrackSpeeds)>(64);
     {
-        let (slot, beat, shared, stop, clock) = (slot.clone(), motor_beat.clone(), motor_shared.clone(), stop.clone(), clock.clone());
+        let (slot, beat, shared, stop, clock) =
+            (slot.clone(), motor_beat.clone(), motor_shared.clone(), stop.clone(), clock.clone());
         threads.motor = Some(std::thread::Builder::new().name("motor".into()).spawn(move || {
             let mut last_seq = 0;
             let mut last_answers = 0;
@@ -315,8 +322,13 @@ async fn run_loop(options: RunOptions) -> Result<RunSummary, RunError> {
     {
         let (gconfig, stop, clock, stats) = (config.gnss.clone(), stop.clone(), clock.clone(), gnss_stats.clone());
         threads.gnss = Some(std::thread::Builder::new().name("gnss".into()).spawn(move || {
-            let mut source =
-                SerialSource::new(SerialOpener::from_config(&gconfig), &gconfig, clock.as_ref(), stop.as_ref(), stats.as_ref());
+            let mut source = SerialSource::new(
+                SerialOpener::from_config(&gconfig),
+                &gconfig,
+                clock.as_ref(),
+                stop.as_ref(),
+                stats.as_ref(),
+            );
             while !stop.load(Ordering::Acquire) {
                 match source.next_chunk() {
                     Ok(chunk) => {
@@ -419,7 +431,7 @@ async fn run_loop(options: RunOptions) -> Result<RunSummary, RunError> {
                     let d = Datagram { stamp: core.admit(d.stamp), ..d };
                     if let Some(scan) = core.datagram(&d) {
                         scans_seen += 1;
-                        if let Some(v) = view.as_mut() && scans_seen % VIEW_SCAN_EVERY == 0 { v.scan(&scan); }
+                        if let Some(v) = view.as_mut() && scans_seen.is_multiple_of(VIEW_SCAN_EVERY) { v.scan(&scan); }
                         worker.submit(scan);
                     }
                     record(Item::Datagram(d));

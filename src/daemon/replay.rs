@@ -104,7 +104,11 @@ impl Inputs {
     fn next(&mut self) -> Result<Option<Input>, ReplayError> {
         let Some(r) = self.lines.as_mut() else { return Ok(None) };
         self.buf.clear();
-        let n = r.by_ref().take(MAX_INPUT_LINE as u64 + 1).read_line(&mut self.buf).map_err(|e| input_err(&self.path, e))?;
+        let n = r
+            .by_ref()
+            .take(MAX_INPUT_LINE as u64 + 1)
+            .read_line(&mut self.buf)
+            .map_err(|e| input_err(&self.path, e))?;
         if n == 0 {
             return Ok(None);
         }
@@ -183,7 +187,8 @@ pub fn replay(options: &ReplayOptions, progress: &mut dyn FnMut(f64)) -> Result<
     let mut last_anchor: u32 = 0;
     let period = Duration::from_millis(config.control.period_ms);
 
-    let out_err = |path: &Path, e: &dyn std::fmt::Display| ReplayError::Output { path: path.to_owned(), message: e.to_string() };
+    let out_err =
+        |path: &Path, e: &dyn std::fmt::Display| ReplayError::Output { path: path.to_owned(), message: e.to_string() };
     std::fs::create_dir_all(&options.out).map_err(|e| out_err(&options.out, &e))?;
     let mut decisions = AtomicFile::create(&decisions_path).map_err(|e| out_err(&decisions_path, &e))?;
     let mut events = AtomicFile::create(&events_path).map_err(|e| out_err(&events_path, &e))?;
@@ -351,8 +356,15 @@ pub fn replay(options: &ReplayOptions, progress: &mut dyn FnMut(f64)) -> Result<
                 }
                 Input::Tick { t_ns } => {
                     let t = core.admit(Stamp(t_ns));
-                    let line =
-                        tick(&mut core, t, &mut pending_resets, &mut decisions, &mut events, &decisions_path, &mut summary)?;
+                    let line = tick(
+                        &mut core,
+                        t,
+                        &mut pending_resets,
+                        &mut decisions,
+                        &mut events,
+                        &decisions_path,
+                        &mut summary,
+                    )?;
                     if let Some(r) = recorded.as_mut() {
                         recorded_line.clear();
                         if r.by_ref().take(MAX_INPUT_LINE as u64).read_line(&mut recorded_line).unwrap_or(0) > 0 {

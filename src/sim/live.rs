@@ -134,7 +134,8 @@ pub fn run_live(
     truth.push(vehicle.pose());
     let mut summary = LiveSummary::default();
     // the receiver tells the time of day as a real one does: the wall clock's, from the first step
-    let now_unix_s = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64());
+    let now_unix_s =
+        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64());
     gnss.set_start_unix_s(now_unix_s + STEP.as_secs_f64());
     let mut next = Instant::now() + STEP;
     let mut k: u64 = 0;
@@ -180,7 +181,7 @@ pub fn run_live(
                 p.cursor.s_m
             );
             f.write_all(line.as_bytes()).map_err(|e| SimError::Io { path: path.clone(), source: e })?;
-            if k % 100 == 0 {
+            if k.is_multiple_of(100) {
                 f.flush().map_err(|e| SimError::Io { path: path.clone(), source: e })?;
             }
         }
