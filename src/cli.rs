@@ -644,18 +644,7 @@ impl<T, E: Into<anyhow::Error>> Status<T> for Result<T, E> {
 
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
-    let level = match cli.verbose {
-        0 => tracing::Level::INFO,
-        1 => tracing::Level::DEBUG,
-        _ => tracing::Level::TRACE,
-    };
-    let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr());
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_max_level(level)
-        .with_target(false)
-        .with_ansi(ansi)
-        .init();
+    init_logging(cli.verbose);
     match dispatch(cli) {
         Ok(()) => ExitCode::from(Exit::Ok.code()),
         Err(f) => {
@@ -663,6 +652,46 @@ pub fn main() -> ExitCode {
             ExitCode::from(f.status.code())
         }
     }
+}
+
+/// The log's level: `-v` (debug), `-vv` (trace), else `RUST_LOG` when it names a level (`error`,
+/// `warn`, `info`, `debug`, `trace`; the most verbose one named, so `orchard_nav=debug` is debug),
+/// else info.
+fn log_level(verbose: u8, rust_log: Option<&str>) -> tracing::Level {
+    use tracing::Level;
+    match verbose {
+        0 => rust_log
+            .into_iter()
+            .flat_map(|v| v.split([',', '=', ' ']))
+            .filter_map(|w| w.trim().parse::<Level>().ok())
+            .max()
+            .unwrap_or(Level::INFO),
+        1 => Level::DEBUG,
+        _ => Level::TRACE,
+    }
+}
+
+/// Logs to stderr, or to the journal when stderr is the journal's stream (under systemd).
+fn init_logging(verbose: u8) {
+    let level = log_level(verbose, std::env::var("RUST_LOG").ok().as_deref());
+    if std::env::var_os("JOURNAL_STREAM").is_some()
+        && let Ok(journald) = tracing_journald::layer()
+    {
+        use tracing_subscriber::layer::SubscriberExt as _;
+        use tracing_subscriber::util::SubscriberInitExt as _;
+        tracing_subscriber::registry()
+            .with(tracing_subscriber::filter::LevelFilter::from_level(level))
+            .with(journald)
+            .init();
+        return;
+    }
+    let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_max_level(level)
+        .with_target(false)
+        .with_ansi(ansi)
+        .init();
 }
 
 /// An error and its causes, each said once: a cause whose text the message already holds (an error
@@ -725,6 +754,16 @@ fn refuse_config(config: Option<&std::path::Path>, command: &str, why: &str) -> 
 mod tests {
     use super::*;
     use clap::CommandFactory;
+
+    #[test]
+    fn rust_log_names_the_level() {
+        use tracing::Level;
+        assert_eq!(log_level(0, None), Level::INFO);
+        assert_eq!(log_level(0, Some("debug")), Level::DEBUG);
+        assert_eq!(log_level(0, Some("warn,orchard_nav=trace")), Level::TRACE);
+        assert_eq!(log_level(0, Some("nonsense")), Level::INFO);
+        assert_eq!(log_level(2, Some("error")), Level::TRACE);
+    }
 
     #[test]
     fn the_command_line_definition_is_consistent() {
