@@ -431,7 +431,14 @@ impl Fused {
         out.events.push(LocEvent::OdometerReset { t_s: now.as_secs_f64(), reason });
     }
 
-    fn use_fix(&mut self, f: &FixObs, pose: Pose2, tilt: (f64, f64), sigma_m: f64) {
+    /// The antenna's position predicted from `pose` (lever arm at `tilt`) against the fix: the
+    /// innovation, its Jacobian, and the levelled lever arm.
+    fn fix_innovation(
+        &self,
+        f: &FixObs,
+        pose: Pose2,
+        tilt: (f64, f64),
+    ) -> (Vector2<f64>, SMatrix<f64, 2, N>, Vector3<f64>) {
         let lever = self.mounting.antenna_level_m(tilt.0, tilt.1);
         let (s, c) = pose.yaw_rad.sin_cos();
         let arm = Vector2::new(c * lever.x - s * lever.y, s * lever.x + c * lever.y);
@@ -441,6 +448,11 @@ impl Fused {
         h[(1, PY)] = 1.0;
         h[(0, TH)] = -arm.y;
         h[(1, TH)] = arm.x;
+        (y, h, lever)
+    }
+
+    fn use_fix(&mut self, f: &FixObs, pose: Pose2, tilt: (f64, f64), sigma_m: f64) {
+        let (y, h, lever) = self.fix_innovation(f, pose, tilt);
         let r = Matrix2::identity() * sigma_m * sigma_m;
         self.correct(&y, &h, &r);
         if let Some(z) = f.antenna_z_m {
@@ -451,15 +463,7 @@ impl Fused {
     fn rtk_fix(&mut self, f: &FixObs, out: &mut Outbox) {
         let Some(pose) = self.pose_for(f.time) else { return };
         let tilt = f.tilt.unwrap_or((self.tilt.roll_rad, self.tilt.pitch_rad));
-        let lever = self.mounting.antenna_level_m(tilt.0, tilt.1);
-        let (s, c) = pose.yaw_rad.sin_cos();
-        let arm = Vector2::new(c * lever.x - s * lever.y, s * lever.x + c * lever.y);
-        let y = f.antenna - (Vector2::new(pose.x_m, pose.y_m) + arm);
-        let mut h = SMatrix::<f64, 2, N>::zeros();
-        h[(0, PX)] = 1.0;
-        h[(1, PY)] = 1.0;
-        h[(0, TH)] = -arm.y;
-        h[(1, TH)] = arm.x;
+        let (y, h, _) = self.fix_innovation(f, pose, tilt);
         let sigma = f.sigma_m * self.p_.rtk_sigma_scale;
         let r = Matrix2::identity() * sigma * sigma;
         let d2 = self.chi2(&y, &h, &r);

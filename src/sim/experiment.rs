@@ -415,6 +415,29 @@ fn color(method: Method) -> &'static str {
     }
 }
 
+/// One series per run against time: `value` of each sample (`None`: not plotted).
+fn over_time(
+    runs: &[&LoopRun],
+    title: &str,
+    y_label: &str,
+    style: Style,
+    value: impl Fn(&TickSample) -> Option<f64>,
+) -> Panel {
+    Panel {
+        title: title.into(),
+        x_label: "t (s)".into(),
+        y_label: y_label.into(),
+        equal_aspect: false,
+        series: runs
+            .iter()
+            .map(|r| {
+                let points = r.samples.iter().filter_map(|s| value(s).map(|v| (s.t_s, v))).collect();
+                Series::new(r.method.name(), color(r.method), style, points)
+            })
+            .collect(),
+    }
+}
+
 /// The figures of one scenario and seed: `(file name, SVG)`.
 pub fn figures(label: &str, seed: u64, runs: &[&LoopRun]) -> Vec<(String, String)> {
     let mut out = Vec::new();
@@ -445,59 +468,14 @@ pub fn figures(label: &str, seed: u64, runs: &[&LoopRun]) -> Vec<(String, String
     }
     out.push((format!("{stem}-map.svg"), render(&[map], 1000.0, 520.0)));
     // Fig. 14: lateral deviation along the route; Fig. 16: position error against time
-    let lateral = Panel {
-        title: "true lateral deviation from the route".into(),
-        x_label: "t (s)".into(),
-        y_label: "deviation (m)".into(),
-        equal_aspect: false,
-        series: runs
-            .iter()
-            .map(|r| {
-                Series::new(
-                    r.method.name(),
-                    color(r.method),
-                    Style::Line,
-                    r.samples.iter().map(|s| (s.t_s, s.lateral_m)).collect(),
-                )
-            })
-            .collect(),
-    };
-    let error = Panel {
-        title: "position error of the estimate".into(),
-        x_label: "t (s)".into(),
-        y_label: "error (m)".into(),
-        equal_aspect: false,
-        series: runs
-            .iter()
-            .map(|r| {
-                Series::new(
-                    r.method.name(),
-                    color(r.method),
-                    Style::Line,
-                    r.samples.iter().map(|s| (s.t_s, s.error_m)).collect(),
-                )
-            })
-            .collect(),
-    };
+    let lateral =
+        over_time(runs, "true lateral deviation from the route", "deviation (m)", Style::Line, |s| Some(s.lateral_m));
+    let error = over_time(runs, "position error of the estimate", "error (m)", Style::Line, |s| Some(s.error_m));
     out.push((format!("{stem}-lateral-error.svg"), render(&[lateral, error], 1000.0, 300.0)));
     // under the net: the error there, and the mode/RTK timeline
-    let net_error = Panel {
-        title: "under the net: position error".into(),
-        x_label: "t (s)".into(),
-        y_label: "error (m)".into(),
-        equal_aspect: false,
-        series: runs
-            .iter()
-            .map(|r| {
-                Series::new(
-                    r.method.name(),
-                    color(r.method),
-                    Style::Dots,
-                    r.samples.iter().filter(|s| s.under_net).map(|s| (s.t_s, s.error_m)).collect(),
-                )
-            })
-            .collect(),
-    };
+    let net_error = over_time(runs, "under the net: position error", "error (m)", Style::Dots, |s| {
+        s.under_net.then_some(s.error_m)
+    });
     let quality_level = |q: FixQuality| match q {
         FixQuality::RtkFixed => 4.0,
         FixQuality::RtkFloat => 3.0,
