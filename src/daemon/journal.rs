@@ -264,12 +264,10 @@ impl Recorder {
     }
 
     /// Writes what is queued and closes the files.
-    pub fn finish(mut self) -> Arc<RecorderStats> {
-        self.tx = None;
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
-        self.stats.clone()
+    pub fn finish(self) -> Arc<RecorderStats> {
+        let stats = self.stats.clone();
+        drop(self); // closes the queue and joins the writer
+        stats
     }
 }
 

@@ -299,7 +299,7 @@ pub fn replay(options: &ReplayOptions, progress: &mut dyn FnMut(f64)) -> Result<
                 }
             }
             Next::OdomDue(t) => {
-                let t = core.admit(t);
+                core.admit(t);
                 if let Some(scan) = due.pop_front() {
                     while let Some(p) = pending_resets.pop_front() {
                         odometer.reset(p);
@@ -307,7 +307,6 @@ pub fn replay(options: &ReplayOptions, progress: &mut dyn FnMut(f64)) -> Result<
                     match odometer.process(&scan) {
                         Ok(mut pose) => {
                             pose.stamp = scan.end;
-                            let _ = t;
                             core.odom(&pose);
                         }
                         Err(_) => core.odom_failed(),
