@@ -129,6 +129,26 @@ pub enum Command {
     /// saw it (its ticks, the scans its odometer took, when their poses came back), and the replay
     /// says how many of the run's decisions it reproduced.
     Replay(ReplayArgs),
+    /// Check each device of the configuration in a few seconds, the three at once: the GNSS port
+    /// (bytes, sentences, fix rate and quality, the INS heading), the LiDAR (packets, from whom, the
+    /// model, scan rate, loss) and the motor driver (answers, both channels enabled at zero speed and
+    /// disabled again, faults). Says what is missing or wrong; exit status 1 if a device cannot be
+    /// used. Stop the service first: it holds the ports.
+    Doctor(DoctorArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct DoctorArgs {
+    /// Listen to each device this long (seconds).
+    #[arg(long, default_value_t = 3.0, value_parser = doctor_seconds)]
+    pub seconds: f64,
+    /// Print the findings as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn doctor_seconds(s: &str) -> Result<f64, String> {
+    number(s, 0.5, 60.0, "seconds")
 }
 
 #[derive(Debug, Args)]
@@ -736,6 +756,7 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
         }
         Command::Run(a) => cmd::run::run(&a, cmd::load_config(config)?),
         Command::Replay(a) => cmd::replay::run(&a, cmd::load_config(config)?),
+        Command::Doctor(a) => cmd::doctor::run(&a, &cmd::load_config(config)?),
     }
 }
 

@@ -247,3 +247,61 @@ fn the_daemon_drives_a_lane_and_a_u_turn_within_the_open_sky_goal() {
     assert!(log.contains(r#""reason":"arrived""#), "{log}");
     assert!(max < 0.10 && mean < 0.03, "max {max} mean {mean}");
 }
+
+fn doctor(config: &Path) -> (bool, String) {
+    let out = Command::new(BIN).arg("--config").arg(config).args(["doctor", "--seconds", "2"]).output().unwrap();
+    let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    (out.status.success(), text)
+}
+
+#[test]
+fn doctor_finds_every_twin_working_and_names_what_is_wrong() {
+    let rig = rig();
+    let (ok, text) = doctor(&rig.config);
+    assert!(ok, "{text}");
+    for line in [
+        "GNSS receiver (",
+        "fix quality: RTK fixed",
+        "INS heading present and valid",
+        "the packets are RS-LiDAR-16's",
+        "both channels enable at zero speed",
+        "disabled again, confirmed",
+    ] {
+        assert!(text.contains(line), "`{line}` missing from:\n{text}");
+    }
+    assert!(!text.contains("FAIL"), "{text}");
+    // the tracks were held, not moved
+    let progress = truth(&rig).last().map_or(0.0, |r| r.2);
+    assert!(progress < 0.005, "doctor moved the vehicle {progress} m");
+
+    // the LiDAR's packets from an address the configuration does not name, a motor port that is gone
+    let config = std::fs::read_to_string(&rig.config).unwrap();
+    let text = config
+        .replace("source_address = \"127.0.0.1\"", "source_address = \"10.9.8.7\"")
+        .replace(&format!("port = \"{}\"", rig.motor), "port = \"/nonexistent/ttyCAN\"");
+    let bad = rig.dir.path().join("bad.toml");
+    std::fs::write(&bad, text).unwrap();
+    let (ok, text) = doctor(&bad);
+    assert!(!ok, "{text}");
+    assert!(text.contains("source_address is 10.9.8.7") && text.contains("from 127.0.0.1"), "{text}");
+    assert!(text.contains("/nonexistent/ttyCAN"), "{text}");
+    assert!(text.contains("not ready: LiDAR, motor driver"), "{text}");
+}
+
+#[test]
+fn doctor_with_no_device_says_what_is_missing_for_each() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("c.toml");
+    let (msop, difop) = (free_port(), free_port());
+    std::fs::write(
+        &config,
+        format!("[gnss]\nport = \"/nonexistent/gnss\"\n[motor]\nport = \"/nonexistent/can\"\n[lidar]\nmsop_port = {msop}\ndifop_port = {difop}\n"),
+    )
+    .unwrap();
+    let (ok, text) = doctor(&config);
+    assert!(!ok, "{text}");
+    assert!(text.contains("cannot open /nonexistent/gnss"), "{text}");
+    assert!(text.contains("no datagram in"), "{text}");
+    assert!(text.contains("cannot open the motor serial port `/nonexistent/can`"), "{text}");
+    assert!(text.contains("not ready: GNSS receiver, LiDAR, motor driver"), "{text}");
+}

@@ -4,6 +4,7 @@
 pub mod align;
 pub mod check_config;
 pub mod control;
+pub mod doctor;
 pub mod evaluate;
 pub mod experiment;
 pub mod geo;

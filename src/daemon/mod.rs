@@ -5,6 +5,7 @@
 //! unit, the udev rules and the install notes that go with it.
 
 pub mod core;
+pub mod doctor;
 pub mod journal;
 pub mod live;
 pub mod notify;
