@@ -117,7 +117,7 @@ impl Default for ControlConfig {
             pivot_exit_heading_deg: 10.0,
             off_route_limit_m: 1.5,
             max_pose_sigma95_m: 0.30,
-            max_pose_age_s: 1.0,
+            max_pose_age_s: 0.5,
         }
     }
 }

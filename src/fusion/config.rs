@@ -125,7 +125,7 @@ impl Default for LocalizerConfig {
             rtk_rejoin_s: 10.0,
             odom_sigma_along_m: 0.02,
             odom_sigma_cross_m: 0.008,
-            odom_sigma_yaw_deg: 0.1,
+            odom_sigma_yaw_deg: 0.2,
             odom_degenerate_factor: 4.0,
             odom_drift_m_per_sqrt_m: 0.012,
             odom_drift_yaw_deg_per_sqrt_m: 0.02,

@@ -78,6 +78,14 @@ const SPEED_ERROR_CORRELATION_S: f64 = 1.0;
 const REANCHOR_SIGMA_M: f64 = 0.03;
 /// Two rejected RTK fixes "agree" when their innovations differ by less than this (m).
 const REJOIN_AGREEMENT_M: f64 = 0.10;
+/// The odometer's noise is matched to its innovations: the mean χ² per degree of freedom over about
+/// this many scans scales its σ², of the position and of the yaw apart (never below the configured
+/// σ, at most [`ODOM_NOISE_MAX_SCALE`] times its σ²).
+const ODOM_NOISE_SCANS: f64 = 20.0;
+const ODOM_NOISE_MAX_SCALE: f64 = 25.0;
+/// One scan's χ² per degree of freedom counts at most this much in that mean (a single bad scan
+/// does not blind it).
+const ODOM_NOISE_MAX_SAMPLE: f64 = 30.0;
 
 fn secs(d: Duration) -> f64 {
     d.as_secs_f64()
@@ -196,6 +204,9 @@ pub struct Fused {
     degenerate_scans: u32,
     failed_scans: u32,
     last_scan_used: Option<Stamp>,
+    /// The means of the odometer's recent innovations' χ² per degree of freedom against its
+    /// configured noise, position and yaw: the factors their σ² are scaled by.
+    odom_noise_scale: Vector2<f64>,
     counters: FusedCounters,
 }
 
@@ -255,6 +266,7 @@ impl Fused {
             degenerate_scans: 0,
             failed_scans: 0,
             last_scan_used: None,
+            odom_noise_scale: Vector2::new(1.0, 1.0),
             counters: FusedCounters::default(),
         }
     }
@@ -601,6 +613,29 @@ impl Fused {
         let mut r = Matrix3::zeros();
         r.fixed_view_mut::<2, 2>(0, 0).copy_from(&rp);
         r[(2, 2)] = self.p_.odom_yaw_rad.powi(2);
+        // covariance matching: the configured σ is the odometer's on a good scene; where its
+        // innovations say it is noisier (rough ground shakes the sensor, a sparse row), its σ²
+        // follows them, so that a noisy odometer is used with its noise rather than refused. The
+        // position and the yaw are matched apart: a shaken sensor errs in yaw long before it errs
+        // across the row.
+        let s = h * self.p * h.transpose() + r;
+        let yp = Vector2::new(y.x, y.y);
+        let nis_p = s
+            .fixed_view::<2, 2>(0, 0)
+            .into_owned()
+            .try_inverse()
+            .map_or(ODOM_NOISE_MAX_SAMPLE, |si| (yp.transpose() * si * yp)[(0, 0)] / 2.0);
+        let nis_yaw = if s[(2, 2)] > 0.0 { y.z * y.z / s[(2, 2)] } else { ODOM_NOISE_MAX_SAMPLE };
+        let nis = Vector2::new(nis_p, nis_yaw).map(|v| v.min(ODOM_NOISE_MAX_SAMPLE));
+        self.odom_noise_scale += (nis - self.odom_noise_scale) / ODOM_NOISE_SCANS;
+        let scale = self.odom_noise_scale.map(|v| v.clamp(1.0, ODOM_NOISE_MAX_SCALE));
+        let mut r = r;
+        for i in 0..2 {
+            for j in 0..2 {
+                r[(i, j)] *= scale.x;
+            }
+        }
+        r[(2, 2)] *= scale.y;
         let d2 = self.chi2(&y, &h, &r);
         if d2 > GATE_ODOM {
             self.counters.scans_rejected += 1;
