@@ -419,6 +419,34 @@ pub struct SimVehicleArgs {
     /// Write the scenario's route here as GeoJSON (what `run --route` takes).
     #[arg(long)]
     pub route_out: Option<PathBuf>,
+    /// Keep a symbolic link here to the GNSS receiver's terminal, pointing at the new one when it
+    /// is plugged back in (as a udev rule keeps /dev/gnss); give this path as [gnss] port.
+    #[arg(long)]
+    pub gnss_link: Option<PathBuf>,
+    /// Play a device fault, at simulated seconds since the start (repeatable):
+    /// gnss-reopen@T+D (the receiver unplugged at T, plugged back in D s later), lidar-off@T+D (no
+    /// packets for D s), motor-gone@T (the motor adapter gone for good; the tracks stop).
+    #[arg(long = "fault", value_name = "FAULT", value_parser = fault)]
+    pub faults: Vec<orchard_nav::sim::live::Fault>,
+}
+
+fn fault(s: &str) -> Result<orchard_nav::sim::live::Fault, String> {
+    use orchard_nav::sim::live::Fault;
+    let (kind, when) = s.split_once('@').ok_or_else(|| format!("`{}`: expected KIND@T[+D]", excerpt(s)))?;
+    let (at, len) = match when.split_once('+') {
+        Some((a, d)) => (a, Some(d)),
+        None => (when, None),
+    };
+    let at_s = number(at, 0.0, 86_400.0, "seconds")?;
+    let for_s = len.map(|d| above(d, 0.0, 86_400.0, "seconds")).transpose()?;
+    match (kind, for_s) {
+        ("gnss-reopen", Some(for_s)) => Ok(Fault::GnssReopen { at_s, for_s }),
+        ("lidar-off", Some(for_s)) => Ok(Fault::LidarOff { at_s, for_s }),
+        ("motor-gone", None) => Ok(Fault::MotorGone { at_s }),
+        ("gnss-reopen" | "lidar-off", None) => Err(format!("`{kind}` needs a length: {kind}@T+D")),
+        ("motor-gone", Some(_)) => Err("`motor-gone` is for good: motor-gone@T".into()),
+        _ => Err(format!("`{}`: the faults are gnss-reopen, lidar-off, motor-gone", excerpt(kind))),
+    }
 }
 
 /// Arguments of `orchard-nav align`; unset options take the values of the configuration's `odometry` section.

@@ -70,6 +70,25 @@ fn reset_clears_the_keyframes_and_the_next_pose_is_the_one_given() {
 }
 
 #[test]
+fn after_a_gap_in_the_scans_the_odometer_restarts_where_it_was_with_a_new_anchor() {
+    let params = OdometerParams { ground: GroundHandling::Keep, deskew: false, ..OdometerParams::default() };
+    let mut odometer = Odometer::new(params, Isometry3::identity());
+    let mut last = None;
+    for k in 1..=3u64 {
+        last = Some(odometer.process(&corridor_scan(k * 100_000_000, k)).unwrap());
+    }
+    let before = last.unwrap();
+    // a scan 0.9 s after the last one is bridged; one 1.5 s after the next is not
+    let bridged = odometer.process(&corridor_scan(1_200_000_000, 4)).unwrap();
+    assert_eq!((bridged.anchor, odometer.counts().gap_restarts), (before.anchor, 0));
+    let after = odometer.process(&corridor_scan(2_700_000_000, 5)).unwrap();
+    assert_eq!(after.anchor, before.anchor + 1, "a gap of 1.5 s starts a new anchor");
+    assert!(after.keyframe && odometer.keyframes() == 1, "the map starts afresh");
+    assert!((after.pose.translation.vector - bridged.pose.translation.vector).norm() < 1e-9, "where it was");
+    assert_eq!(odometer.counts().gap_restarts, 1);
+}
+
+#[test]
 fn the_odometer_follows_the_simulated_vehicle_in_a_lane() {
     let tmp = tempfile::tempdir().unwrap();
     let rec = tmp.path().join("rec");

@@ -233,6 +233,10 @@ fn odometry(
                 run.no_pose += 1;
                 tracing::warn!("scan {}: {e}", run.scans);
             }
+            Err(e @ OdometryError::PartialFirstScan { .. }) => {
+                run.no_pose += 1;
+                tracing::debug!("scan {}: {e}", run.scans);
+            }
         }
         if run.poses.is_multiple_of(200) && run.poses > 0 {
             let p = odometer.pose().translation.vector;

@@ -89,6 +89,8 @@ pub enum EndReason {
     Signal,
     Duration,
     Arrived,
+    /// A device or a thread failed (the error says which).
+    Failed,
 }
 
 /// What the run did.
@@ -101,6 +103,8 @@ pub struct RunSummary {
     /// Control-tick lateness, p50 and p99 (ms).
     pub tick_late_ms: [f64; 2],
     pub fixes: u64,
+    /// Times the GNSS port was opened again after it had failed or been unplugged.
+    pub gnss_reconnects: u64,
     pub scans: u64,
     pub odometer_poses: u64,
     /// Scans the odometer did not take (a newer one replaced them in its slot).
@@ -377,6 +381,7 @@ async fn run_loop(options: RunOptions) -> Result<RunSummary, RunError> {
         missed_ticks: 0,
         tick_late_ms: [0.0; 2],
         fixes: 0,
+        gnss_reconnects: 0,
         scans: 0,
         odometer_poses: 0,
         scans_skipped: 0,
@@ -552,9 +557,13 @@ async fn run_loop(options: RunOptions) -> Result<RunSummary, RunError> {
     let odometry = worker.stop();
     let counts = core.counts().clone();
     summary.seconds = clock.now().saturating_since(started).as_secs_f64();
+    if failure.is_some() {
+        summary.reason = EndReason::Failed;
+    }
     summary.ticks = counts.ticks;
     summary.tick_late_ms = late.p50_p99();
     summary.fixes = counts.fixes;
+    summary.gnss_reconnects = gnss_stats.reconnects.load(Ordering::Relaxed);
     summary.scans = counts.scans;
     summary.odometer_poses = counts.odometer_poses;
     summary.scans_skipped = odometry.dropped_inputs;

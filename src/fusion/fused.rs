@@ -629,7 +629,6 @@ impl Fused {
         let nis = Vector2::new(nis_p, nis_yaw).map(|v| v.min(ODOM_NOISE_MAX_SAMPLE));
         self.odom_noise_scale += (nis - self.odom_noise_scale) / ODOM_NOISE_SCANS;
         let scale = self.odom_noise_scale.map(|v| v.clamp(1.0, ODOM_NOISE_MAX_SCALE));
-        let mut r = r;
         for i in 0..2 {
             for j in 0..2 {
                 r[(i, j)] *= scale.x;

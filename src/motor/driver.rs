@@ -35,11 +35,22 @@ pub struct Driver<P: Protocol, L: Link<Tx = P::Tx, Rx = P::Rx>> {
     clock: Arc<dyn Clock>,
     shutdown_timeout: Duration,
     last_reopen: Option<Stamp>,
+    io_log: IoLog,
+}
+
+/// I/O errors are logged at most this often.
+const IO_LOG_PERIOD: Duration = Duration::from_secs(1);
+
+/// When an I/O error was last logged, and how many came since.
+#[derive(Debug, Default)]
+struct IoLog {
+    last: Option<Stamp>,
+    unreported: u64,
 }
 
 impl<P: Protocol, L: Link<Tx = P::Tx, Rx = P::Rx>> Driver<P, L> {
     pub fn new(machine: DriveMachine<P>, link: L, clock: Arc<dyn Clock>, shutdown_timeout: Duration) -> Driver<P, L> {
-        Driver { machine, link, clock, shutdown_timeout, last_reopen: None }
+        Driver { machine, link, clock, shutdown_timeout, last_reopen: None, io_log: IoLog::default() }
     }
 
     pub fn link(&self) -> &L {
@@ -47,9 +58,20 @@ impl<P: Protocol, L: Link<Tx = P::Tx, Rx = P::Rx>> Driver<P, L> {
     }
 
     fn io_error(&mut self, what: &str, e: &io::Error) {
-        tracing::warn!(%e, "motor link: {what} failed");
         self.machine.io_error();
         let now = self.clock.now();
+        // a dead adapter fails every turn: said once a second, with the count, not hundreds of times
+        if self.io_log.last.is_none_or(|t| now.saturating_since(t) >= IO_LOG_PERIOD) {
+            let more = std::mem::take(&mut self.io_log.unreported);
+            if more > 0 {
+                tracing::warn!(%e, "motor link: {what} failed ({more} more I/O errors since the last report)");
+            } else {
+                tracing::warn!(%e, "motor link: {what} failed");
+            }
+            self.io_log.last = Some(now);
+        } else {
+            self.io_log.unreported += 1;
+        }
         if self.last_reopen.is_none_or(|t| now.saturating_since(t) >= REOPEN_PERIOD) {
             self.last_reopen = Some(now);
             match self.link.reopen() {

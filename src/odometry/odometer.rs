@@ -125,6 +125,8 @@ pub enum OdometryError {
     TooFewPoints { found: usize, needed: usize },
     #[error(transparent)]
     Registration(#[from] RegistrationError),
+    #[error("a partial sweep ({points} points) cannot begin the map; waiting for a whole one")]
+    PartialFirstScan { points: usize },
 }
 
 #[derive(Debug, Clone)]
@@ -234,8 +236,16 @@ pub struct OdometerCounts {
     pub keyframes: u64,
     pub degenerate: u64,
     pub failed: u64,
+    /// Resets, asked for ([`Odometer::reset`]) or made after a gap in the scans.
     pub resets: u64,
+    /// Restarts after a gap in the scans longer than [`MAX_SCAN_GAP`].
+    pub gap_restarts: u64,
 }
+
+/// Scans further apart than this (a silent sensor, a cable pulled and put back) restart the
+/// odometer where it was, with a new anchor: the motion model cannot bridge the gap, and
+/// registering against a map left metres behind finds a wrong match in a row of look-alike trees.
+pub const MAX_SCAN_GAP: std::time::Duration = std::time::Duration::from_secs(1);
 
 /// (m, rad): how far from the prediction an unconverged registration may land and still be used.
 const UNCONVERGED_JUMP: (f64, f64) = (0.1, 0.035);
@@ -343,7 +353,18 @@ impl Odometer {
 
     /// Processes one scan.
     pub fn process(&mut self, scan: &Scan) -> Result<OdomPose, OdometryError> {
+        if let Some(last) = self.last_stamp
+            && scan.end.saturating_since(last) > MAX_SCAN_GAP
+        {
+            self.reset(self.pose);
+            self.counts.gap_restarts += 1;
+        }
         self.counts.scans += 1;
+        if self.map.is_none() && !scan.complete {
+            // a map begun on a sliver of a sweep (the first packets after a start or a gap) misleads
+            // every registration until the next keyframe: the first keyframe is a whole sweep
+            return Err(OdometryError::PartialFirstScan { points: scan.points.len() });
+        }
         let motion = self.predicted(scan.end);
         let duration_ns = scan.end.as_nanos().saturating_sub(scan.start.as_nanos());
         let (source_points, all_points) = self.select(scan, duration_ns);

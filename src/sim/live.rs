@@ -78,6 +78,50 @@ pub struct LiveFiles {
     pub truth: Option<std::path::PathBuf>,
     /// The scenario's route as GeoJSON (latitude/longitude), what `run --route` takes.
     pub route: Option<std::path::PathBuf>,
+    /// A symbolic link to the GNSS receiver's pseudo-terminal, kept pointing at the current one (as
+    /// a udev rule keeps `/dev/gnss` on a receiver that is unplugged and plugged back in).
+    pub gnss_link: Option<std::path::PathBuf>,
+}
+
+/// A device fault played during a live run, at simulated seconds since the first step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Fault {
+    /// The GNSS receiver unplugged at `at_s` (its pseudo-terminal closed, the link removed) and
+    /// plugged back in `for_s` later (a new pseudo-terminal, the link pointing at it).
+    GnssReopen { at_s: f64, for_s: f64 },
+    /// The LiDAR sends nothing from `at_s` for `for_s`.
+    LidarOff { at_s: f64, for_s: f64 },
+    /// The motor driver's adapter gone at `at_s`, for good (its pseudo-terminal closed); the tracks
+    /// stop, as a driver without power stops them.
+    MotorGone { at_s: f64 },
+}
+
+impl Fault {
+    fn active(at_s: f64, for_s: f64, t_s: f64) -> bool {
+        t_s >= at_s && t_s < at_s + for_s
+    }
+}
+
+/// Points `link` at `target`, replacing what was there in one step.
+fn point_link(link: &std::path::Path, target: &str) -> std::io::Result<()> {
+    let tmp = link.with_extension("new-link");
+    let _ = std::fs::remove_file(&tmp);
+    std::os::unix::fs::symlink(target, &tmp)?;
+    std::fs::rename(&tmp, link)
+}
+
+type GnssPty = (serialport::TTYPort, serialport::TTYPort, String);
+
+/// A new GNSS pseudo-terminal: (master, slave, the slave's path).
+fn gnss_pty() -> Result<GnssPty, SimError> {
+    let (mut master, slave) = serialport::TTYPort::pair()
+        .map_err(|e| SimError::Io { path: "pseudo-terminal".into(), source: std::io::Error::from(e) })?;
+    let tty = serialport::SerialPort::name(&slave).unwrap_or_default();
+    // a receiver talks whether or not anyone listens: when nobody reads the terminal and its buffer
+    // is full, the epoch is lost instead of the loop waiting
+    serialport::SerialPort::set_timeout(&mut master, Duration::from_millis(1))
+        .map_err(|e| SimError::Io { path: tty.clone().into(), source: std::io::Error::from(e) })?;
+    Ok((master, slave, tty))
 }
 
 /// Runs until `stop` is set or `duration` of simulated time has passed (counted from the first
@@ -91,6 +135,7 @@ pub fn run_live(
     difop: SocketAddr,
     duration: Option<Duration>,
     files: &LiveFiles,
+    faults: &[Fault],
     stop: &AtomicBool,
     progress: &LiveProgress,
     on_ready: &mut dyn FnMut(&Endpoints),
@@ -119,16 +164,16 @@ pub fn run_live(
     let start = vehicle.pose().position;
     lidar.index().sample_ground_around(start.x, start.y, s.lidar.max_range_m.min(GROUND_WARM_M));
 
-    let (mut gnss_master, gnss_slave) = serialport::TTYPort::pair()
-        .map_err(|e| SimError::Io { path: "pseudo-terminal".into(), source: std::io::Error::from(e) })?;
-    let gnss_tty = serialport::SerialPort::name(&gnss_slave).unwrap_or_default();
-    // a receiver talks whether or not anyone listens: when nobody reads the terminal and its buffer
-    // is full, the epoch is lost instead of the loop waiting
-    serialport::SerialPort::set_timeout(&mut gnss_master, Duration::from_millis(1))
-        .map_err(|e| SimError::Io { path: gnss_tty.clone().into(), source: std::io::Error::from(e) })?;
-    let mut twin = spawn_keya_pty(motor, clock.clone()).map_err(io("motor pseudo-terminal"))?;
+    let mut gnss_port = Some(gnss_pty()?);
+    let mut gnss_tty = gnss_port.as_ref().map(|p| p.2.clone()).unwrap_or_default();
+    if let Some(link) = &files.gnss_link {
+        point_link(link, &gnss_tty).map_err(|e| SimError::Io { path: link.clone(), source: e })?;
+        gnss_tty = link.display().to_string();
+    }
+    let twin = spawn_keya_pty(motor, clock.clone()).map_err(io("motor pseudo-terminal"))?;
     let socket = UdpSocket::bind(("0.0.0.0", 0)).map_err(io("UDP socket"))?;
     on_ready(&Endpoints { gnss_tty, motor_tty: twin.path().to_owned(), msop, difop });
+    let mut twin = Some(twin);
 
     let mut truth = TruthBuffer::new(Duration::from_secs(2));
     truth.push(vehicle.pose());
@@ -138,6 +183,8 @@ pub fn run_live(
         std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64());
     gnss.set_start_unix_s(now_unix_s + STEP.as_secs_f64());
     let mut next = Instant::now() + STEP;
+    // time the simulation fell behind the wall clock and did not catch up
+    let mut lost = Duration::ZERO;
     let mut k: u64 = 0;
     while !stop.load(Ordering::Relaxed) {
         k += 1;
@@ -149,7 +196,11 @@ pub fn run_live(
                 // more than a step behind: the simulated clock slows down rather than catching up in
                 // a burst, which no real device would do
                 if now.duration_since(next) > STEP {
+                    lost += now.duration_since(next);
                     next = now;
+                    // a receiver's clock is UTC whatever the simulation's pace: its epochs are
+                    // dated on, so that their time of day stays the wall clock's
+                    gnss.set_start_unix_s(now_unix_s + STEP.as_secs_f64() + lost.as_secs_f64());
                 }
             }
         }
@@ -158,12 +209,41 @@ pub fn run_live(
         if duration.is_some_and(|d| t.saturating_since(Stamp::ZERO) > d) {
             break;
         }
-        twin.check().map_err(io("motor twin"))?;
-        let now = clock.now();
-        let command = twin.with(|tw| {
-            tw.watchdog(now);
-            tw.report().tracks
-        });
+        let t_s = t.as_secs_f64();
+        let unplugged =
+            faults.iter().any(|f| matches!(*f, Fault::GnssReopen { at_s, for_s } if Fault::active(at_s, for_s, t_s)));
+        let lidar_off =
+            faults.iter().any(|f| matches!(*f, Fault::LidarOff { at_s, for_s } if Fault::active(at_s, for_s, t_s)));
+        let motor_gone = faults.iter().any(|f| matches!(*f, Fault::MotorGone { at_s } if t_s >= at_s));
+        if unplugged && gnss_port.is_some() {
+            gnss_port = None;
+            if let Some(link) = &files.gnss_link {
+                let _ = std::fs::remove_file(link);
+            }
+            tracing::info!("fault: the GNSS receiver unplugged at {t_s:.2} s");
+        } else if !unplugged && gnss_port.is_none() {
+            let port = gnss_pty()?;
+            if let Some(link) = &files.gnss_link {
+                point_link(link, &port.2).map_err(|e| SimError::Io { path: link.clone(), source: e })?;
+            }
+            tracing::info!("fault: the GNSS receiver plugged back in at {t_s:.2} s as {}", port.2);
+            gnss_port = Some(port);
+        }
+        if motor_gone && let Some(tw) = twin.take() {
+            let _ = tw.stop();
+            tracing::info!("fault: the motor driver's adapter gone at {t_s:.2} s");
+        }
+        let command = match twin.as_mut() {
+            Some(tw) => {
+                tw.check().map_err(io("motor twin"))?;
+                let now = clock.now();
+                tw.with(|tw| {
+                    tw.watchdog(now);
+                    tw.report().tracks
+                })
+            }
+            None => crate::msg::TrackSpeeds::ZERO,
+        };
         let before = vehicle.pose().position;
         let pose = vehicle.step(&world, command, STEP.as_secs_f64());
         summary.driven_m += (pose.position - before).xy().norm();
@@ -188,6 +268,9 @@ pub fn run_live(
         let pose_at = |q: Stamp| truth.pose_at(q).unwrap_or(pose);
         let mut send_error = None;
         lidar.run_until(t, &pose_at, &mut |p: LidarPacket| {
+            if lidar_off {
+                return;
+            }
             summary.lidar_packets += 1;
             let to = if p.dst_port == crate::lidar::sim::DIFOP_PORT { difop } else { msop };
             // nobody listening is not an error: the sensor sends regardless
@@ -198,8 +281,9 @@ pub fn run_live(
             }
         })?;
         gnss.run_until(&world, t, &pose_at, &mut |e: &EpochOutput| {
+            let Some((master, _, _)) = gnss_port.as_mut() else { return };
             summary.gnss_epochs += 1;
-            if let Err(err) = gnss_master.write_all(&e.bytes) {
+            if let Err(err) = master.write_all(&e.bytes) {
                 // the daemon's end closed: the receiver keeps talking into the void
                 tracing::debug!("GNSS pseudo-terminal: {err}");
             }
@@ -211,8 +295,13 @@ pub fn run_live(
         progress.driven_m_bits.store(summary.driven_m.to_bits(), Ordering::Relaxed);
         progress.seconds_bits.store(summary.seconds.to_bits(), Ordering::Relaxed);
     }
-    drop(gnss_slave);
-    let _ = twin.stop();
+    drop(gnss_port);
+    if let Some(link) = &files.gnss_link {
+        let _ = std::fs::remove_file(link);
+    }
+    if let Some(tw) = twin {
+        let _ = tw.stop();
+    }
     if let Some((mut f, path)) = truth_out {
         f.flush().map_err(|e| SimError::Io { path, source: e })?;
     }
