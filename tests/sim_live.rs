@@ -33,18 +33,9 @@ fn the_live_vehicle_talks_on_its_ports_and_moves_when_commanded() {
         std::thread::spawn(move || {
             let s = Scenario::default();
             let progress = LiveProgress::default();
-            run_live(
-                &s,
-                &MotorConfig::default(),
-                msop,
-                difop,
-                None,
-                &Default::default(),
-                &[],
-                &stop,
-                &progress,
-                &mut |e| ready_tx.send(e.clone()).unwrap(),
-            )
+            run_live(&s, &MotorConfig::default(), msop, difop, None, &Default::default(), &stop, &progress, &mut |e| {
+                ready_tx.send(e.clone()).unwrap()
+            })
         })
     };
     let endpoints = ready_rx.recv_timeout(Duration::from_secs(60)).expect("sim-vehicle never became ready");
@@ -125,18 +116,9 @@ fn a_host_that_never_reads_cannot_make_the_vehicle_run_away() {
         std::thread::spawn(move || {
             let s = Scenario::default();
             let (msop, difop) = ("127.0.0.1:9".parse().unwrap(), "127.0.0.1:9".parse().unwrap());
-            run_live(
-                &s,
-                &MotorConfig::default(),
-                msop,
-                difop,
-                None,
-                &Default::default(),
-                &[],
-                &stop,
-                &progress,
-                &mut |e| ready_tx.send(e.clone()).unwrap(),
-            )
+            run_live(&s, &MotorConfig::default(), msop, difop, None, &Default::default(), &stop, &progress, &mut |e| {
+                ready_tx.send(e.clone()).unwrap()
+            })
         })
     };
     let endpoints = ready_rx.recv_timeout(Duration::from_secs(60)).expect("sim-vehicle never became ready");

@@ -5,7 +5,7 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
 use orchard_nav::config::Config;
-use orchard_nav::sim::live::{LiveFiles, LiveProgress, run_live};
+use orchard_nav::sim::live::{LiveOptions, LiveProgress, run_live};
 
 use super::{load_scenario, outln};
 use crate::cli::{Exit, Failure, SimVehicleArgs, Status};
@@ -19,26 +19,19 @@ pub fn run(args: &SimVehicleArgs, config: &Config) -> Result<(), Failure> {
     }
     let duration = args.duration.map(std::time::Duration::from_secs_f64);
     let progress = LiveProgress::default();
-    let files =
-        LiveFiles { truth: args.truth_out.clone(), route: args.route_out.clone(), gnss_link: args.gnss_link.clone() };
-    let summary = run_live(
-        &s,
-        &config.motor,
-        args.msop,
-        args.difop,
-        duration,
-        &files,
-        &args.faults,
-        &stop,
-        &progress,
-        &mut |e| {
-            outln!("sim-vehicle: \"{}\" running in real time", s.name);
-            outln!("  GNSS receiver ([gnss] port):  {}", e.gnss_tty);
-            outln!("  motor driver  ([motor] port): {}  (KEYA over SLCAN)", e.motor_tty);
-            outln!("  LiDAR MSOP to {}, DIFOP to {}", e.msop, e.difop);
-            outln!("  stop with Ctrl-C");
-        },
-    )
+    let options = LiveOptions {
+        truth: args.truth_out.clone(),
+        route: args.route_out.clone(),
+        gnss_link: args.gnss_link.clone(),
+        faults: args.faults.clone(),
+    };
+    let summary = run_live(&s, &config.motor, args.msop, args.difop, duration, &options, &stop, &progress, &mut |e| {
+        outln!("sim-vehicle: \"{}\" running in real time", s.name);
+        outln!("  GNSS receiver ([gnss] port):  {}", e.gnss_tty);
+        outln!("  motor driver  ([motor] port): {}  (KEYA over SLCAN)", e.motor_tty);
+        outln!("  LiDAR MSOP to {}, DIFOP to {}", e.msop, e.difop);
+        outln!("  stop with Ctrl-C");
+    })
     .status(Exit::Failed)?;
     outln!(
         "sim-vehicle: stopped after {:.1} s: {} LiDAR packets, {} GNSS epochs, {:.2} m driven, {} late steps",

@@ -629,11 +629,7 @@ impl Fused {
         let nis = Vector2::new(nis_p, nis_yaw).map(|v| v.min(ODOM_NOISE_MAX_SAMPLE));
         self.odom_noise_scale += (nis - self.odom_noise_scale) / ODOM_NOISE_SCANS;
         let scale = self.odom_noise_scale.map(|v| v.clamp(1.0, ODOM_NOISE_MAX_SCALE));
-        for i in 0..2 {
-            for j in 0..2 {
-                r[(i, j)] *= scale.x;
-            }
-        }
+        r.fixed_view_mut::<2, 2>(0, 0).scale_mut(scale.x);
         r[(2, 2)] *= scale.y;
         let d2 = self.chi2(&y, &h, &r);
         if d2 > GATE_ODOM {

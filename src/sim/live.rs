@@ -70,9 +70,10 @@ impl LiveProgress {
     }
 }
 
-/// What a live run writes besides its devices' output, for whoever checks the daemon against it.
+/// What a live run writes besides its devices' output, for whoever checks the daemon against it, and
+/// the faults it plays.
 #[derive(Debug, Clone, Default)]
-pub struct LiveFiles {
+pub struct LiveOptions {
     /// The truth, one CSV row per step: `t_s,x_m,y_m,yaw_rad,lateral_m,progress_m` (orchard frame;
     /// `lateral_m`: signed distance of the true chassis from the scenario's route, left positive).
     pub truth: Option<std::path::PathBuf>,
@@ -81,6 +82,8 @@ pub struct LiveFiles {
     /// A symbolic link to the GNSS receiver's pseudo-terminal, kept pointing at the current one (as
     /// a udev rule keeps `/dev/gnss` on a receiver that is unplugged and plugged back in).
     pub gnss_link: Option<std::path::PathBuf>,
+    /// Device faults to play.
+    pub faults: Vec<Fault>,
 }
 
 /// A device fault played during a live run, at simulated seconds since the first step.
@@ -97,8 +100,12 @@ pub enum Fault {
 }
 
 impl Fault {
-    fn active(at_s: f64, for_s: f64, t_s: f64) -> bool {
-        t_s >= at_s && t_s < at_s + for_s
+    /// Whether the fault holds at simulated time `t_s`.
+    fn active_at(&self, t_s: f64) -> bool {
+        match *self {
+            Fault::GnssReopen { at_s, for_s } | Fault::LidarOff { at_s, for_s } => t_s >= at_s && t_s < at_s + for_s,
+            Fault::MotorGone { at_s } => t_s >= at_s,
+        }
     }
 }
 
@@ -111,6 +118,15 @@ fn point_link(link: &std::path::Path, target: &str) -> std::io::Result<()> {
 }
 
 type GnssPty = (serialport::TTYPort, serialport::TTYPort, String);
+
+/// The receiver plugged in: a new pseudo-terminal, and `link` (if any) pointing at it.
+fn plug_in_gnss(link: Option<&std::path::Path>) -> Result<GnssPty, SimError> {
+    let port = gnss_pty()?;
+    if let Some(link) = link {
+        point_link(link, &port.2).map_err(|e| SimError::Io { path: link.to_owned(), source: e })?;
+    }
+    Ok(port)
+}
 
 /// A new GNSS pseudo-terminal: (master, slave, the slave's path).
 fn gnss_pty() -> Result<GnssPty, SimError> {
@@ -134,8 +150,7 @@ pub fn run_live(
     msop: SocketAddr,
     difop: SocketAddr,
     duration: Option<Duration>,
-    files: &LiveFiles,
-    faults: &[Fault],
+    options: &LiveOptions,
     stop: &AtomicBool,
     progress: &LiveProgress,
     on_ready: &mut dyn FnMut(&Endpoints),
@@ -145,12 +160,12 @@ pub fn run_live(
         move |source| SimError::Io { path: path.clone(), source }
     };
     let Rig { world, route, geo_route, mut vehicle, mut lidar, mut gnss } = Rig::build(s)?;
-    if let Some(path) = &files.route {
+    if let Some(path) = &options.route {
         let text = geo_route.to_geojson(serde_json::json!({ "name": s.name, "length_m": route.length_m() }));
         crate::record::atomic::write_atomic(path, text.as_bytes())
             .map_err(|e| SimError::Io { path: path.clone(), source: std::io::Error::other(e.to_string()) })?;
     }
-    let mut truth_out = match &files.truth {
+    let mut truth_out = match &options.truth {
         Some(path) => {
             let mut f = std::io::BufWriter::new(std::fs::File::create(path).map_err(io(&path.display().to_string()))?);
             f.write_all(b"t_s,x_m,y_m,yaw_rad,lateral_m,progress_m\n").map_err(io(&path.display().to_string()))?;
@@ -164,12 +179,9 @@ pub fn run_live(
     let start = vehicle.pose().position;
     lidar.index().sample_ground_around(start.x, start.y, s.lidar.max_range_m.min(GROUND_WARM_M));
 
-    let mut gnss_port = Some(gnss_pty()?);
-    let mut gnss_tty = gnss_port.as_ref().map(|p| p.2.clone()).unwrap_or_default();
-    if let Some(link) = &files.gnss_link {
-        point_link(link, &gnss_tty).map_err(|e| SimError::Io { path: link.clone(), source: e })?;
-        gnss_tty = link.display().to_string();
-    }
+    let port = plug_in_gnss(options.gnss_link.as_deref())?;
+    let gnss_tty = options.gnss_link.as_ref().map_or_else(|| port.2.clone(), |l| l.display().to_string());
+    let mut gnss_port = Some(port);
     let twin = spawn_keya_pty(motor, clock.clone()).map_err(io("motor pseudo-terminal"))?;
     let socket = UdpSocket::bind(("0.0.0.0", 0)).map_err(io("UDP socket"))?;
     on_ready(&Endpoints { gnss_tty, motor_tty: twin.path().to_owned(), msop, difop });
@@ -210,22 +222,18 @@ pub fn run_live(
             break;
         }
         let t_s = t.as_secs_f64();
-        let unplugged =
-            faults.iter().any(|f| matches!(*f, Fault::GnssReopen { at_s, for_s } if Fault::active(at_s, for_s, t_s)));
-        let lidar_off =
-            faults.iter().any(|f| matches!(*f, Fault::LidarOff { at_s, for_s } if Fault::active(at_s, for_s, t_s)));
-        let motor_gone = faults.iter().any(|f| matches!(*f, Fault::MotorGone { at_s } if t_s >= at_s));
+        let active = |kind: fn(&Fault) -> bool| options.faults.iter().any(|f| kind(f) && f.active_at(t_s));
+        let unplugged = active(|f| matches!(f, Fault::GnssReopen { .. }));
+        let lidar_off = active(|f| matches!(f, Fault::LidarOff { .. }));
+        let motor_gone = active(|f| matches!(f, Fault::MotorGone { .. }));
         if unplugged && gnss_port.is_some() {
             gnss_port = None;
-            if let Some(link) = &files.gnss_link {
+            if let Some(link) = &options.gnss_link {
                 let _ = std::fs::remove_file(link);
             }
             tracing::info!("fault: the GNSS receiver unplugged at {t_s:.2} s");
         } else if !unplugged && gnss_port.is_none() {
-            let port = gnss_pty()?;
-            if let Some(link) = &files.gnss_link {
-                point_link(link, &port.2).map_err(|e| SimError::Io { path: link.clone(), source: e })?;
-            }
+            let port = plug_in_gnss(options.gnss_link.as_deref())?;
             tracing::info!("fault: the GNSS receiver plugged back in at {t_s:.2} s as {}", port.2);
             gnss_port = Some(port);
         }
@@ -296,7 +304,7 @@ pub fn run_live(
         progress.seconds_bits.store(summary.seconds.to_bits(), Ordering::Relaxed);
     }
     drop(gnss_port);
-    if let Some(link) = &files.gnss_link {
+    if let Some(link) = &options.gnss_link {
         let _ = std::fs::remove_file(link);
     }
     if let Some(tw) = twin {
