@@ -109,8 +109,17 @@ impl Fault {
     }
 }
 
-/// Points `link` at `target`, replacing what was there in one step.
+/// Points `link` at `target`, replacing the link that was there in one step. Anything at `link`
+/// but a symbolic link is left alone: an error.
 fn point_link(link: &std::path::Path, target: &str) -> std::io::Result<()> {
+    if let Ok(m) = std::fs::symlink_metadata(link)
+        && !m.file_type().is_symlink()
+    {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::AlreadyExists,
+            "exists and is not a symbolic link: give a new path for the link",
+        ));
+    }
     let tmp = link.with_extension("new-link");
     let _ = std::fs::remove_file(&tmp);
     std::os::unix::fs::symlink(target, &tmp)?;
