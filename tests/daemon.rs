@@ -19,7 +19,12 @@ fn free_port() -> u16 {
     UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
 }
 
+/// One live rig at a time: each runs a real-time simulation and a daemon, and two side by side on
+/// a 2-core machine starve each other's control loops (a fault test then measures the machine).
+static LIVE: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 struct Rig {
+    _one_at_a_time: std::sync::MutexGuard<'static, ()>,
     sim: Child,
     dir: tempfile::TempDir,
     config: PathBuf,
@@ -41,6 +46,7 @@ fn rig() -> Rig {
 /// sim-vehicle with `faults` (`--fault` values), its GNSS receiver behind a link that follows it
 /// when it is plugged back in.
 fn rig_with(faults: &[&str]) -> Rig {
+    let one_at_a_time = LIVE.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
     let dir = tempfile::tempdir().unwrap();
     let link = dir.path().join("gnss");
     let (msop, difop) = (free_port(), free_port());
@@ -85,7 +91,7 @@ fn rig_with(faults: &[&str]) -> Rig {
         ),
     )
     .unwrap();
-    Rig { sim, dir, config, motor }
+    Rig { _one_at_a_time: one_at_a_time, sim, dir, config, motor }
 }
 
 fn start_run(rig: &Rig, extra: &[&str]) -> Child {
@@ -134,24 +140,22 @@ fn standing_after(rig: &Rig, settle: Duration) -> (f64, f64) {
     (a, b)
 }
 
-fn stderr_of(child: &mut Child) -> String {
-    let mut s = String::new();
-    if let Some(mut e) = child.stderr.take() {
-        let _ = std::io::Read::read_to_string(&mut e, &mut s);
-    }
-    s
+/// Waits for the daemon to end; its exit status and everything it wrote to stderr (read while it
+/// runs, so that a full pipe never blocks it).
+fn finish(child: Child) -> (std::process::ExitStatus, String) {
+    let out = child.wait_with_output().unwrap();
+    (out.status, String::from_utf8_lossy(&out.stderr).into_owned())
 }
 
 #[test]
 fn on_sigterm_the_daemon_stops_the_tracks_confirmed_and_exits_0() {
     let rig = rig();
-    let mut run = start_run(&rig, &[]);
+    let run = start_run(&rig, &[]);
     wait_until_moved(&rig, 0.5, Duration::from_secs(60));
     let asked = Instant::now();
     nix::sys::signal::kill(nix::unistd::Pid::from_raw(run.id() as i32), nix::sys::signal::Signal::SIGTERM).unwrap();
-    let status = run.wait().unwrap();
+    let (status, log) = finish(run);
     let took = asked.elapsed();
-    let log = stderr_of(&mut run);
     assert!(status.success(), "{status:?}\n{log}");
     // the driver confirmed the stop: its final phase is `Stopped` with zero commanded
     assert!(log.contains(r#""phase":"Stopped","commanded":{"left_mps":0.0,"right_mps":0.0}"#), "{log}");
@@ -197,7 +201,7 @@ fn a_motor_driver_that_is_not_there_is_an_error() {
 fn datagrams_from_another_sender_are_dropped_and_a_record_replays_the_same_decisions() {
     let rig = rig();
     let rec = rig.dir.path().join("rec");
-    let mut run = start_run(&rig, &["--record", rec.to_str().unwrap(), "--max-duration", "25"]);
+    let run = start_run(&rig, &["--record", rec.to_str().unwrap(), "--max-duration", "25"]);
     // a stranger on the MSOP port
     let config = std::fs::read_to_string(&rig.config).unwrap();
     let msop: u16 =
@@ -207,8 +211,7 @@ fn datagrams_from_another_sender_are_dropped_and_a_record_replays_the_same_decis
     for _ in 0..10 {
         let _ = stranger.send_to(&[0u8; 1248], ("127.0.0.1", msop));
     }
-    let status = run.wait().unwrap();
-    let log = stderr_of(&mut run);
+    let (status, log) = finish(run);
     assert!(status.success(), "{log}");
     assert!(log.contains(r#""foreign_datagrams":10"#), "{log}");
     // two replays: the same bytes, and the run's decisions
@@ -243,9 +246,8 @@ fn datagrams_from_another_sender_are_dropped_and_a_record_replays_the_same_decis
 #[ignore]
 fn the_daemon_drives_a_lane_and_a_u_turn_within_the_open_sky_goal() {
     let rig = rig();
-    let mut run = start_run(&rig, &["--exit-at-end", "--max-duration", "400"]);
-    let status = run.wait().unwrap();
-    let log = stderr_of(&mut run);
+    let run = start_run(&rig, &["--exit-at-end", "--max-duration", "400"]);
+    let (status, log) = finish(run);
     assert!(status.success(), "{log}");
     let t = truth(&rig);
     let moving: Vec<&(f64, f64, f64)> = t.iter().filter(|r| r.2 > 0.3).collect();
@@ -337,9 +339,8 @@ fn stretch(t: &[(f64, f64, f64)], from: f64, to: f64) -> (f64, f64) {
 #[test]
 fn the_gnss_receiver_unplugged_and_plugged_back_in_is_reopened_and_the_drive_goes_on() {
     let rig = rig_with(&["gnss-reopen@12+4"]);
-    let mut run = start_run(&rig, &["--max-duration", "30"]);
-    let status = run.wait().unwrap();
-    let log = stderr_of(&mut run);
+    let run = start_run(&rig, &["--max-duration", "30"]);
+    let (status, log) = finish(run);
     assert!(status.success(), "{log}");
     assert!(log.contains(r#""gnss_reconnects":1"#), "{log}");
     let t = truth(&rig);
@@ -362,9 +363,8 @@ fn the_gnss_receiver_unplugged_and_plugged_back_in_is_reopened_and_the_drive_goe
 #[ignore]
 fn with_the_lidar_silent_in_the_open_the_drive_goes_on_on_gnss_alone() {
     let rig = rig_with(&["lidar-off@10+10"]);
-    let mut run = start_run(&rig, &["--max-duration", "30"]);
-    let status = run.wait().unwrap();
-    let log = stderr_of(&mut run);
+    let run = start_run(&rig, &["--max-duration", "30"]);
+    let (status, log) = finish(run);
     assert!(status.success(), "{log}");
     let t = truth(&rig);
     let (during, _) = stretch(&t, 11.0, 19.0);
@@ -379,9 +379,8 @@ fn with_the_lidar_silent_in_the_open_the_drive_goes_on_on_gnss_alone() {
 fn the_motor_adapter_gone_is_a_stop_and_an_error() {
     let rig = rig_with(&["motor-gone@10"]);
     let started = Instant::now();
-    let mut run = start_run(&rig, &["--max-duration", "60"]);
-    let status = run.wait().unwrap();
-    let log = stderr_of(&mut run);
+    let run = start_run(&rig, &["--max-duration", "60"]);
+    let (status, log) = finish(run);
     assert!(!status.success(), "{log}");
     assert!(started.elapsed() < Duration::from_secs(30), "it took {:?} to give up", started.elapsed());
     assert!(log.contains("motor driver") && log.contains(r#""reason":"failed""#), "{log}");
