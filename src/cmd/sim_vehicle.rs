@@ -34,12 +34,13 @@ pub fn run(args: &SimVehicleArgs, config: &Config) -> Result<(), Failure> {
     })
     .status(Exit::Failed)?;
     outln!(
-        "sim-vehicle: stopped after {:.1} s: {} LiDAR packets, {} GNSS epochs, {:.2} m driven, {} late steps",
+        "sim-vehicle: stopped after {:.1} s: {} LiDAR packets, {} GNSS epochs, {:.2} m driven, {} late steps, {:.2} s behind the wall clock",
         summary.seconds,
         summary.lidar_packets,
         summary.gnss_epochs,
         summary.driven_m,
-        summary.late_steps
+        summary.late_steps,
+        summary.lost_s
     );
     Ok(())
 }

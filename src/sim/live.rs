@@ -50,7 +50,16 @@ pub struct LiveSummary {
     pub driven_m: f64,
     /// Steps that started late (the machine could not keep up).
     pub late_steps: u64,
+    /// Time the simulated world fell behind the wall clock and did not catch up (s): a stall longer
+    /// than [`MAX_CATCH_UP`] slows the world down instead of bursting it out.
+    pub lost_s: f64,
 }
+
+/// How far behind the wall clock the simulation catches up by running its steps back to back (its
+/// sensors' data then come in a burst, as from a loaded host's network stack). Without catching up
+/// the world would run slower than the clock the daemon stamps it with: the vehicle would move
+/// less than its tracks' speeds say and turn less than their difference says, which no vehicle does.
+pub const MAX_CATCH_UP: Duration = Duration::from_millis(300);
 
 /// What a running loop has done so far, for whoever watches it (tests, a progress line).
 #[derive(Debug, Default)]
@@ -214,9 +223,9 @@ pub fn run_live(
             Some(wait) => std::thread::sleep(wait),
             None => {
                 summary.late_steps += 1;
-                // more than a step behind: the simulated clock slows down rather than catching up in
-                // a burst, which no real device would do
-                if now.duration_since(next) > STEP {
+                // a short stall is caught up (the steps run back to back); a long one slows the
+                // world down rather than bursting seconds of data out at once
+                if now.duration_since(next) > MAX_CATCH_UP {
                     lost += now.duration_since(next);
                     next = now;
                     // a receiver's clock is UTC whatever the simulation's pace: its epochs are
@@ -309,6 +318,7 @@ pub fn run_live(
             tracing::warn!("LiDAR datagrams: {e}");
         }
         summary.seconds = t.as_secs_f64();
+        summary.lost_s = lost.as_secs_f64();
         progress.driven_m_bits.store(summary.driven_m.to_bits(), Ordering::Relaxed);
         progress.seconds_bits.store(summary.seconds.to_bits(), Ordering::Relaxed);
     }
