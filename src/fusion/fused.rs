@@ -76,8 +76,21 @@ const INPUT_FRESH_S: f64 = 0.5;
 const SPEED_ERROR_CORRELATION_S: f64 = 1.0;
 /// The σ of the position at which a reset of the odometer is made, at most (m).
 const REANCHOR_SIGMA_M: f64 = 0.03;
+/// The output's offset (see the module docs) is given back at its configured rate plus itself over
+/// this time (s); the position's at twice its configured rate at most, so that no output moves by
+/// more than that beyond the vehicle's motion.
+const OFFSET_GIVE_BACK_S: f64 = 4.0;
+/// The yaw's offset is at most this (rad): a yaw held back from the tracker by more would steer.
+const MAX_YAW_OFFSET_RAD: f64 = 0.035;
 /// Two rejected RTK fixes "agree" when their innovations differ by less than this (m).
 const REJOIN_AGREEMENT_M: f64 = 0.10;
+/// INS headings of used RTK fixes that fail the heading gate while agreeing with each other within
+/// [`HEADING_REJOIN_AGREEMENT_RAD`] for this long mean the filter's yaw, not the receiver's, is
+/// wrong (a turn the tracks reported and the chassis did not make): the yaw is re-anchored on them.
+/// Shorter than the position's `rtk_rejoin_s`: a wrong yaw steers the vehicle off at once, and an
+/// INS heading that agrees with itself for seconds while its fixes pass the position gate is sound.
+const HEADING_REJOIN_S: f64 = 2.0;
+const HEADING_REJOIN_AGREEMENT_RAD: f64 = 0.05;
 /// The odometer's noise is matched to its innovations: the mean χ² per degree of freedom over about
 /// this many scans scales its σ², of the position and of the yaw apart (never below the configured
 /// σ, at most [`ODOM_NOISE_MAX_SCALE`] times its σ²).
@@ -167,6 +180,9 @@ struct RtkGate {
     failing: Option<(Stamp, Vector2<f64>)>,
     /// An outage was reported (for the event of RTK's return).
     out_reported: bool,
+    /// Since when the INS headings have failed the heading gate while agreeing, and the first
+    /// innovation (rad).
+    heading_failing: Option<(Stamp, f64)>,
 }
 
 #[derive(Debug, Clone, Copy, Default)]
@@ -218,6 +234,8 @@ pub struct FusedCounters {
     /// RTK fixes that passed the gate while RTK's return was being debounced.
     pub rtk_fixes_held: u64,
     pub rejoins: u64,
+    pub headings_rejected: u64,
+    pub heading_rejoins: u64,
     pub other_fixes_used: u64,
     pub scans_used: u64,
     pub scans_rejected: u64,
@@ -527,7 +545,25 @@ impl Fused {
             h[(0, TH)] = 1.0;
             let r = SMatrix::<f64, 1, 1>::new(self.p_.heading_sigma_rad.powi(2));
             if self.chi2(&y, &h, &r) <= GATE_HEADING {
+                self.rtk.heading_failing = None;
                 self.correct(&y, &h, &r);
+            } else {
+                self.counters.headings_rejected += 1;
+                match self.rtk.heading_failing {
+                    Some((since_t, first)) if wrap_pi(y[0] - first).abs() < HEADING_REJOIN_AGREEMENT_RAD => {
+                        if since(t, since_t) >= HEADING_REJOIN_S {
+                            self.counters.heading_rejoins += 1;
+                            self.rtk.heading_failing = None;
+                            self.p[(TH, TH)] += y[0] * y[0];
+                            self.correct(&y, &h, &r);
+                            out.events.push(LocEvent::HeadingRejoined {
+                                t_s: t.as_secs_f64(),
+                                innovation_deg: y[0].to_degrees(),
+                            });
+                        }
+                    }
+                    _ => self.rtk.heading_failing = Some((t, y[0])),
+                }
             }
         }
         self.reanchor_if_due(t, out);
@@ -700,11 +736,16 @@ impl Estimator for Fused {
         self.advance(now);
         self.reanchor_if_due(now, out);
         let raw = self.pose();
-        // give back at most the allowed correction since the last output
+        // give back the correction since the last output: at the configured rate, and faster in
+        // proportion to what is owed, so that corrections that keep coming (track speeds that
+        // overstate a turn or the speed, as slipping tracks do) cannot pile up into an offset that
+        // grows without end; the tracker steers on this pose
         if let Some((t0, _)) = self.last_output {
             let dt = since(now, t0);
-            let (dp, dth) = (self.p_.correction_mps * dt, self.p_.correction_radps * dt);
             let n = self.offset.xy().norm();
+            let rate = (self.p_.correction_mps + n / OFFSET_GIVE_BACK_S).min(2.0 * self.p_.correction_mps);
+            let dth_rate = self.p_.correction_radps + self.offset.z.abs() / OFFSET_GIVE_BACK_S;
+            let (dp, dth) = (rate * dt, dth_rate * dt);
             if n > dp {
                 let k = (n - dp) / n;
                 self.offset.x *= k;
@@ -713,7 +754,7 @@ impl Estimator for Fused {
                 self.offset.x = 0.0;
                 self.offset.y = 0.0;
             }
-            self.offset.z = self.offset.z.signum() * (self.offset.z.abs() - dth).max(0.0);
+            self.offset.z = self.offset.z.signum() * (self.offset.z.abs() - dth).clamp(0.0, MAX_YAW_OFFSET_RAD);
         } else {
             self.offset = Vector3::zeros();
         }
@@ -753,6 +794,40 @@ mod tests {
     fn filter() -> Fused {
         let m = Mounting::new(&crate::vehicle::VehicleConfig::default());
         Fused::new(&LocalizerConfig::default(), m, Stamp::ZERO, Pose2::new(0.0, 0.0, 0.0), 0.01, 0.0)
+    }
+
+    /// A vehicle standing still, the filter sure of a yaw 0.2 rad off: the position tells nothing
+    /// of the yaw, the INS heading is refused by its gate — until it has said the same for long.
+    #[test]
+    fn a_confident_wrong_yaw_is_re_anchored_on_headings_that_agree() {
+        let m = Mounting::new(&crate::vehicle::VehicleConfig::default());
+        let lever = m.antenna_level_m(0.0, 0.0);
+        let mut f = Fused::new(&LocalizerConfig::default(), m, Stamp::ZERO, Pose2::new(0.0, 0.0, 0.2), 0.01, 0.0);
+        let mut out = Outbox::default();
+        let fix = |t: Stamp| FixObs {
+            time: t,
+            quality: crate::msg::FixQuality::RtkFixed,
+            status: 2,
+            antenna: Vector2::new(lever.x, lever.y),
+            antenna_z_m: None,
+            sigma_m: 0.01,
+            yaw_rad: Some(0.0),
+            tilt: None,
+            velocity: None,
+        };
+        let yaw_at = |f: &mut Fused, out: &mut Outbox, until_ms: u64, from_ms: u64| {
+            for ms in (from_ms..until_ms).step_by(100) {
+                f.tracks(Stamp::from_millis(ms), 0.0, 0.0);
+                Estimator::fix(f, &fix(Stamp::from_millis(ms)), out);
+            }
+            f.estimate(Stamp::from_millis(until_ms), out).pose.yaw_rad
+        };
+        let early = yaw_at(&mut f, &mut out, 1500, 100);
+        assert!(early.abs() > 0.1, "refused by the gate at first: {early}");
+        let late = yaw_at(&mut f, &mut out, 6000, 1500);
+        assert!(late.abs() < 0.01, "{late}");
+        assert_eq!(f.counters.heading_rejoins, 1);
+        assert!(out.events.iter().any(|e| matches!(e, LocEvent::HeadingRejoined { .. })), "{:?}", out.events);
     }
 
     #[test]

@@ -95,6 +95,11 @@ pub enum LocEvent {
         t_s: f64,
         innovation_m: f64,
     },
+    /// The filter's yaw was re-anchored on INS headings that agreed with each other and not with it.
+    HeadingRejoined {
+        t_s: f64,
+        innovation_deg: f64,
+    },
     SourceChanged {
         t_s: f64,
         from: PoseSource,
@@ -627,6 +632,36 @@ mod tests {
         run(&mut l, &feed, 20.5, 23.0);
         let late = l.take_actions();
         assert!(matches!(late[..], [Action::ResetOdometer { reason: ResetReason::RowEnd, .. }]), "{late:?}");
+    }
+
+    /// Without a gyro the yaw is carried by the tracks, whose difference overstates a skid-steered
+    /// turn (the tracks slip): every INS heading then corrects the yaw a little, and those
+    /// corrections must reach the tracker, not pile up in the output's smoothing.
+    #[test]
+    fn tracks_that_overstate_the_turn_do_not_hold_the_output_yaw_back() {
+        let drive = Drive::new(0.3, 0.3);
+        let mut l = localizer(Method::Fused);
+        let mut worst = (0.0f64, 0.0f64);
+        for k in 0..2000u64 {
+            let t = k as f64 * 0.01;
+            if k % 10 == 0 {
+                l.handle_fix(&drive.fix(t, FixQuality::RtkFixed, [0.0, 0.0], 0.01));
+                if t >= 0.15 {
+                    l.handle_odom(&drive.odom(t - 0.15, Pose2::default(), 1));
+                }
+            }
+            if k % 5 == 0 {
+                let w = 1.3 * drive.turn_radps * 0.3;
+                l.handle_tracks(Stamp::from_secs_f64(t), TrackSpeeds { left_mps: 0.3 - w, right_mps: 0.3 + w });
+            }
+            if k % 25 == 0 && t >= 5.0 {
+                let p = l.pose_at(Stamp::from_secs_f64(t));
+                let truth = drive.pose(t);
+                worst.0 = worst.0.max(crate::geo::wrap_pi(p.yaw_rad - truth.yaw_rad).abs().to_degrees());
+                worst.1 = worst.1.max(error(&p, &truth));
+            }
+        }
+        assert!(worst.0 < 2.5 && worst.1 < 0.03, "yaw {:.2}°, position {:.3} m", worst.0, worst.1);
     }
 
     #[test]
