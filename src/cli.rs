@@ -257,6 +257,7 @@ pub enum SideArg {
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
 pub enum PresetArg {
+    Robust,
     Tuned,
     Paper,
 }

@@ -80,7 +80,11 @@ fn bad_configs_name_file_line_column_key_found_and_expected() {
             "pivot_exit_heading_deg = 60.0",
             "`control.pivot_exit_heading_deg`: found 60, expected a number in (0, control.pivot_enter_heading_deg = 50)",
         ),
-        ("preset", "preset = \"fast\"", "`control.preset`: unknown variant `fast`, expected `tuned` or `paper`"),
+        (
+            "preset",
+            "preset = \"fast\"",
+            "`control.preset`: unknown variant `fast`, expected one of `tuned`, `robust`, `paper`",
+        ),
         (
             "max_approach_angle_deg",
             "max_approach_angle_deg = 120.0",

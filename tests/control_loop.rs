@@ -9,7 +9,7 @@ use orchard_nav::control::tracker::TrackerMode;
 use orchard_nav::eval::metrics::ErrorStats;
 use orchard_nav::eval::report::StepResponse;
 use orchard_nav::geo::{OdomFrame, ZoneChoice};
-use orchard_nav::sim::kinematic::{PlantParams, SlipParams, drive_route, step_response};
+use orchard_nav::sim::kinematic::{PlantParams, SlipParams, drive_route, step_response, step_response_delayed};
 
 fn ideal(c: &Config) -> PlantParams {
     PlantParams::ideal(c.vehicle.track_centre_distance_m, c.vehicle.max_track_speed_mps)
@@ -38,9 +38,16 @@ fn assert_paper_spec(r: &StepResponse) {
     assert!(r.lateral.steady_state < 1e-3, "steady state {}", r.lateral.steady_state);
 }
 
+/// The configuration with the `tuned` gains (made to meet the paper's spec).
+fn tuned() -> Config {
+    let mut c = Config::default();
+    c.control.preset = PidPreset::Tuned;
+    c
+}
+
 #[test]
-fn default_gains_meet_the_paper_step_response_spec_on_the_kinematic_model() {
-    let c = Config::default();
+fn the_tuned_gains_meet_the_paper_step_response_spec_on_the_kinematic_model() {
+    let c = tuned();
     assert_eq!(c.control.period_ms, 250);
     assert_eq!(c.path.cruise_speed_mps, 0.25);
     let r = StepResponse::of(&step_response(&c, 0.10, ideal(&c), 20.0, 1));
@@ -52,8 +59,8 @@ fn default_gains_meet_the_paper_step_response_spec_on_the_kinematic_model() {
 }
 
 #[test]
-fn default_gains_meet_the_spec_with_the_configured_motor_lag() {
-    let c = Config::default();
+fn the_tuned_gains_meet_the_spec_with_the_configured_motor_lag() {
+    let c = tuned();
     let r = StepResponse::of(&step_response(&c, 0.10, PlantParams::from_vehicle(&c.vehicle), 20.0, 1));
     report("motor lag, 0.10 m", &r);
     assert_paper_spec(&r);
@@ -61,7 +68,7 @@ fn default_gains_meet_the_spec_with_the_configured_motor_lag() {
 
 #[test]
 fn five_percent_track_slip_is_bounded_and_settles_with_no_offset() {
-    let c = Config::default();
+    let c = tuned();
     let mut plant = ideal(&c);
     plant.slip = SlipParams { left: 0.05, ..SlipParams::default() };
     let r = StepResponse::of(&step_response(&c, 0.10, plant, 30.0, 1));
@@ -78,7 +85,7 @@ fn five_percent_track_slip_is_bounded_and_settles_with_no_offset() {
 #[test]
 fn without_the_integral_slip_leaves_a_steady_offset() {
     // the reason KI is there: a check that the slip test above could fail
-    let mut c = Config::default();
+    let mut c = tuned();
     c.control.ki_mps_per_m_s = Some(0.0);
     let mut plant = ideal(&c);
     plant.slip = SlipParams { left: 0.05, ..SlipParams::default() };
@@ -102,6 +109,52 @@ fn a_thirty_centimetre_offset_is_bounded_and_settles() {
     let samples = step_response(&c, 0.30, PlantParams::from_vehicle(&c.vehicle), 20.0, 1);
     assert!(samples.iter().all(|s| s.out.mode == TrackerMode::Tracking));
     assert!(r.heading_peak_rad < c.control.max_approach_angle_deg.to_radians() * 1.3);
+}
+
+#[test]
+fn the_default_robust_gains_settle_a_step_without_overshoot() {
+    let c = Config::default();
+    assert_eq!(c.control.preset, PidPreset::Robust);
+    for (name, plant) in [("ideal", ideal(&c)), ("motor lag", PlantParams::from_vehicle(&c.vehicle))] {
+        let r = StepResponse::of(&step_response(&c, 0.10, plant, 20.0, 1));
+        report(&format!("robust, {name}, 0.10 m"), &r);
+        assert!(r.lateral.rise_time_s.unwrap() <= 1.6, "rise {:?}", r.lateral.rise_time_s);
+        assert!(r.lateral.overshoot <= 0.02, "overshoot {}", r.lateral.overshoot);
+        assert!(r.lateral.settling_time_s.unwrap() <= 3.0, "settling {:?}", r.lateral.settling_time_s);
+        assert!(r.lateral.steady_state < 1e-3);
+    }
+    let mut plant = ideal(&c);
+    plant.slip = SlipParams { left: 0.05, ..SlipParams::default() };
+    let r = StepResponse::of(&step_response(&c, 0.10, plant, 30.0, 1));
+    report("robust, 5 % slip on the left track, 0.10 m", &r);
+    assert!(r.lateral.steady_state < 1e-3, "the integral removes the slip's offset");
+}
+
+/// How much the heading swings once the step has settled (rad, peak to peak over the last 10 s).
+fn heading_swing(samples: &[orchard_nav::eval::report::LoopSample]) -> f64 {
+    let tail = &samples[samples.len().saturating_sub(40)..];
+    let (lo, hi) = tail
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), s| (lo.min(s.pose.yaw_rad), hi.max(s.pose.yaw_rad)));
+    hi - lo
+}
+
+/// The reason for `robust`: a live pose is late (the part of a scan's, the odometer's and a fix's
+/// latency that the propagation does not make up). One period (0.25 s) late, the `tuned` loop swings
+/// its heading on without end (pivoting back and forth), the `robust` one settles; two periods late
+/// both weave.
+#[test]
+fn a_period_behind_the_vehicle_the_robust_gains_settle_and_the_tuned_weave() {
+    let plant = |c: &Config| PlantParams::from_vehicle(&c.vehicle);
+    let robust = Config::default();
+    let r = step_response_delayed(&robust, 0.10, plant(&robust), 30.0, 1, 1);
+    let t = step_response_delayed(&tuned(), 0.10, plant(&tuned()), 30.0, 1, 1);
+    let (swing_r, swing_t) = (heading_swing(&r), heading_swing(&t));
+    eprintln!("heading swing over the last 10 s, pose 0.25 s late: robust {swing_r:.3} rad, tuned {swing_t:.3} rad");
+    assert!(swing_r < 0.02, "robust: {swing_r} rad");
+    assert!(swing_t > 0.2, "tuned: {swing_t} rad (the test could not fail)");
+    let worst_r = r[r.len() - 40..].iter().map(|s| s.pose.y_m.abs()).fold(0.0, f64::max);
+    assert!(worst_r < 0.005, "{worst_r}");
 }
 
 #[test]

@@ -356,11 +356,7 @@ fn the_gnss_receiver_unplugged_and_plugged_back_in_is_reopened_and_the_drive_goe
     assert!(lateral < OFF_ROUTE_BOUND_M, "true lateral deviation {lateral} m");
 }
 
-/// Ignored: after the LiDAR comes back the tuned tracker has been seen to weave into a saturated
-/// limit cycle (±0.75 rad of yaw, 0.7 m off the route once), an open finding of the tracker's gains
-/// against the live loop's delay, not of the localizer (its estimate follows the truth meanwhile).
 #[test]
-#[ignore]
 fn with_the_lidar_silent_in_the_open_the_drive_goes_on_on_gnss_alone() {
     let rig = rig_with(&["lidar-off@10+10"]);
     let run = start_run(&rig, &["--max-duration", "30"]);

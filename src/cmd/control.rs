@@ -43,6 +43,7 @@ pub fn run(cmd: ControlCommand, mut config: Config) -> Result<(), Failure> {
         ControlCommand::StepResponse { offset, out, duration, preset, model, slip } => {
             if let Some(p) = preset {
                 config.control.preset = match p {
+                    PresetArg::Robust => PidPreset::Robust,
                     PresetArg::Tuned => PidPreset::Tuned,
                     PresetArg::Paper => PidPreset::Paper,
                 };

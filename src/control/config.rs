@@ -60,7 +60,8 @@ impl Default for PathConfig {
 pub struct ControlConfig {
     /// Control period T (the paper: 250 ms).
     pub period_ms: u64,
-    /// Gain set: "tuned" (ours, meets the paper's step-response spec) or "paper" (the paper's
+    /// Gain set: "robust" (ours, the default: tolerates a live vehicle's pose delay), "tuned" (ours,
+    /// meets the paper's step-response spec, weaves on a delayed pose) or "paper" (the paper's
     /// 59.6 / 0.65 / 1.2 / 6.5 in the scaling derived in `control::pid`). A gain key below overrides
     /// the preset's value.
     pub preset: PidPreset,
@@ -102,7 +103,7 @@ impl Default for ControlConfig {
     fn default() -> Self {
         ControlConfig {
             period_ms: 250,
-            preset: PidPreset::Tuned,
+            preset: PidPreset::Robust,
             kp_lateral_mps_per_m: None,
             kp_heading_mps_per_rad: None,
             ki_mps_per_m_s: None,

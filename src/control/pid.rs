@@ -38,8 +38,18 @@ pub enum PidPreset {
     /// the README). KD = 0: the heading term already damps the loop (θ ≈ ḋ/V, from the INS heading,
     /// which is smooth), while differencing d at 4 Hz would turn 1.5 cm of RTK noise into 8 cm/s of
     /// ḋ noise.
-    #[default]
     Tuned,
+    /// The default: the `tuned` loop's damping (ζ ≈ 0.65 on the kinematic model) at 0.6 of its
+    /// bandwidth, so that it tolerates the delay of a live vehicle's pose. The heading loop alone
+    /// is an integrator of gain Kp2/L_r behind the loop's delay τ (a scan, the odometer, a fix's
+    /// latency, half a control period: 0.3–0.5 s on a loaded computer), and it oscillates once
+    /// τ ≥ π/2 · L_r/Kp2: 0.59 s with `tuned`'s Kp2 = 1.6, 0.94 s with this Kp2 = 1.0. With
+    /// Kp1 = 4, ωn = √(V·Kp1/L_r) = 1.3 rad/s at 0.25 m/s and ζ = Kp2/(2·√(V·Kp1·L_r)) = 0.65;
+    /// KI = 0.8 keeps `tuned`'s Kp1/KI = 5 s. Slower than the paper's step-response spec (rise
+    /// 1.3 s, not ≤ 1 s; `tests/control_loop.rs`), and the tracks weave far less: in the live
+    /// daemon after the GNSS receiver was replugged, yaw σ 0.04 rad against `tuned`'s 0.19 rad.
+    #[default]
+    Robust,
     /// The paper's Kp1 = 59.6, Kp2 = 0.65, KI = 1.2, KD = 6.5 (units unstated), read as
     /// [`PAPER_UNITS`] explains.
     Paper,
@@ -72,6 +82,12 @@ impl PidPreset {
                 kp_lateral_mps_per_m: 10.0,
                 kp_heading_mps_per_rad: 1.6,
                 ki_mps_per_m_s: 2.0,
+                kd_mps_per_mps: 0.0,
+            },
+            PidPreset::Robust => PidGains {
+                kp_lateral_mps_per_m: 4.0,
+                kp_heading_mps_per_rad: 1.0,
+                ki_mps_per_m_s: 0.8,
                 kd_mps_per_mps: 0.0,
             },
             PidPreset::Paper => PidGains {

@@ -161,11 +161,28 @@ pub const SIDE_SLIP_FULL_MPS: f64 = 0.3;
 /// Runs the tracker against the plant, one tick per `period_s`, until the route ends, the vehicle
 /// leaves it, or `max_duration_s` passes. The tracker sees the true pose.
 pub fn run(tracker: &mut PathTracker, plant: &mut TrackedPlant, period_s: f64, max_duration_s: f64) -> Vec<LoopSample> {
+    run_delayed(tracker, plant, period_s, max_duration_s, 0)
+}
+
+/// [`run`] with the tracker seeing the pose of `delay_ticks` control periods ago (the loop's delay
+/// of a live vehicle: a scan's time, the odometer's, a fix's latency); the samples hold the true pose.
+pub fn run_delayed(
+    tracker: &mut PathTracker,
+    plant: &mut TrackedPlant,
+    period_s: f64,
+    max_duration_s: f64,
+    delay_ticks: usize,
+) -> Vec<LoopSample> {
     let ticks = (max_duration_s / period_s).ceil() as usize;
     let mut samples = Vec::with_capacity(ticks + 1);
+    let mut seen = std::collections::VecDeque::with_capacity(delay_ticks + 1);
     for k in 0..=ticks {
         let pose = plant.pose();
-        let out = tracker.step(pose);
+        seen.push_back(pose);
+        if seen.len() > delay_ticks + 1 {
+            seen.pop_front();
+        }
+        let out = tracker.step(seen.front().copied().unwrap_or(pose));
         samples.push(LoopSample { t_s: k as f64 * period_s, pose, out });
         if matches!(out.mode, TrackerMode::Arrived | TrackerMode::OffRoute) {
             break;
@@ -184,12 +201,24 @@ pub fn step_response(
     duration_s: f64,
     seed: u64,
 ) -> Vec<LoopSample> {
+    step_response_delayed(config, offset_m, plant, duration_s, seed, 0)
+}
+
+/// [`step_response`] with the tracker `delay_ticks` control periods behind the vehicle.
+pub fn step_response_delayed(
+    config: &Config,
+    offset_m: f64,
+    plant: PlantParams,
+    duration_s: f64,
+    seed: u64,
+    delay_ticks: usize,
+) -> Vec<LoopSample> {
     let length_m = (duration_s * config.vehicle.max_track_speed_mps * 2.0).max(10.0);
     let route = Route::new(&[(Point2::new(0.0, 0.0), None), (Point2::new(length_m, 0.0), None)]);
     let Ok(route) = route else { return Vec::new() };
     let mut tracker = PathTracker::new(route, TrackerSettings::new(&config.vehicle, &config.path, &config.control));
     let mut plant = TrackedPlant::new(plant, Pose2::new(0.0, offset_m, 0.0), seed);
-    run(&mut tracker, &mut plant, config.control.period_s(), duration_s)
+    run_delayed(&mut tracker, &mut plant, config.control.period_s(), duration_s, delay_ticks)
 }
 
 /// Drives a whole route: the vehicle starts on its first point, aligned with it, and the run ends
