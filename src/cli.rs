@@ -531,13 +531,21 @@ pub struct EvaluateArgs {
 /// A finite number in `lo..=hi`.
 fn number(s: &str, lo: f64, hi: f64, unit: &str) -> Result<f64, String> {
     let v: f64 = s.trim().parse().map_err(|_| format!("`{}` is not a number", excerpt(s)))?;
-    if v.is_finite() && v >= lo && v <= hi { Ok(v) } else { Err(format!("found {v}, expected {unit} in [{lo}, {hi}]")) }
+    if v.is_finite() && v >= lo && v <= hi {
+        Ok(v)
+    } else {
+        Err(format!("found {}, expected {unit} in [{lo}, {hi}]", orchard_nav::validate::shown(v)))
+    }
 }
 
 /// A finite number in `(lo, hi]`.
 fn above(s: &str, lo: f64, hi: f64, unit: &str) -> Result<f64, String> {
     let v = number(s, lo, hi, unit)?;
-    if v > lo { Ok(v) } else { Err(format!("found {v}, expected {unit} in ({lo}, {hi}]")) }
+    if v > lo {
+        Ok(v)
+    } else {
+        Err(format!("found {}, expected {unit} in ({lo}, {hi}]", orchard_nav::validate::shown(v)))
+    }
 }
 
 /// A whole number in `lo..=hi`.

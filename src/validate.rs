@@ -67,7 +67,14 @@ pub fn check_with(
 
 /// `v` must be finite and in (lo, hi].
 pub fn in_range(errors: &mut Vec<Invalid>, key: &'static str, v: f64, lo: f64, hi: f64) {
-    check(errors, v.is_finite() && v > lo && v <= hi, key, v, format!("a number in ({lo}, {hi}]"));
+    check(errors, v.is_finite() && v > lo && v <= hi, key, shown(v), format!("a number in ({lo}, {hi}]"));
+}
+
+/// A number as an error message quotes it: as written for everyday sizes, in exponent form where
+/// that would run long (1e300 is "1e300", not 301 digits).
+pub fn shown(v: f64) -> String {
+    let plain = v.to_string();
+    if plain.len() <= 24 { plain } else { format!("{v:e}") }
 }
 
 /// The text of a TOML file, or an error naming it.

@@ -123,6 +123,14 @@ fn absurd_numbers_are_refused_with_exit_2_never_a_panic() {
         assert_exit(&o, 2);
         assert!(!text(&o.stderr).contains("panicked"), "{args:?}: {}", text(&o.stderr));
     }
+    // a huge number is quoted as it was written, not in 301 digits
+    let o = run(&["sim-vehicle", "--duration", "1e300"]);
+    assert!(text(&o.stderr).contains("found 1e300, expected seconds"), "{}", text(&o.stderr));
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("c.toml");
+    std::fs::write(&config, "[path]\ncruise_speed_mps = 1e300\n").unwrap();
+    let o = run(&["--config", config.to_str().unwrap(), "check-config"]);
+    assert!(text(&o.stderr).contains("found 1e300"), "{}", text(&o.stderr));
 }
 
 // ---- 5. geometry bounded by what an orchard is, checked before generating ----
