@@ -149,10 +149,14 @@ fn step_response(dir: &Path, extra: &[&str]) -> serde_json::Value {
 #[test]
 fn control_step_response_writes_csv_plot_and_the_figures() {
     let dir = tempfile::tempdir().unwrap();
+    // the default (robust) gains, then the tuned ones that meet the paper's 1 s rise
     let s = step_response(dir.path(), &[]);
     let f = &s["figures"]["lateral"];
-    assert!(f["rise_time_s"].as_f64().unwrap() <= 1.0);
+    assert!(f["rise_time_s"].as_f64().unwrap() <= 1.6);
     assert!(f["settling_time_s"].as_f64().unwrap() <= 2.0);
+    assert_eq!(s["setup"]["preset"], "robust");
+    let tuned = step_response(dir.path(), &["--preset", "tuned"]);
+    assert!(tuned["figures"]["lateral"]["rise_time_s"].as_f64().unwrap() <= 1.0);
     let csv = std::fs::read_to_string(dir.path().join("step_response.csv")).unwrap();
     assert_eq!(csv.lines().count(), 1 + 41, "10 s at 4 Hz and the start");
     let svg = std::fs::read_to_string(dir.path().join("step_response.svg")).unwrap();
