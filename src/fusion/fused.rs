@@ -26,13 +26,15 @@
 //!   so a "fixed" solution a metre off is refused. After an outage the fixes must pass the gate for
 //!   `rtk_debounce_s` before they count. Fixes that fail the gate but agree with each other for
 //!   `rtk_rejoin_s` mean the estimate, not the receiver, is wrong: the estimate is re-anchored on
-//!   them (counted, an event). Float, DGPS and single fixes are not used while the odometer carries
+//!   them (counted, an event); so, after 2 s, do INS headings that fail their own gate (χ², 1 dof)
+//!   while agreeing with each other. Float, DGPS and single fixes are not used while the odometer carries
 //!   the pose (their errors are correlated over tens of seconds and larger than the odometer's
 //!   drift), only when nothing else is left (no odometer, the pose lost).
 //!
 //! **Output**: the filter's pose plus an offset that absorbs every correction the moment it is made
-//! and gives it back at `correction_rate_mps` (and `correction_rate_deg_per_s`), so the tracker sees
-//! motion, not jumps; the offset is part of the reported covariance.
+//! and gives it back at `correction_rate_mps` (and `correction_rate_deg_per_s`) plus a share of itself,
+//! so the tracker sees motion, not jumps, and corrections that keep coming cannot pile up; the yaw's
+//! offset is at most 2°; the offset is part of the reported covariance.
 //!
 //! **Re-anchoring**: at every row end (as soon as RTK is good there) and whenever RTK has been good
 //! for `reanchor_interval_s`, the odometer is reset to the filter's pose (its keyframes cleared), so
