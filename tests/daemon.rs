@@ -12,7 +12,11 @@ use std::time::{Duration, Instant};
 const BIN: &str = env!("CARGO_BIN_EXE_orchard-nav");
 
 fn scenario() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/scenarios/lane-and-turn.toml")
+    scenario_file("lane-and-turn.toml")
+}
+
+fn scenario_file(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/scenarios").join(name)
 }
 
 fn free_port() -> u16 {
@@ -46,13 +50,18 @@ fn rig() -> Rig {
 /// sim-vehicle with `faults` (`--fault` values), its GNSS receiver behind a link that follows it
 /// when it is plugged back in.
 fn rig_with(faults: &[&str]) -> Rig {
+    rig_on(&scenario(), faults)
+}
+
+/// [`rig_with`] on another scenario.
+fn rig_on(scenario: &Path, faults: &[&str]) -> Rig {
     let one_at_a_time = LIVE.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
     let dir = tempfile::tempdir().unwrap();
     let link = dir.path().join("gnss");
     let (msop, difop) = (free_port(), free_port());
     let mut sim = Command::new(BIN)
         .args(["sim-vehicle", "--scenario"])
-        .arg(scenario())
+        .arg(scenario)
         .args(["--msop", &format!("127.0.0.1:{msop}"), "--difop", &format!("127.0.0.1:{difop}")])
         .arg("--truth-out")
         .arg(dir.path().join("truth.csv"))
@@ -369,6 +378,28 @@ fn with_the_lidar_silent_in_the_open_the_drive_goes_on_on_gnss_alone() {
     println!("LiDAR silent: {during:.2} m driven on GNSS; after: {after:.2} m; lateral max {lateral:.3} m");
     assert!(during > 1.5 && after > 1.5, "{during} m during, {after} m after");
     assert!(lateral < OFF_ROUTE_BOUND_M, "true lateral deviation {lateral} m");
+}
+
+/// Under the net (RTK lost) with the LiDAR silenced, nothing good is left: the pose's uncertainty
+/// grows on the tracks alone until the navigator refuses it, and the vehicle stands.
+#[test]
+fn with_the_lidar_silent_under_the_net_the_vehicle_stops() {
+    let rig = rig_on(&scenario_file("short-net.toml"), &["lidar-off@48+30"]);
+    let run = start_run(&rig, &["--max-duration", "70"]);
+    let (status, log) = finish(run);
+    assert!(status.success(), "{log}");
+    let t = truth(&rig);
+    let at = |s: f64| t.iter().find(|r| r.0 >= s).map_or(0.0, |r| r.2);
+    let (when_silenced, later) = (at(48.0), at(62.0));
+    let (last, _) = stretch(&t, 62.0, 78.0);
+    println!("at 48 s {when_silenced:.2} m along; at 62 s {later:.2} m; 62–78 s: {last:.2} m driven");
+    // the net spans 10–22 m of the lane: the vehicle is under it when the LiDAR goes quiet
+    assert!((10.5..20.0).contains(&when_silenced), "not under the net: {when_silenced} m");
+    assert!(last < 0.05, "still driving {last} m with neither RTK nor the LiDAR");
+    // on the tracks alone until it stopped: off the route, but within the harsh goal's bound
+    let (_, lateral) = stretch(&t, 0.0, 80.0);
+    assert!(lateral < OFF_ROUTE_BOUND_M, "true lateral deviation {lateral} m");
+    assert!(log.contains(r#""mode":"holding""#), "{log}");
 }
 
 #[test]
