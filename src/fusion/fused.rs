@@ -110,6 +110,31 @@ fn since(now: Stamp, then: Stamp) -> f64 {
     secs(now.saturating_since(then))
 }
 
+/// Notes an innovation `y` at `t` that failed its gate, in `failing` (since when such innovations
+/// have agreed with the first of them, and that first); true — and `failing` cleared — once they
+/// have agreed for `hold_s`: the measurements, not the estimate, are then to be believed.
+fn rejected_in_agreement<T: Copy>(
+    failing: &mut Option<(Stamp, T)>,
+    t: Stamp,
+    y: T,
+    agree: impl Fn(T, T) -> bool,
+    hold_s: f64,
+) -> bool {
+    match *failing {
+        Some((since_t, first)) if agree(y, first) => {
+            let held = since(t, since_t) >= hold_s;
+            if held {
+                *failing = None;
+            }
+            held
+        }
+        _ => {
+            *failing = Some((t, y));
+            false
+        }
+    }
+}
+
 /// The parameters in SI units.
 #[derive(Debug, Clone, Copy)]
 struct Params {
@@ -505,22 +530,17 @@ impl Fused {
             self.counters.rtk_fixes_rejected += 1;
             self.rtk.passing_since = None;
             out.events.push(LocEvent::FixRejected { t_s: t.as_secs_f64(), innovation_m: y.norm(), chi2: d2 });
-            match self.rtk.failing {
-                Some((since_t, first)) if (y - first).norm() < REJOIN_AGREEMENT_M => {
-                    if since(t, since_t) >= self.p_.rtk_rejoin_s {
-                        // the fixes agree with each other and not with the estimate, for long: the
-                        // estimate has drifted — re-anchor it on them
-                        self.counters.rejoins += 1;
-                        self.rtk.failing = None;
-                        for i in [PX, PY] {
-                            self.p[(i, i)] += y.norm_squared();
-                        }
-                        self.use_fix(f, pose, tilt, sigma);
-                        self.rtk.accepted = Some(t);
-                        out.events.push(LocEvent::Rejoined { t_s: t.as_secs_f64(), innovation_m: y.norm() });
-                    }
+            let agree = |a: Vector2<f64>, b: Vector2<f64>| (a - b).norm() < REJOIN_AGREEMENT_M;
+            if rejected_in_agreement(&mut self.rtk.failing, t, y, agree, self.p_.rtk_rejoin_s) {
+                // the fixes agree with each other and not with the estimate, for long: the
+                // estimate has drifted — re-anchor it on them
+                self.counters.rejoins += 1;
+                for i in [PX, PY] {
+                    self.p[(i, i)] += y.norm_squared();
                 }
-                _ => self.rtk.failing = Some((t, y)),
+                self.use_fix(f, pose, tilt, sigma);
+                self.rtk.accepted = Some(t);
+                out.events.push(LocEvent::Rejoined { t_s: t.as_secs_f64(), innovation_m: y.norm() });
             }
             return;
         }
@@ -551,20 +571,13 @@ impl Fused {
                 self.correct(&y, &h, &r);
             } else {
                 self.counters.headings_rejected += 1;
-                match self.rtk.heading_failing {
-                    Some((since_t, first)) if wrap_pi(y[0] - first).abs() < HEADING_REJOIN_AGREEMENT_RAD => {
-                        if since(t, since_t) >= HEADING_REJOIN_S {
-                            self.counters.heading_rejoins += 1;
-                            self.rtk.heading_failing = None;
-                            self.p[(TH, TH)] += y[0] * y[0];
-                            self.correct(&y, &h, &r);
-                            out.events.push(LocEvent::HeadingRejoined {
-                                t_s: t.as_secs_f64(),
-                                innovation_deg: y[0].to_degrees(),
-                            });
-                        }
-                    }
-                    _ => self.rtk.heading_failing = Some((t, y[0])),
+                let agree = |a: f64, b: f64| wrap_pi(a - b).abs() < HEADING_REJOIN_AGREEMENT_RAD;
+                if rejected_in_agreement(&mut self.rtk.heading_failing, t, y[0], agree, HEADING_REJOIN_S) {
+                    self.counters.heading_rejoins += 1;
+                    self.p[(TH, TH)] += y[0] * y[0];
+                    self.correct(&y, &h, &r);
+                    out.events
+                        .push(LocEvent::HeadingRejoined { t_s: t.as_secs_f64(), innovation_deg: y[0].to_degrees() });
                 }
             }
         }
