@@ -128,9 +128,11 @@ fn absurd_numbers_are_refused_with_exit_2_never_a_panic() {
     assert!(text(&o.stderr).contains("found 1e300, expected seconds"), "{}", text(&o.stderr));
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("c.toml");
-    std::fs::write(&config, "[path]\ncruise_speed_mps = 1e300\n").unwrap();
-    let o = run(&["--config", config.to_str().unwrap(), "check-config"]);
-    assert!(text(&o.stderr).contains("found 1e300"), "{}", text(&o.stderr));
+    for toml in ["[path]\ncruise_speed_mps = 1e300\n", "[control]\nkp_lateral_mps_per_m = 1e300\n"] {
+        std::fs::write(&config, toml).unwrap();
+        let o = run(&["--config", config.to_str().unwrap(), "check-config"]);
+        assert!(text(&o.stderr).contains("found 1e300"), "{toml}: {}", text(&o.stderr));
+    }
 }
 
 // ---- 5. geometry bounded by what an orchard is, checked before generating ----

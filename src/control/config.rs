@@ -5,7 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::pid::{PidGains, PidPreset};
-use crate::validate::{Invalid, check, check_with, in_range};
+use crate::validate::{Invalid, check, check_with, in_range, shown};
 use crate::vehicle::VehicleConfig;
 
 /// Following the route.
@@ -157,7 +157,7 @@ impl ControlConfig {
         ];
         for (key, gain) in gains {
             if let Some(g) = gain {
-                check(e, g.is_finite() && (0.0..=1000.0).contains(&g), key, g, "a gain in [0, 1000]".into());
+                check(e, g.is_finite() && (0.0..=1000.0).contains(&g), key, shown(g), "a gain in [0, 1000]".into());
             }
         }
         in_range(e, "control.integral_limit_m_s", self.integral_limit_m_s, 0.0, 100.0);

@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 pub use crate::gnss::sim::GnssFormat;
-use crate::validate::{ConfigError, Invalid, check, in_range, parse_validated, read_text};
+use crate::validate::{ConfigError, Invalid, check, in_range, parse_validated, read_text, shown};
 
 /// The whole scenario.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -387,11 +387,11 @@ impl Default for Scenario {
 }
 
 fn fraction(e: &mut Vec<Invalid>, key: &'static str, v: f64) {
-    check(e, (0.0..=1.0).contains(&v), key, v, "a fraction in [0, 1]".into());
+    check(e, (0.0..=1.0).contains(&v), key, shown(v), "a fraction in [0, 1]".into());
 }
 
 fn non_negative(e: &mut Vec<Invalid>, key: &'static str, v: f64, hi: f64) {
-    check(e, v.is_finite() && (0.0..=hi).contains(&v), key, v, format!("a number in [0, {hi}]"));
+    check(e, v.is_finite() && (0.0..=hi).contains(&v), key, shown(v), format!("a number in [0, {hi}]"));
 }
 
 impl Scenario {
