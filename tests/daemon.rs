@@ -11,10 +11,6 @@ use std::time::{Duration, Instant};
 
 const BIN: &str = env!("CARGO_BIN_EXE_orchard-nav");
 
-fn scenario() -> PathBuf {
-    scenario_file("lane-and-turn.toml")
-}
-
 fn scenario_file(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/scenarios").join(name)
 }
@@ -50,7 +46,7 @@ fn rig() -> Rig {
 /// sim-vehicle with `faults` (`--fault` values), its GNSS receiver behind a link that follows it
 /// when it is plugged back in.
 fn rig_with(faults: &[&str]) -> Rig {
-    rig_on(&scenario(), faults)
+    rig_on(&scenario_file("lane-and-turn.toml"), faults)
 }
 
 /// [`rig_with`] on another scenario.

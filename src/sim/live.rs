@@ -318,10 +318,10 @@ pub fn run_live(
             tracing::warn!("LiDAR datagrams: {e}");
         }
         summary.seconds = t.as_secs_f64();
-        summary.lost_s = lost.as_secs_f64();
         progress.driven_m_bits.store(summary.driven_m.to_bits(), Ordering::Relaxed);
         progress.seconds_bits.store(summary.seconds.to_bits(), Ordering::Relaxed);
     }
+    summary.lost_s = lost.as_secs_f64();
     drop(gnss_port);
     if let Some(link) = &options.gnss_link {
         let _ = std::fs::remove_file(link);
