@@ -10,7 +10,10 @@
 //! - The tracker steers on the localizer's pose, never on anything else. It refuses — zero speeds,
 //!   counted, the PID left as it was — a pose that is `lost`, one whose 95 % position radius exceeds
 //!   `[control] max_pose_sigma95_m`, and one built on no fix and no scan younger than
-//!   `[control] max_pose_age_s` (stale).
+//!   `[control] max_pose_age_s` (stale). Once stopped for an uncertain pose it drives on only when
+//!   the radius is back below [`RESUME_SIGMA_FRACTION`] of the limit: an uncertainty that grows with
+//!   the distance driven would otherwise let the vehicle creep on a tick at a time whenever a scan
+//!   brings it just under the limit.
 //! - Row ends are the two ends of every lane section of the route; when the tracker's progress
 //!   passes one, the localizer hears of it (the paper re-anchors the odometer there).
 
@@ -88,8 +91,7 @@ pub struct Navigator {
     route_name: String,
     path: PathConfig,
     settings: TrackerSettings,
-    max_sigma95_m: f64,
-    max_age_s: f64,
+    gate: PoseGate,
     tracker: Option<PathTracker>,
     row_ends_m: Vec<f64>,
     next_row_end: usize,
@@ -110,6 +112,39 @@ fn row_ends(route: &Route) -> Vec<f64> {
     ends
 }
 
+/// Once the tracker has stopped for an uncertain pose, it drives on below this share of
+/// `[control] max_pose_sigma95_m`.
+pub const RESUME_SIGMA_FRACTION: f64 = 0.8;
+
+/// What the tracker will drive on.
+#[derive(Debug)]
+struct PoseGate {
+    max_sigma95_m: f64,
+    max_age_s: f64,
+    /// Holding because the pose was too uncertain (the limit is lower until it clears).
+    holding_uncertain: bool,
+}
+
+impl PoseGate {
+    /// Why the tracker must not drive on `pose`, if it must not.
+    fn refusal(&mut self, pose: &NavPose) -> Option<Refusal> {
+        let stale = |age: Option<f64>| age.is_none_or(|a| a > self.max_age_s);
+        let limit =
+            if self.holding_uncertain { RESUME_SIGMA_FRACTION * self.max_sigma95_m } else { self.max_sigma95_m };
+        if pose.health == Health::Lost {
+            return Some(Refusal::Lost);
+        }
+        self.holding_uncertain = pose.position_sigma95_m() > limit;
+        if self.holding_uncertain {
+            Some(Refusal::Uncertain)
+        } else if stale(pose.fix_age_s) && stale(pose.scan_age_s) {
+            Some(Refusal::Stale)
+        } else {
+            None
+        }
+    }
+}
+
 impl Navigator {
     pub fn new(
         localizer: Localizer,
@@ -125,8 +160,11 @@ impl Navigator {
             route_name: route_name.to_owned(),
             path: path.clone(),
             settings: TrackerSettings::new(vehicle, path, control),
-            max_sigma95_m: control.max_pose_sigma95_m,
-            max_age_s: control.max_pose_age_s,
+            gate: PoseGate {
+                max_sigma95_m: control.max_pose_sigma95_m,
+                max_age_s: control.max_pose_age_s,
+                holding_uncertain: false,
+            },
             tracker: None,
             row_ends_m: Vec::new(),
             next_row_end: 0,
@@ -202,19 +240,13 @@ impl Navigator {
         if self.mode.is_final() {
             return Tick { pose, command: TrackSpeeds::ZERO, mode: self.mode, refused: None, tracker: None };
         }
-        let stale = |age: Option<f64>| age.is_none_or(|a| a > self.max_age_s);
-        let refused = if pose.health == Health::Lost {
-            self.counts.refused_lost += 1;
-            Some(Refusal::Lost)
-        } else if pose.position_sigma95_m() > self.max_sigma95_m {
-            self.counts.refused_uncertain += 1;
-            Some(Refusal::Uncertain)
-        } else if stale(pose.fix_age_s) && stale(pose.scan_age_s) {
-            self.counts.refused_stale += 1;
-            Some(Refusal::Stale)
-        } else {
-            None
-        };
+        let refused = self.gate.refusal(&pose);
+        match refused {
+            Some(Refusal::Lost) => self.counts.refused_lost += 1,
+            Some(Refusal::Uncertain) => self.counts.refused_uncertain += 1,
+            Some(Refusal::Stale) => self.counts.refused_stale += 1,
+            None => {}
+        }
         if refused.is_some() {
             self.mode = NavMode::Holding;
             return Tick { pose, command: TrackSpeeds::ZERO, mode: NavMode::Holding, refused, tracker: None };
@@ -233,5 +265,46 @@ impl Navigator {
         }
         let command = if self.mode.is_final() { TrackSpeeds::ZERO } else { out.tracks };
         Tick { pose, command, mode: self.mode, refused: None, tracker: Some(out) }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+
+    fn navigator() -> Navigator {
+        let c = Config::default();
+        let localizer = Localizer::new(&c.localizer, &c.vehicle, c.geo.zone.0, None);
+        let route = GeoRoute::from_csv("lat,lon\n40.1786,116.4497\n40.1790,116.4497\n", "route.csv")
+            .unwrap_or_else(|e| panic!("{e}"));
+        Navigator::new(localizer, route, "test", &c.vehicle, &c.path, &c.control)
+    }
+
+    fn pose(sigma95_m: f64) -> NavPose {
+        let var = sigma95_m * sigma95_m / 5.991;
+        NavPose {
+            covariance: [[var, 0.0, 0.0], [0.0, var, 0.0], [0.0, 0.0, 1e-4]],
+            fix_age_s: Some(0.1),
+            scan_age_s: Some(0.1),
+            health: Health::Degraded,
+            ..NavPose::default()
+        }
+    }
+
+    /// The uncertainty grows while the vehicle drives and stays while it stands: without the lower
+    /// limit to resume at, a scan that brings it just under the limit would let it creep on.
+    #[test]
+    fn stopped_for_an_uncertain_pose_it_drives_on_only_well_below_the_limit() {
+        let mut n = navigator().gate;
+        let limit = n.max_sigma95_m;
+        assert_eq!(n.refusal(&pose(0.9 * limit)), None);
+        assert_eq!(n.refusal(&pose(1.01 * limit)), Some(Refusal::Uncertain));
+        assert_eq!(n.refusal(&pose(0.99 * limit)), Some(Refusal::Uncertain), "just under the limit: still holding");
+        assert_eq!(n.refusal(&pose(0.85 * limit)), Some(Refusal::Uncertain));
+        assert_eq!(n.refusal(&pose(0.79 * limit)), None, "below {RESUME_SIGMA_FRACTION} of it: on again");
+        assert_eq!(n.refusal(&pose(0.99 * limit)), None, "and the full limit applies again");
+        let lost = NavPose { health: Health::Lost, ..pose(0.1 * limit) };
+        assert_eq!(n.refusal(&lost), Some(Refusal::Lost));
     }
 }
