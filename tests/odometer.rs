@@ -50,6 +50,19 @@ fn a_corridor_raises_the_degeneracy_flag_along_its_axis() {
     assert!(p.y.abs() < 0.01 && p.z.abs() < 0.01, "{p:?}");
 }
 
+/// 12 s standing (the same scene, sampled afresh each scan): no keyframe after the first — one by
+/// time (`keyframe_interval_s`, 5 s) would add a registration's error each time, and a standing
+/// vehicle's pose would drift.
+#[test]
+fn a_standing_sensor_makes_no_keyframes_by_time() {
+    let params = OdometerParams { ground: GroundHandling::Keep, deskew: false, ..OdometerParams::default() };
+    let mut odometer = Odometer::new(params, Isometry3::identity());
+    for k in 1..=120u64 {
+        odometer.process(&corridor_scan(k * 100_000_000, k)).unwrap();
+    }
+    assert_eq!(odometer.keyframes(), 1);
+}
+
 #[test]
 fn reset_clears_the_keyframes_and_the_next_pose_is_the_one_given() {
     let params = OdometerParams { ground: GroundHandling::Keep, deskew: false, ..OdometerParams::default() };

@@ -21,7 +21,8 @@
 //!    is a corridor: along it, the trees repeat) and, when `degeneracy_hold` is set, the update along
 //!    the weak direction is replaced by the prediction.
 //! 6. **Keyframes**: a scan becomes one when the sensor has moved `keyframe_distance_m`, turned
-//!    `keyframe_angle_deg` or spent `keyframe_interval_s` since the last; the local map is rebuilt
+//!    `keyframe_angle_deg` or spent `keyframe_interval_s` since the last while moving at least a tenth
+//!    of either (standing still, the map stays: the pose does not drift); the local map is rebuilt
 //!    then. Only the new keyframe's covariances are estimated (from their neighbours in the new
 //!    map); each map voxel gets the mean of its points' covariances, regularised again, so a
 //!    keyframe costs one voxel merge and one tree more than a scan, not the whole map's
@@ -262,6 +263,9 @@ pub const MOTION_WINDOW: usize = 5;
 /// Scans failing registration in a row before the map is dropped and restarted at the prediction.
 const LOST_LIMIT: u32 = 3;
 
+/// A keyframe by time needs this share of `keyframe_distance_m` or `keyframe_angle_deg` of motion.
+const STANDING_SHARE: f64 = 0.1;
+
 /// The odometer. It owns the thread pool its registrations and preprocessing run on, created with
 /// it (`threads` of its parameters' `preprocess` and `gicp`, the larger) and stopped when the last
 /// clone is dropped; clones share it.
@@ -500,9 +504,16 @@ impl Odometer {
     fn needs_keyframe(&self, stamp: Stamp) -> bool {
         let Some(last) = self.keyframes.back() else { return true };
         let rel = last.pose.inverse() * self.pose;
-        rel.translation.vector.norm() >= self.params.keyframe_distance_m
-            || rel.rotation.angle().to_degrees() >= self.params.keyframe_angle_deg
-            || stamp.as_nanos().saturating_sub(last.stamp.as_nanos()) as f64 * 1e-9 >= self.params.keyframe_interval_s
+        let (moved_m, turned_deg) = (rel.translation.vector.norm(), rel.rotation.angle().to_degrees());
+        // by time only if the sensor has moved at all: a standing vehicle's keyframes would each
+        // add a registration's error to the pose, and it would drift without moving
+        let moved = moved_m >= STANDING_SHARE * self.params.keyframe_distance_m
+            || turned_deg >= STANDING_SHARE * self.params.keyframe_angle_deg;
+        moved_m >= self.params.keyframe_distance_m
+            || turned_deg >= self.params.keyframe_angle_deg
+            || (moved
+                && stamp.as_nanos().saturating_sub(last.stamp.as_nanos()) as f64 * 1e-9
+                    >= self.params.keyframe_interval_s)
     }
 
     fn add_keyframe(
