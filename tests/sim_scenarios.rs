@@ -18,7 +18,9 @@ fn every_shipped_scenario_loads_and_builds() {
         assert!(w.trees.len() > 250, "{name}: {}", w.trees.len());
     }
     // ours, not the paper's: the orchards the goals are checked on besides
-    for (name, rows) in [("young-orchard.toml", 5), ("terraced.toml", 4), ("short-net.toml", 2)] {
+    for (name, rows) in
+        [("young-orchard.toml", 5), ("terraced.toml", 4), ("short-net.toml", 2), ("wrong-fixes.toml", 4)]
+    {
         let s = Scenario::load(&path(name)).unwrap_or_else(|e| panic!("{e}"));
         let w = World::build(&s).unwrap();
         assert_eq!(w.rows_y_m.len(), rows, "{name}");
@@ -38,6 +40,16 @@ fn the_paper_scenario_has_its_net_over_the_lane_between_rows_3_and_4() {
     let open = Scenario::load(&path("open-sky.toml")).unwrap();
     assert!(open.nets.is_empty());
     assert_eq!(World::build(&open).unwrap().sky(45.0, lane), Sky::Open);
+}
+
+#[test]
+fn the_wrong_fix_scenario_has_its_net_over_the_second_lane_and_wrong_fixes_beside_the_rows() {
+    let s = Scenario::load(&path("wrong-fixes.toml")).unwrap();
+    assert!(s.gnss.wrong_fix_per_min > 0.0);
+    let w = World::build(&s).unwrap();
+    assert_eq!(w.sky(27.0, w.lanes_y_m[1]), Sky::UnderNet);
+    assert_ne!(w.sky(27.0, w.lanes_y_m[0]), Sky::UnderNet);
+    assert_ne!(w.sky(45.0, w.lanes_y_m[1]), Sky::UnderNet);
 }
 
 #[test]
