@@ -51,7 +51,8 @@ pub struct OdometryConfig {
     pub ground_voxel_m: f64,
     /// A point at most this far above its cell's lowest point, near the ground plane, is ground (m).
     pub ground_height_m: f64,
-    /// A new keyframe after this distance, rotation or time since the last.
+    /// A new keyframe after this distance, rotation or time since the last (by time only after a
+    /// tenth of the distance or rotation: standing still, the map stays).
     pub keyframe_distance_m: f64,
     pub keyframe_angle_deg: f64,
     pub keyframe_interval_s: f64,
