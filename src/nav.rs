@@ -126,6 +126,14 @@ struct PoseGate {
 }
 
 impl PoseGate {
+    fn new(control: &ControlConfig) -> PoseGate {
+        PoseGate {
+            max_sigma95_m: control.max_pose_sigma95_m,
+            max_age_s: control.max_pose_age_s,
+            holding_uncertain: false,
+        }
+    }
+
     /// Why the tracker must not drive on `pose`, if it must not.
     fn refusal(&mut self, pose: &NavPose) -> Option<Refusal> {
         let stale = |age: Option<f64>| age.is_none_or(|a| a > self.max_age_s);
@@ -160,11 +168,7 @@ impl Navigator {
             route_name: route_name.to_owned(),
             path: path.clone(),
             settings: TrackerSettings::new(vehicle, path, control),
-            gate: PoseGate {
-                max_sigma95_m: control.max_pose_sigma95_m,
-                max_age_s: control.max_pose_age_s,
-                holding_uncertain: false,
-            },
+            gate: PoseGate::new(control),
             tracker: None,
             row_ends_m: Vec::new(),
             next_row_end: 0,
@@ -271,15 +275,6 @@ impl Navigator {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::Config;
-
-    fn navigator() -> Navigator {
-        let c = Config::default();
-        let localizer = Localizer::new(&c.localizer, &c.vehicle, c.geo.zone.0, None);
-        let route = GeoRoute::from_csv("lat,lon\n40.1786,116.4497\n40.1790,116.4497\n", "route.csv")
-            .unwrap_or_else(|e| panic!("{e}"));
-        Navigator::new(localizer, route, "test", &c.vehicle, &c.path, &c.control)
-    }
 
     fn pose(sigma95_m: f64) -> NavPose {
         let var = sigma95_m * sigma95_m / 5.991;
@@ -296,7 +291,7 @@ mod tests {
     /// limit to resume at, a scan that brings it just under the limit would let it creep on.
     #[test]
     fn stopped_for_an_uncertain_pose_it_drives_on_only_well_below_the_limit() {
-        let mut n = navigator().gate;
+        let mut n = PoseGate::new(&ControlConfig::default());
         let limit = n.max_sigma95_m;
         assert_eq!(n.refusal(&pose(0.9 * limit)), None);
         assert_eq!(n.refusal(&pose(1.01 * limit)), Some(Refusal::Uncertain));
