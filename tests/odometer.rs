@@ -35,10 +35,15 @@ fn corridor_scan(end_ns: u64, seed: u64) -> Scan {
     }
 }
 
+/// An odometer for the corridor: its floor kept with the walls, no deskew (the scans are still).
+fn corridor_odometer() -> Odometer {
+    let params = OdometerParams { ground: GroundHandling::Keep, deskew: false, ..OdometerParams::default() };
+    Odometer::new(params, Isometry3::identity())
+}
+
 #[test]
 fn a_corridor_raises_the_degeneracy_flag_along_its_axis() {
-    let params = OdometerParams { ground: GroundHandling::Keep, deskew: false, ..OdometerParams::default() };
-    let mut odometer = Odometer::new(params, Isometry3::identity());
+    let mut odometer = corridor_odometer();
     let first = odometer.process(&corridor_scan(100_000_000, 1)).unwrap();
     assert!(first.keyframe && !first.degenerate);
     let second = odometer.process(&corridor_scan(200_000_000, 2)).unwrap();
@@ -55,8 +60,7 @@ fn a_corridor_raises_the_degeneracy_flag_along_its_axis() {
 /// vehicle's pose would drift.
 #[test]
 fn a_standing_sensor_makes_no_keyframes_by_time() {
-    let params = OdometerParams { ground: GroundHandling::Keep, deskew: false, ..OdometerParams::default() };
-    let mut odometer = Odometer::new(params, Isometry3::identity());
+    let mut odometer = corridor_odometer();
     for k in 1..=120u64 {
         odometer.process(&corridor_scan(k * 100_000_000, k)).unwrap();
     }
@@ -65,8 +69,7 @@ fn a_standing_sensor_makes_no_keyframes_by_time() {
 
 #[test]
 fn reset_clears_the_keyframes_and_the_next_pose_is_the_one_given() {
-    let params = OdometerParams { ground: GroundHandling::Keep, deskew: false, ..OdometerParams::default() };
-    let mut odometer = Odometer::new(params, Isometry3::identity());
+    let mut odometer = corridor_odometer();
     for k in 1..=3u64 {
         odometer.process(&corridor_scan(k * 100_000_000, k)).unwrap();
     }
@@ -84,8 +87,7 @@ fn reset_clears_the_keyframes_and_the_next_pose_is_the_one_given() {
 
 #[test]
 fn after_a_gap_in_the_scans_the_odometer_restarts_where_it_was_with_a_new_anchor() {
-    let params = OdometerParams { ground: GroundHandling::Keep, deskew: false, ..OdometerParams::default() };
-    let mut odometer = Odometer::new(params, Isometry3::identity());
+    let mut odometer = corridor_odometer();
     let mut last = None;
     for k in 1..=3u64 {
         last = Some(odometer.process(&corridor_scan(k * 100_000_000, k)).unwrap());
@@ -151,8 +153,7 @@ fn the_odometer_follows_the_simulated_vehicle_in_a_lane() {
 fn the_odometer_thread_takes_scans_and_resets_and_reports_latency() {
     use orchard_nav::odometry::worker::{OdometerOutput, OdometerWorker};
     use std::time::Duration;
-    let params = OdometerParams { ground: GroundHandling::Keep, deskew: false, ..OdometerParams::default() };
-    let mut w = OdometerWorker::spawn(Odometer::new(params, Isometry3::identity()), 8).unwrap();
+    let mut w = OdometerWorker::spawn(corridor_odometer(), 8).unwrap();
     let pose_of = |o: OdometerOutput| match o {
         OdometerOutput::Pose(p) => *p,
         OdometerOutput::Failed { error, .. } => panic!("{error}"),
