@@ -36,7 +36,7 @@
 //!
 //! # Layering
 //!
-//! A module may use the modules its row lists, nothing else (`tests/layering.rs` reads this table
+//! A module may use the modules its row lists, nothing else (`tests/integration/layering.rs` reads this table
 //! and every `crate::` path in `src/`, and fails on any other; the binary — `main.rs`, `cli.rs`,
 //! `cmd/` — may use everything):
 //!

@@ -34,7 +34,7 @@ pub enum PidPreset {
     /// Tuned here on the kinematic model at T = 0.25 s, v = 0.25 m/s, L_r = 0.6 m: the gentlest
     /// gains (smallest Kp1) that meet the paper's step-response spec on both the ideal model and
     /// the model with the configured motor lag, with the integral removing the offset that track
-    /// slip leaves (the grid search is `examples/tune_pid.rs`; figures in `tests/control_loop.rs` and
+    /// slip leaves (the grid search is `examples/tune_pid.rs`; figures in `tests/integration/control_loop.rs` and
     /// the README). KD = 0: the heading term already damps the loop (θ ≈ ḋ/V, from the INS heading,
     /// which is smooth), while differencing d at 4 Hz would turn 1.5 cm of RTK noise into 8 cm/s of
     /// ḋ noise.
@@ -46,7 +46,7 @@ pub enum PidPreset {
     /// τ ≥ π/2 · L_r/Kp2: 0.59 s with `tuned`'s Kp2 = 1.6, 0.94 s with this Kp2 = 1.0. With
     /// Kp1 = 4, ωn = √(V·Kp1/L_r) = 1.3 rad/s at 0.25 m/s and ζ = Kp2/(2·√(V·Kp1·L_r)) = 0.65;
     /// KI = 0.8 keeps `tuned`'s Kp1/KI = 5 s. Slower than the paper's step-response spec (rise
-    /// 1.3 s, not ≤ 1 s; `tests/control_loop.rs`), and the tracks weave far less: in the live
+    /// 1.3 s, not ≤ 1 s; `tests/integration/control_loop.rs`), and the tracks weave far less: in the live
     /// daemon after the GNSS receiver was replugged, yaw σ 0.04 rad against `tuned`'s 0.19 rad.
     #[default]
     Robust,
@@ -66,7 +66,7 @@ pub enum PidPreset {
 /// degrees, ζ ≈ 6.3·√c, and c = 0.01 m/s (u in cm/s, the natural unit for a robot driving 25 cm/s)
 /// gives ζ ≈ 0.63: well damped. Under this reading the paper's law makes a slow, well-damped
 /// tracker (10–90 % rise 3.1 s, settling to ±2 cm 10.75 s as its integral winds up; with our integral
-/// band 3.6 s and 4.3 s; `tests/control_loop.rs`), not the ≤ 1 s and ≤ 2 s of its Figure 11. No
+/// band 3.6 s and 4.3 s; `tests/integration/control_loop.rs`), not the ≤ 1 s and ≤ 2 s of its Figure 11. No
 /// reading we tried reproduces both its gains and its figure.
 pub const PAPER_UNITS: &str = "d in m, theta in degrees, u in cm/s, per-sample sum and difference";
 /// The paper's sampling period, which its per-sample KI and KD assume.

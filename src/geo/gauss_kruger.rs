@@ -6,7 +6,7 @@
 //! Measured against PROJ 9.5 (`fixtures/geo/`, 5,132 points over China's zones 13–23, the southern
 //! hemisphere, zone edges, |φ| ≤ 80°, and forced zones out to |Δλ| = 4°): forward and inverse agree to
 //! 0.70 µm, which is the 1 µm rounding of the reference file; round trip within 6 nm; convergence
-//! within 3.2e-10° and scale within 6.4e-11 of PROJ's (numerical) factors. `tests/geo_reference.rs`
+//! within 3.2e-10° and scale within 6.4e-11 of PROJ's (numerical) factors. `tests/integration/geo_reference.rs`
 //! asserts 10 µm and 10 nm.
 //!
 //! Zones: n = ⌊L/6⌋ + 1 with L the east longitude in [0°, 360°), central meridian L0 = 6n − 3, scale 1

@@ -11,7 +11,7 @@
 //!   emits exactly the bytes the sensor sends). Checked against `docs/specs/rslidar16.md` and
 //!   by encode → decode round trips; we have no real RS-LiDAR-16 capture.
 //! - [`helios16p`], [`vlp16`]: decoders checked point by point against tier4/nebula's decoded
-//!   reference clouds of real captures (`fixtures/lidar/`, `tests/lidar_nebula.rs`).
+//!   reference clouds of real captures (`fixtures/lidar/`, `tests/integration/lidar_nebula.rs`).
 //! - [`PacketDecoder`]: the configured model behind one interface; [`detect`] tells the models apart
 //!   by length and header magic.
 //! - [`scan`]: split revolutions at a configured azimuth, count lost and reordered packets.

@@ -14,7 +14,7 @@
 //! Azimuth of a record: the block's, plus the step to the next block (pair, in dual mode) × its
 //! firing time / 110.592 µs, rounded to 0.01°; the last block (pair) of a packet takes the step
 //! before it. [`AzimuthRule::Nebula`] instead reproduces what tier4/nebula's decoder did at the
-//! commit of our reference cloud — used only to compare against that cloud (`tests/lidar_nebula.rs`).
+//! commit of our reference cloud — used only to compare against that cloud (`tests/integration/lidar_nebula.rs`).
 
 use super::trig::SinCos;
 use super::{DecodeError, DecoderOptions, PacketInfo, PacketKind, PacketPoint, ReturnMode, byte, check_len, le16};

@@ -17,7 +17,7 @@
 //!
 //! Coordinates are `f32`: a LiDAR point 100 m away is held to 4 µm, far below any voxel or
 //! correspondence distance; callers compute residuals from their own `f64` points (the HDL-32 pair
-//! registers within 1 mm of small_gicp's answer, see `tests/odometry_gicp.rs`). On the HDL-32
+//! registers within 1 mm of small_gicp's answer, see `tests/integration/odometry_gicp.rs`). On the HDL-32
 //! target (6,147 points) a build takes 0.57–0.61 ms, 0.38 ms on two threads ([`KdTree::build_with`],
 //! criterion `kdtree_build`, `kdtree_build_t2`). Leaves of 24
 //! points were slower for both queries than 12 (11.2 ms against 10.0 ms for the 6,147 20-NN

@@ -1,6 +1,6 @@
 //! Our RS-Helios-16P and VLP-16 decoders against tier4/nebula's decoded reference clouds of the
 //! same real captures (`fixtures/lidar/README.md`): same points, in the same order, each within
-//! 1 mm, with the same intensity and ring. `cargo test --test lidar_nebula -- --nocapture` prints
+//! 1 mm, with the same intensity and ring. `cargo test --test integration lidar_nebula:: -- --nocapture` prints
 //! the figures.
 //!
 //! Conventions converted, and why:

@@ -3,7 +3,7 @@
 //! `tools/gnss_sim_check.py` checks with pynmea2) are what the twin makes today.
 //!
 //! To rewrite the fixtures after a deliberate change of the twin:
-//! `ORCHARD_UPDATE_FIXTURES=1 cargo test --test record_gnss_recording`.
+//! `ORCHARD_UPDATE_FIXTURES=1 cargo test --test integration record_gnss_recording::`.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
 use nalgebra::Vector3;
@@ -196,7 +196,7 @@ fn the_committed_simulated_recordings_are_what_the_twin_makes_today() {
         assert!(
             committed == bytes,
             "{} differs from what the twin makes ({} vs {} bytes); if the change is meant, rewrite with \
-             ORCHARD_UPDATE_FIXTURES=1 cargo test --test record_gnss_recording and rerun tools/gnss_sim_check.py",
+             ORCHARD_UPDATE_FIXTURES=1 cargo test --test integration record_gnss_recording:: and rerun tools/gnss_sim_check.py",
             path.display(),
             committed.len(),
             bytes.len()
