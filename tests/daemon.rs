@@ -380,20 +380,20 @@ fn with_the_lidar_silent_in_the_open_the_drive_goes_on_on_gnss_alone() {
 /// grows on the tracks alone until the navigator refuses it, and the vehicle stands.
 #[test]
 fn with_the_lidar_silent_under_the_net_the_vehicle_stops() {
-    let rig = rig_on(&scenario_file("short-net.toml"), &["lidar-off@48+30"]);
-    let run = start_run(&rig, &["--max-duration", "70"]);
+    // the net spans 3–15 m of the lane: the vehicle is under it, RTK lost, when the LiDAR goes quiet
+    let rig = rig_on(&scenario_file("early-net.toml"), &["lidar-off@24+30"]);
+    let run = start_run(&rig, &["--max-duration", "46"]);
     let (status, log) = finish(run);
     assert!(status.success(), "{log}");
     let t = truth(&rig);
     let at = |s: f64| t.iter().find(|r| r.0 >= s).map_or(0.0, |r| r.2);
-    let (when_silenced, later) = (at(48.0), at(62.0));
-    let (last, _) = stretch(&t, 62.0, 78.0);
-    println!("at 48 s {when_silenced:.2} m along; at 62 s {later:.2} m; 62–78 s: {last:.2} m driven");
-    // the net spans 10–22 m of the lane: the vehicle is under it when the LiDAR goes quiet
-    assert!((10.5..20.0).contains(&when_silenced), "not under the net: {when_silenced} m");
+    let (when_silenced, later) = (at(24.0), at(36.0));
+    let (last, _) = stretch(&t, 37.0, 46.0);
+    println!("at 24 s {when_silenced:.2} m along; at 36 s {later:.2} m; 37–46 s: {last:.2} m driven");
+    assert!((4.0..13.0).contains(&when_silenced), "not under the net: {when_silenced} m");
     assert!(last < 0.05, "still driving {last} m with neither RTK nor the LiDAR");
     // on the tracks alone until it stopped: off the route, but within the harsh goal's bound
-    let (_, lateral) = stretch(&t, 0.0, 80.0);
+    let (_, lateral) = stretch(&t, 0.0, 50.0);
     assert!(lateral < OFF_ROUTE_BOUND_M, "true lateral deviation {lateral} m");
     assert!(log.contains(r#""mode":"holding""#), "{log}");
 }
