@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Re-derives tier4/nebula's reference clouds in fixtures/lidar/ from the raw packets, in plain Python
 (standard library only, float32 where nebula computes in float), to pin down the conventions our
-Rust decoders must follow to match them. Not needed to build or test; `tests/lidar_nebula.rs` is the
+Rust decoders must follow to match them. Not needed to build or test; `tests/integration/lidar_nebula.rs` is the
 check that counts. Prints point counts and the largest position difference.
 
     python3 tools/lidar_nebula_emulation.py

@@ -3,7 +3,7 @@
 
 pymodbus (https://pypi.org/project/pymodbus/) builds every frame, with its own PDU classes and its RTU
 framer (its own CRC), and decodes each frame back as a check of itself. The Rust test
-`tests/motor_modbus_reference.rs` encodes the same messages with `motor::zlac8015d` and compares the
+`tests/integration/motor_modbus_reference.rs` encodes the same messages with `motor::zlac8015d` and compares the
 bytes, and decodes pymodbus's bytes and compares the fields.
 
 Usage (the peers' virtualenv has pymodbus; not needed by CI):
