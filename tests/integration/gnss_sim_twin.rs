@@ -17,7 +17,7 @@ use orchard_nav::time::Stamp;
 const ANTENNA_M: [f64; 3] = [-0.2, 0.0, 1.3];
 
 /// The default orchard with a net over lane 2 (between rows 2 and 3) from x = 30 to 60 m.
-fn netted() -> Scenario {
+pub(crate) fn netted() -> Scenario {
     let mut s = Scenario::default();
     s.nets.push(NetSpec {
         outline_m: vec![[30.0, -10.5], [60.0, -10.5], [60.0, -7.0], [30.0, -7.0]],
@@ -28,7 +28,7 @@ fn netted() -> Scenario {
 }
 
 /// Driving along a lane's centre line at `speed_mps` from `x0_m`, on the ground, level.
-fn drive(world: &World, lane: usize, x0_m: f64, speed_mps: f64) -> impl Fn(Stamp) -> Pose3 + '_ {
+pub(crate) fn drive(world: &World, lane: usize, x0_m: f64, speed_mps: f64) -> impl Fn(Stamp) -> Pose3 + '_ {
     let y = world.lanes_y_m[lane];
     move |t| {
         let x = x0_m + speed_mps * t.as_secs_f64();

@@ -6,45 +6,24 @@
 //! `ORCHARD_UPDATE_FIXTURES=1 cargo test --test integration record_gnss_recording::`.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
-use nalgebra::Vector3;
 use orchard_nav::gnss::GnssConfig;
 use orchard_nav::gnss::inspect::{inspect_gnss, inspect_gnss_recording};
 use orchard_nav::record::{RawHeader, RawReader, RawWriter};
 use orchard_nav::sim::gnss::{EpochOutput, ReceiverTwin};
-use orchard_nav::sim::scenario::{GnssFormat, GnssSimSpec, NetSpec, Scenario};
-use orchard_nav::sim::vehicle::Pose3;
+use orchard_nav::sim::scenario::{GnssFormat, GnssSimSpec, Scenario};
 use orchard_nav::sim::world::{Sky, World};
 use orchard_nav::time::Stamp;
 use std::path::PathBuf;
 
-const SEED: u64 = 2024;
+use crate::gnss_sim_twin::{drive, netted};
 
-/// The default orchard with a net over lane 2 from x = 30 to 60 m.
-fn netted() -> Scenario {
-    let mut s = Scenario::default();
-    s.nets.push(NetSpec {
-        outline_m: vec![[30.0, -10.5], [60.0, -10.5], [60.0, -7.0], [30.0, -7.0]],
-        height_m: 3.5,
-        hit_probability: 0.03,
-    });
-    s
-}
+const SEED: u64 = 2024;
 
 /// 50 s along lane 2 at 1 m/s from x = 24 m: 6 s of open sky, 30 s under the net, 14 s out.
 fn recording(format: GnssFormat, seed: u64) -> (Vec<u8>, Vec<EpochOutput>) {
     let scenario = netted();
     let world = World::build(&scenario).unwrap();
-    let y = world.lanes_y_m[2];
-    let pose = |t: Stamp| {
-        let x = 24.0 + t.as_secs_f64();
-        Pose3 {
-            stamp: t,
-            position: Vector3::new(x, y, world.ground.height_at(x, y)),
-            roll_rad: 0.0,
-            pitch_rad: 0.0,
-            yaw_rad: 0.0,
-        }
-    };
+    let pose = drive(&world, 2, 24.0, 1.0);
     let spec = GnssSimSpec { format, ..GnssSimSpec::default() };
     let mut twin = ReceiverTwin::new(&spec, scenario.vehicle.antenna_position_m, seed, scenario.start_unix_s).unwrap();
     let header = RawHeader {
