@@ -490,7 +490,8 @@ pub struct OdometryArgs {
     #[arg(long)]
     pub out: PathBuf,
     /// What to do with the ground: keep, remove, sparse (one point per metre cell), or split (x, y,
-    /// yaw registered without it; z, roll, pitch with it). Default: [odometry] ground.
+    /// yaw registered without it; then z, roll, pitch from the ground alone). Default: [odometry]
+    /// ground.
     #[arg(long, value_parser = parse_ground, value_name = "keep|remove|sparse|split")]
     pub ground: Option<GroundHandling>,
     /// Threads of covariances and registration (1..=16). Default: [odometry] threads.

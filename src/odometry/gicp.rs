@@ -179,6 +179,30 @@ pub fn align_with(
     params: &GicpParams,
     par: Parallel<'_>,
 ) -> Result<Registration, RegistrationError> {
+    align_dofs_with(target, source, init, params, Dofs::All, par)
+}
+
+/// Which degrees of freedom a registration moves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Dofs {
+    /// All six.
+    All,
+    /// Height and tilt: the translation along the target frame's z and the rotations about its x
+    /// and y axes; x, y and the rotation about z stay as the initial guess has them (to the
+    /// rotations' lever about the target frame's origin). The registration of a ground alone,
+    /// which fixes nothing else.
+    Vertical,
+}
+
+/// [`align_with`] moving only `dofs`.
+pub fn align_dofs_with(
+    target: &PreprocessedCloud,
+    source: &PreprocessedCloud,
+    init: &Isometry3<f64>,
+    params: &GicpParams,
+    dofs: Dofs,
+    par: Parallel<'_>,
+) -> Result<Registration, RegistrationError> {
     check_params(params)?;
     if target.is_empty() || source.is_empty() {
         return Err(RegistrationError::EmptyCloud);
@@ -203,7 +227,7 @@ pub fn align_with(
         correspondences,
     });
     let mut sums = Vec::with_capacity(blocks);
-    iterate(init, params, |t| {
+    iterate(init, params, dofs, |t| {
         let c = ctx.clone();
         let t = *t;
         let parts = par.map(threads, move |i| c.linearize(i, &t));
@@ -241,6 +265,7 @@ fn check_params(p: &GicpParams) -> Result<(), RegistrationError> {
 fn iterate(
     init: &Isometry3<f64>,
     params: &GicpParams,
+    dofs: Dofs,
     mut lin: impl FnMut(&Isometry3<f64>) -> Partial,
 ) -> Result<Registration, RegistrationError> {
     let mut t = *init;
@@ -254,8 +279,20 @@ fn iterate(
         }
         let h = last.hessian();
         let g = last.gradient();
-        let delta =
-            h.cholesky().map(|c| -c.solve(&g)).ok_or(RegistrationError::Degenerate { iteration: iterations })?;
+        let delta = match dofs {
+            Dofs::All => h.cholesky().map(|c| -c.solve(&g)),
+            Dofs::Vertical => {
+                // the rows and columns of ωx, ωy and vz
+                const FREE: [usize; 3] = [0, 1, 5];
+                let hs = Matrix3::from_fn(|r, c| h[(FREE[r], FREE[c])]);
+                let gs = Vector3::from_fn(|r, _| g[FREE[r]]);
+                hs.cholesky().map(|c| {
+                    let d = -c.solve(&gs);
+                    Vector6::new(d[0], d[1], 0.0, 0.0, 0.0, d[2])
+                })
+            }
+        }
+        .ok_or(RegistrationError::Degenerate { iteration: iterations })?;
         if !delta.iter().all(|v| v.is_finite()) {
             return Err(RegistrationError::Degenerate { iteration: iterations });
         }
@@ -442,5 +479,52 @@ mod tests {
         let pool = ThreadPool::new(16).unwrap();
         let init = Isometry3::translation(0.3, 0.1, 0.0);
         assert_eq!(align_with(&tp, &few, &init, &params, Parallel::Pool(&pool)), align(&tp, &few, &init, &params));
+    }
+
+    /// A ground of gentle bumps, 20 m across, sampled every 0.1 m.
+    fn bumpy_ground(at: &Isometry3<f64>) -> Vec<[f64; 3]> {
+        let mut out = Vec::new();
+        for i in -100..100 {
+            for j in -100..100 {
+                let (x, y) = (f64::from(i) * 0.1, f64::from(j) * 0.1);
+                let z = 0.1 * (0.7 * x).sin() * (0.5 * y).cos() + 0.05 * (1.3 * y + 0.4).sin();
+                let p = at * nalgebra::Point3::new(x, y, z);
+                out.push([p.x, p.y, p.z]);
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn a_vertical_registration_moves_height_and_tilt_alone() {
+        use crate::odometry::PreprocessParams;
+        let pre = PreprocessParams { voxel_m: 0.0, ..PreprocessParams::default() };
+        let target = PreprocessedCloud::from_raw(&bumpy_ground(&Isometry3::identity()), &pre).unwrap();
+        // the source: the same ground seen tilted by 1° and 2° and 5 cm lower (the source frame is
+        // the target's moved by `truth`)
+        let truth = Isometry3::from_parts(
+            Translation3::new(0.0, 0.0, 0.05),
+            UnitQuaternion::from_euler_angles(1f64.to_radians(), -2f64.to_radians(), 0.0),
+        );
+        let source = PreprocessedCloud::from_raw(&bumpy_ground(&truth.inverse()), &pre).unwrap();
+        // x, y and yaw of the guess 3 cm, 2 cm and 0.5° off: a vertical registration keeps them
+        let init = Isometry3::from_parts(
+            Translation3::new(0.03, -0.02, 0.0),
+            UnitQuaternion::from_euler_angles(0.0, 0.0, 0.5f64.to_radians()),
+        );
+        let params = GicpParams::default();
+        let r = align_dofs_with(&target, &source, &init, &params, Dofs::Vertical, Parallel::Serial).unwrap();
+        let t = r.t_target_source;
+        let (roll, pitch, yaw) = t.rotation.euler_angles();
+        assert!((t.translation.x - 0.03).abs() < 1e-3 && (t.translation.y + 0.02).abs() < 1e-3, "{t}");
+        // (a tilt about the target's axes changes the Euler yaw to second order: 1° × 2° ≈ 0.02°)
+        assert!((yaw - 0.5f64.to_radians()).abs() < 0.05f64.to_radians(), "yaw {}", yaw.to_degrees());
+        // height and tilt found to what the x, y and yaw left wrong allow on this ground
+        assert!((t.translation.z - 0.05).abs() < 5e-3, "z {}", t.translation.z);
+        assert!((roll - 1f64.to_radians()).abs() < 0.1f64.to_radians(), "roll {}", roll.to_degrees());
+        assert!((pitch + 2f64.to_radians()).abs() < 0.1f64.to_radians(), "pitch {}", pitch.to_degrees());
+        // all six from the same guess: x, y and yaw move too
+        let all = align_dofs_with(&target, &source, &init, &params, Dofs::All, Parallel::Serial).unwrap();
+        assert!((all.t_target_source.translation.x - 0.03).abs() > 1e-3, "{}", all.t_target_source);
     }
 }

@@ -10,9 +10,14 @@
 //! 3. **Selection**: points within `[min_range_m, max_range_m]`; the ground found by
 //!    [`super::ground`] is handled as [`GroundHandling`] says — on flat lanes the ground rings move
 //!    with the sensor and pull toward "no motion". By default ([`GroundHandling::Split`]) the scan
-//!    is registered twice from the same prediction: without the ground for x, y and yaw, and with
-//!    it for z, roll and pitch (on the simulated paper orchard, under the net, 100 s: drift 0.32 %
-//!    against 0.82 % with every point kept in one registration).
+//!    is registered twice: without the ground for x, y and yaw (on the simulated paper orchard,
+//!    under the net, 100 s: drift 0.32 % against 0.82 % with every point kept in one
+//!    registration), then its ground alone against the map's ground, from the first answer, moving
+//!    z, roll and pitch only — the two-step split of LeGO-LOAM (Shan & Englot, 2018). Before, the
+//!    second registration took every point from the prediction in all six degrees of freedom: it
+//!    cost more than the first, for the three it was used for (40 s of the paper orchard, one
+//!    thread, the two builds alternately: a step's median 26–30 → 15–16 ms, a keyframe's 59–60 →
+//!    28–34 ms; the horizontal error no larger on five of six recordings, see the README).
 //! 4. **Registration** ([`super::gicp::align`]) of the scan against a local map: the points of the
 //!    last `local_map_keyframes` keyframes in the odometer frame, voxel-downsampled together, from
 //!    the predicted pose.
@@ -39,6 +44,7 @@ use std::sync::Arc;
 
 use super::covariance::{Cov3, covariances_at, regularize_plane};
 use super::deskew::deskew_to_end;
+use super::gicp::{Dofs, align_dofs_with};
 use super::ground::{GroundParams, segment_ground};
 use super::kdtree::KdTree;
 use super::parallel::Parallel;
@@ -58,8 +64,8 @@ pub enum GroundHandling {
     Remove,
     /// Keep one ground point per `ground_voxel_m` cell.
     Sparse,
-    /// Two registrations from the same prediction: without the ground for x, y and yaw, with every
-    /// point for z, roll and pitch.
+    /// Two registrations: without the ground for x, y and yaw; then the ground alone, from the
+    /// first one's answer, moving z, roll and pitch only ([`Dofs::Vertical`]).
     Split,
 }
 
@@ -136,8 +142,8 @@ struct Keyframe {
     stamp: Stamp,
     /// The scan's registered points in the odometer frame, with their covariances.
     points: Surfels,
-    /// With [`GroundHandling::Split`]: every point, ground included.
-    all_points: Surfels,
+    /// With [`GroundHandling::Split`]: the ground's points.
+    ground_points: Surfels,
 }
 
 /// A keyframe's points in the odometer frame and their covariances, estimated once, when the
@@ -282,8 +288,8 @@ pub struct Odometer {
     last_stamp: Option<Stamp>,
     keyframes: VecDeque<Keyframe>,
     map: Option<PreprocessedCloud>,
-    /// With [`GroundHandling::Split`]: the map of every point.
-    map_all: Option<PreprocessedCloud>,
+    /// With [`GroundHandling::Split`]: the map of the ground.
+    map_ground: Option<PreprocessedCloud>,
     lost: u32,
     counts: OdometerCounts,
     // scratch
@@ -310,7 +316,7 @@ impl Odometer {
             last_stamp: None,
             keyframes: VecDeque::new(),
             map: None,
-            map_all: None,
+            map_ground: None,
             lost: 0,
             counts: OdometerCounts::default(),
             points: Vec::new(),
@@ -327,7 +333,7 @@ impl Odometer {
         self.last_stamp = None;
         self.keyframes.clear();
         self.map = None;
-        self.map_all = None;
+        self.map_ground = None;
         self.lost = 0;
         self.counts.resets += 1;
     }
@@ -371,7 +377,7 @@ impl Odometer {
         }
         let motion = self.predicted(scan.end);
         let duration_ns = scan.end.as_nanos().saturating_sub(scan.start.as_nanos());
-        let (source_points, all_points) = self.select(scan, duration_ns);
+        let (source_points, ground_points) = self.select(scan, duration_ns);
         let needed = self.params.preprocess.neighbors.max(10);
         if source_points.len() < needed {
             return Err(OdometryError::TooFewPoints { found: source_points.len(), needed });
@@ -379,16 +385,17 @@ impl Odometer {
         let k = self.params.preprocess.neighbors;
         let par = Parallel::Pool(&self.pool);
         let source = PreprocessedCloud::from_points_with(source_points, k, par)?;
-        let source_all = match all_points {
+        // the ground's cloud, for z, roll and pitch
+        let source_ground = match ground_points {
             Some(points) if points.len() >= needed => Some(PreprocessedCloud::from_points_with(points, k, par)?),
             _ => None,
         };
-        let all_of = |c: &Option<PreprocessedCloud>| c.as_ref().map(|c| c.points().to_vec()).unwrap_or_default();
+        let ground_of = |c: &Option<PreprocessedCloud>| c.as_ref().map(|c| c.points().to_vec()).unwrap_or_default();
         let init = self.pose * motion;
         let Some(map) = &self.map else {
             // the first scan (after a reset) is the first keyframe
             self.pose = init;
-            self.add_keyframe(scan.end, source.points(), &all_of(&source_all))?;
+            self.add_keyframe(scan.end, source.points(), &ground_of(&source_ground))?;
             self.last_stamp = Some(scan.end);
             return Ok(self.output(scan.end, Matrix6::zeros(), None, 1.0, 0.0, 0, source.len(), true, false, 1.0));
         };
@@ -407,7 +414,7 @@ impl Odometer {
             if self.lost >= LOST_LIMIT {
                 // lost: start a new map where the prediction says the sensor is
                 self.keyframes.clear();
-                self.add_keyframe(scan.end, source.points(), &all_of(&source_all))?;
+                self.add_keyframe(scan.end, source.points(), &ground_of(&source_ground))?;
             }
             return Ok(self.output(scan.end, Matrix6::zeros(), None, 0.0, 0.0, 0, source.len(), false, true, 0.0));
         };
@@ -415,10 +422,10 @@ impl Odometer {
         let (conditioning, weak) = translation_conditioning(&reg.hessian);
         let degenerate = conditioning < self.params.degeneracy_ratio;
         let mut pose = reg.t_target_source;
-        if let (Some(map_all), Some(src_all)) = (&self.map_all, &source_all)
-            && let Ok(with_ground) = align_with(map_all, src_all, &init, &self.params.gicp, par)
+        if let (Some(map_ground), Some(src_ground)) = (&self.map_ground, &source_ground)
+            && let Ok(vertical) = align_dofs_with(map_ground, src_ground, &pose, &self.params.gicp, Dofs::Vertical, par)
         {
-            pose = combine(&pose, &with_ground.t_target_source);
+            pose = combine(&pose, &vertical.t_target_source);
         }
         if degenerate {
             self.counts.degenerate += 1;
@@ -433,7 +440,7 @@ impl Odometer {
         let covariance = reg.hessian.try_inverse().map_or(Matrix6::zeros(), |c| c * reg.fitness.max(1e-12));
         let keyframe = self.needs_keyframe(scan.end);
         if keyframe {
-            self.add_keyframe(scan.end, source.points(), &all_of(&source_all))?;
+            self.add_keyframe(scan.end, source.points(), &ground_of(&source_ground))?;
         }
         let quality = reg.inliers as f64 / source.len().max(1) as f64;
         Ok(self.output(
@@ -520,7 +527,7 @@ impl Odometer {
         &mut self,
         stamp: Stamp,
         points_sensor: &[[f64; 3]],
-        all_sensor: &[[f64; 3]],
+        ground_sensor: &[[f64; 3]],
     ) -> Result<(), OdometryError> {
         let pose = self.pose;
         let to_map = |p: &[f64; 3]| {
@@ -529,8 +536,8 @@ impl Odometer {
         };
         let surfels =
             |points: &[[f64; 3]]| Surfels { points: points.iter().map(to_map).collect(), covariances: vec![] };
-        let (points, all_points) = (surfels(points_sensor), surfels(all_sensor));
-        self.keyframes.push_back(Keyframe { pose, stamp, points, all_points });
+        let (points, ground_points) = (surfels(points_sensor), surfels(ground_sensor));
+        self.keyframes.push_back(Keyframe { pose, stamp, points, ground_points });
         while self.keyframes.len() > self.params.local_map_keyframes.max(1) {
             self.keyframes.pop_front();
         }
@@ -539,13 +546,13 @@ impl Odometer {
         let par = Parallel::Pool(&self.pool);
         let mut parts: Vec<&mut Surfels> = self.keyframes.iter_mut().map(|k| &mut k.points).collect();
         self.map = local_map(&mut parts, k, voxel, par)?;
-        let mut parts: Vec<&mut Surfels> = self.keyframes.iter_mut().map(|k| &mut k.all_points).collect();
-        self.map_all = local_map(&mut parts, k, voxel, par)?;
+        let mut parts: Vec<&mut Surfels> = self.keyframes.iter_mut().map(|k| &mut k.ground_points).collect();
+        self.map_ground = local_map(&mut parts, k, voxel, par)?;
         Ok(())
     }
 
     /// The scan's points to register, deskewed, range-filtered, ground handled, downsampled.
-    /// The second set is every point, for [`GroundHandling::Split`].
+    /// The second set is the ground's, downsampled alike, for [`GroundHandling::Split`].
     fn select(&mut self, scan: &Scan, duration_ns: u64) -> (Vec<[f64; 3]>, Option<Vec<[f64; 3]>>) {
         let p = &self.params;
         let (r0, r1) = (p.min_range_m * p.min_range_m, p.max_range_m * p.max_range_m);
@@ -583,18 +590,16 @@ impl Odometer {
         // shared with the pool's jobs for the grid, then taken back (no job holds it after the call)
         let kept = Arc::new(kept);
         let mut out = voxel_downsample_with(&kept, voxel, par).unwrap_or_default();
-        let all = match p.ground {
-            GroundHandling::Split => {
-                let mut kept = Arc::try_unwrap(kept).unwrap_or_else(|k| k.as_ref().clone());
-                kept.extend(ground.iter().copied());
-                Some(voxel_downsample_with(&Arc::new(kept), voxel, par).unwrap_or_default())
+        let ground = Arc::new(ground);
+        let ground = match p.ground {
+            GroundHandling::Split => Some(voxel_downsample_with(&ground, voxel, par).unwrap_or_default()),
+            GroundHandling::Sparse if !ground.is_empty() => {
+                out.extend(voxel_downsample_with(&ground, p.ground_voxel_m, par).unwrap_or_default());
+                None
             }
             _ => None,
         };
-        if p.ground == GroundHandling::Sparse && !ground.is_empty() {
-            out.extend(voxel_downsample_with(&Arc::new(ground), p.ground_voxel_m, par).unwrap_or_default());
-        }
-        (out, all)
+        (out, ground)
     }
 }
 
