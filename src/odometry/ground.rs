@@ -57,9 +57,11 @@ pub fn segment_ground(points: &[[f32; 3]], params: &GroundParams, is_ground: &mu
     is_ground.clear();
     is_ground.resize(points.len(), false);
     let cells_per_side = ((2.0 * params.radius_m / params.cell_m).ceil() as usize).max(1);
+    let radius2 = params.radius_m * params.radius_m;
     let cell_of = |p: &[f32; 3]| -> Option<usize> {
         let (x, y) = (f64::from(p[0]), f64::from(p[1]));
-        if x.hypot(y) > params.radius_m {
+        // squared: `hypot` cost 4 % of a live run's odometer
+        if x * x + y * y > radius2 {
             return None;
         }
         let cx = ((x + params.radius_m) / params.cell_m).floor() as usize;

@@ -126,7 +126,7 @@ impl Default for OdometerParams {
     }
 }
 
-#[derive(Debug, thiserror::Error)]
+#[derive(Debug, Clone, thiserror::Error)]
 pub enum OdometryError {
     #[error("the scan has {found} usable points, at least {needed} are needed")]
     TooFewPoints { found: usize, needed: usize },
@@ -290,6 +290,10 @@ pub struct Odometer {
     map: Option<PreprocessedCloud>,
     /// With [`GroundHandling::Split`]: the map of the ground.
     map_ground: Option<PreprocessedCloud>,
+    /// A keyframe joined since the maps were built: [`Odometer::settle`] rebuilds them.
+    map_stale: bool,
+    /// Why the last rebuild failed, for the next [`Odometer::process`] to return.
+    map_error: Option<OdometryError>,
     lost: u32,
     counts: OdometerCounts,
     // scratch
@@ -317,6 +321,8 @@ impl Odometer {
             keyframes: VecDeque::new(),
             map: None,
             map_ground: None,
+            map_stale: false,
+            map_error: None,
             lost: 0,
             counts: OdometerCounts::default(),
             points: Vec::new(),
@@ -334,6 +340,8 @@ impl Odometer {
         self.keyframes.clear();
         self.map = None;
         self.map_ground = None;
+        self.map_stale = false;
+        self.map_error = None;
         self.lost = 0;
         self.counts.resets += 1;
     }
@@ -361,8 +369,26 @@ impl Odometer {
         }
     }
 
+    /// Builds the local maps again if a keyframe has joined them since they were built. A
+    /// keyframe's scan gets its pose before the maps are rebuilt: this runs at the start of the
+    /// next [`Odometer::process`], unless the owner calls it in the time between two scans — the
+    /// odometer thread does, once the pose has gone out, so that a keyframe's map does not delay
+    /// its pose. The same poses either way. A failure is returned by the next `process`.
+    pub fn settle(&mut self) {
+        if !std::mem::take(&mut self.map_stale) {
+            return;
+        }
+        if let Err(e) = self.build_maps() {
+            self.map_error = Some(e);
+        }
+    }
+
     /// Processes one scan.
     pub fn process(&mut self, scan: &Scan) -> Result<OdomPose, OdometryError> {
+        self.settle();
+        if let Some(e) = self.map_error.take() {
+            return Err(e);
+        }
         if let Some(last) = self.last_stamp
             && scan.end.saturating_since(last) > MAX_SCAN_GAP
         {
@@ -395,7 +421,7 @@ impl Odometer {
         let Some(map) = &self.map else {
             // the first scan (after a reset) is the first keyframe
             self.pose = init;
-            self.add_keyframe(scan.end, source.points(), &ground_of(&source_ground))?;
+            self.add_keyframe(scan.end, source.points(), &ground_of(&source_ground));
             self.last_stamp = Some(scan.end);
             return Ok(self.output(scan.end, Matrix6::zeros(), None, 1.0, 0.0, 0, source.len(), true, false, 1.0));
         };
@@ -414,7 +440,7 @@ impl Odometer {
             if self.lost >= LOST_LIMIT {
                 // lost: start a new map where the prediction says the sensor is
                 self.keyframes.clear();
-                self.add_keyframe(scan.end, source.points(), &ground_of(&source_ground))?;
+                self.add_keyframe(scan.end, source.points(), &ground_of(&source_ground));
             }
             return Ok(self.output(scan.end, Matrix6::zeros(), None, 0.0, 0.0, 0, source.len(), false, true, 0.0));
         };
@@ -440,7 +466,7 @@ impl Odometer {
         let covariance = reg.hessian.try_inverse().map_or(Matrix6::zeros(), |c| c * reg.fitness.max(1e-12));
         let keyframe = self.needs_keyframe(scan.end);
         if keyframe {
-            self.add_keyframe(scan.end, source.points(), &ground_of(&source_ground))?;
+            self.add_keyframe(scan.end, source.points(), &ground_of(&source_ground));
         }
         let quality = reg.inliers as f64 / source.len().max(1) as f64;
         Ok(self.output(
@@ -523,12 +549,8 @@ impl Odometer {
                     >= self.params.keyframe_interval_s)
     }
 
-    fn add_keyframe(
-        &mut self,
-        stamp: Stamp,
-        points_sensor: &[[f64; 3]],
-        ground_sensor: &[[f64; 3]],
-    ) -> Result<(), OdometryError> {
+    /// Adds a keyframe at the current pose; the maps are rebuilt by [`Odometer::settle`].
+    fn add_keyframe(&mut self, stamp: Stamp, points_sensor: &[[f64; 3]], ground_sensor: &[[f64; 3]]) {
         let pose = self.pose;
         let to_map = |p: &[f64; 3]| {
             let q = pose * Point3::new(p[0], p[1], p[2]);
@@ -542,6 +564,11 @@ impl Odometer {
             self.keyframes.pop_front();
         }
         self.counts.keyframes += 1;
+        self.map_stale = true;
+    }
+
+    /// The local maps of the keyframes.
+    fn build_maps(&mut self) -> Result<(), OdometryError> {
         let (k, voxel) = (self.params.preprocess.neighbors, self.params.preprocess.voxel_m);
         let par = Parallel::Pool(&self.pool);
         let mut parts: Vec<&mut Surfels> = self.keyframes.iter_mut().map(|k| &mut k.points).collect();

@@ -64,6 +64,24 @@ impl WorkerStats {
     }
 }
 
+/// What a worker's thread runs on each input it takes.
+pub trait Step<In, Out>: Send + 'static {
+    /// The result of `input`, if any: sent at once.
+    fn step(&mut self, input: In) -> Option<Out>;
+
+    /// Work left for after the result has gone out, before the next input is taken.
+    fn after(&mut self) {}
+}
+
+impl<In, Out, F> Step<In, Out> for F
+where
+    F: FnMut(In) -> Option<Out> + Send + 'static,
+{
+    fn step(&mut self, input: In) -> Option<Out> {
+        self(input)
+    }
+}
+
 /// The owner's end: submit inputs, receive results, stop.
 pub struct Worker<In: Send + 'static, Out: Send + 'static> {
     slot: Slot<In>,
@@ -75,10 +93,10 @@ pub struct Worker<In: Send + 'static, Out: Send + 'static> {
 
 impl<In: Clone + Send + 'static, Out: Send + 'static> Worker<In, Out> {
     /// Starts a thread named `name` running `step` on each input it takes; results go into a
-    /// channel of `capacity`.
-    pub fn spawn<F>(name: &str, capacity: usize, mut step: F) -> std::io::Result<Worker<In, Out>>
+    /// channel of `capacity`. The latency counted is the step's, without its `after`.
+    pub fn spawn<S>(name: &str, capacity: usize, mut step: S) -> std::io::Result<Worker<In, Out>>
     where
-        F: FnMut(In) -> Option<Out> + Send + 'static,
+        S: Step<In, Out>,
     {
         let (slot, mut taken): (Slot<In>, Output<Option<Box<In>>>) = triple_buffer(&None);
         let (tx, results): (Sender<Out>, Receiver<Out>) = bounded(capacity.max(1));
@@ -93,7 +111,7 @@ impl<In: Clone + Send + 'static, Out: Send + 'static> Worker<In, Out> {
                 }
                 let Some(input) = taken.output_buffer_mut().take() else { continue };
                 let t0 = Instant::now();
-                let out = step(*input);
+                let out = step.step(*input);
                 let us = t0.elapsed().as_micros().min(u128::from(u64::MAX)) as u64;
                 stats_w.processed.fetch_add(1, Ordering::Relaxed);
                 stats_w.last_latency_us.store(us, Ordering::Relaxed);
@@ -109,6 +127,7 @@ impl<In: Clone + Send + 'static, Out: Send + 'static> Worker<In, Out> {
                         Err(TrySendError::Disconnected(_)) => break,
                     }
                 }
+                step.after();
             }
         })?;
         Ok(Worker { slot, results, stats, stop, thread: Some(thread) })
@@ -171,6 +190,29 @@ pub struct OdometerWorker {
     resets: Sender<nalgebra::Isometry3<f64>>,
 }
 
+/// The odometer thread's step: the resets queued, then the scan; a keyframe's map is rebuilt after
+/// its pose has gone out ([`super::odometer::Odometer::settle`]).
+struct OdometerStep {
+    odometer: super::odometer::Odometer,
+    resets: Receiver<nalgebra::Isometry3<f64>>,
+}
+
+impl Step<crate::msg::Scan, OdometerOutput> for OdometerStep {
+    fn step(&mut self, scan: crate::msg::Scan) -> Option<OdometerOutput> {
+        while let Ok(pose) = self.resets.try_recv() {
+            self.odometer.reset(pose);
+        }
+        Some(match self.odometer.process(&scan) {
+            Ok(p) => OdometerOutput::Pose(Box::new(p)),
+            Err(e) => OdometerOutput::Failed { stamp: scan.end, error: e.to_string() },
+        })
+    }
+
+    fn after(&mut self) {
+        self.odometer.settle();
+    }
+}
+
 /// What the odometer thread sends: a pose, or why a scan gave none.
 #[derive(Debug)]
 pub enum OdometerOutput {
@@ -183,17 +225,9 @@ impl OdometerWorker {
     /// odometer brings its own thread pool (see [`super::odometer::Odometer`]): that thread is the
     /// pool's calling thread, the `odometry-pool-N` threads its workers, alive as long as the
     /// odometer.
-    pub fn spawn(mut odometer: super::odometer::Odometer, capacity: usize) -> std::io::Result<OdometerWorker> {
+    pub fn spawn(odometer: super::odometer::Odometer, capacity: usize) -> std::io::Result<OdometerWorker> {
         let (resets, reset_rx) = bounded::<nalgebra::Isometry3<f64>>(4);
-        let worker = Worker::spawn("odometry", capacity, move |scan: crate::msg::Scan| {
-            while let Ok(pose) = reset_rx.try_recv() {
-                odometer.reset(pose);
-            }
-            Some(match odometer.process(&scan) {
-                Ok(p) => OdometerOutput::Pose(Box::new(p)),
-                Err(e) => OdometerOutput::Failed { stamp: scan.end, error: e.to_string() },
-            })
-        })?;
+        let worker = Worker::spawn("odometry", capacity, OdometerStep { odometer, resets: reset_rx })?;
         Ok(OdometerWorker { worker, resets })
     }
 

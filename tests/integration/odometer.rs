@@ -67,6 +67,37 @@ fn a_standing_sensor_makes_no_keyframes_by_time() {
     assert_eq!(odometer.keyframes(), 1);
 }
 
+/// A keyframe's maps built between scans (as the odometer thread does, once the pose has gone out)
+/// give the same poses as maps built at the start of the next scan.
+#[test]
+fn settling_between_scans_changes_no_pose() {
+    // the sensor moves 0.15 m along the corridor per scan; posts every 4 m along the walls fix it
+    let moving = |k: u64| {
+        let mut scan = corridor_scan(k * 100_000_000, k);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1000 + k);
+        for _ in 0..4_000 {
+            let post = f64::from(rng.random_range(-5i32..5)) * 4.0;
+            let (a, z): (f64, f32) = (rng.random_range(0.0..std::f64::consts::TAU), rng.random_range(-0.95..2.0));
+            let side = if rng.random_bool(0.5) { 1.5 } else { -1.5 };
+            let xyz_m = [(post + 0.1 * a.cos()) as f32, (side + 0.1 * a.sin()) as f32, z];
+            scan.points.push(ScanPoint { xyz_m, intensity: 10, ring: 0, time_offset_ns: 100_000_000 });
+        }
+        for p in &mut scan.points {
+            p.xyz_m[0] -= 0.15 * k as f32;
+        }
+        scan
+    };
+    let (mut settled, mut not) = (corridor_odometer(), corridor_odometer());
+    for k in 1..=40 {
+        let a = settled.process(&moving(k)).unwrap();
+        settled.settle();
+        let b = not.process(&moving(k)).unwrap();
+        assert_eq!(a.pose, b.pose, "scan {k}");
+        assert_eq!(a.keyframe, b.keyframe, "scan {k}");
+    }
+    assert!(settled.counts().keyframes >= 3, "{:?}", settled.counts());
+}
+
 #[test]
 fn reset_clears_the_keyframes_and_the_next_pose_is_the_one_given() {
     let mut odometer = corridor_odometer();
