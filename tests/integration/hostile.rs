@@ -137,57 +137,26 @@ fn absurd_numbers_are_refused_with_exit_2_never_a_panic() {
 
 // ---- 5. geometry bounded by what an orchard is, checked before generating ----
 
+/// `route orchard` with these rows, spacing, row length, start and bearing, and the configuration
+/// `config` (or none).
+fn route_orchard(config: Option<&str>, rows: &str, spacing: &str, length: &str, start: &str, bearing: &str) -> Output {
+    let mut args: Vec<&str> = config.map_or(vec![], |c| vec!["--config", c]);
+    args.extend(["route", "orchard", "--rows", rows, "--spacing", spacing, "--length", length]);
+    args.extend(["--start", start, "--bearing", bearing]);
+    run(&args)
+}
+
 #[test]
 fn an_orchard_of_absurd_size_is_refused_at_once() {
     for spacing in ["1e7", "1e5", "0", "-3.5", "nan"] {
         let start = std::time::Instant::now();
-        let o = run(&[
-            "route",
-            "orchard",
-            "--rows",
-            "5",
-            "--spacing",
-            spacing,
-            "--length",
-            "95",
-            "--start",
-            "40,116",
-            "--bearing",
-            "0",
-        ]);
+        let o = route_orchard(None, "5", spacing, "95", "40,116", "0");
         assert_exit(&o, 2);
         assert!(start.elapsed().as_secs() < 5, "{spacing}: took {:?}", start.elapsed());
     }
-    let o = run(&[
-        "route",
-        "orchard",
-        "--rows",
-        "5000",
-        "--spacing",
-        "3.5",
-        "--length",
-        "95",
-        "--start",
-        "40,116",
-        "--bearing",
-        "0",
-    ]);
-    assert_exit(&o, 2);
+    assert_exit(&route_orchard(None, "5000", "3.5", "95", "40,116", "0"), 2);
     // --rows counts tree rows: the paper's 5 rows are 4 lanes
-    let o = run(&[
-        "route",
-        "orchard",
-        "--rows",
-        "5",
-        "--spacing",
-        "3.5",
-        "--length",
-        "95",
-        "--start",
-        "40.1786,116.4497",
-        "--bearing",
-        "12",
-    ]);
+    let o = route_orchard(None, "5", "3.5", "95", "40.1786,116.4497", "12");
     assert_exit(&o, 0);
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["properties"]["passes"], 4);
@@ -507,57 +476,11 @@ fn a_configuration_is_used_or_refused_never_ignored() {
     let cfg = tmp.path().join("c.toml");
     std::fs::write(&cfg, "[geo]\nzone = 20\n").unwrap();
     let c = cfg.to_str().unwrap();
-    assert_exit(
-        &run(&[
-            "--config",
-            "/nonexistent/config.toml",
-            "route",
-            "orchard",
-            "--rows",
-            "3",
-            "--spacing",
-            "3.5",
-            "--length",
-            "20",
-            "--start",
-            "40,116",
-            "--bearing",
-            "0",
-        ]),
-        2,
-    );
+    assert_exit(&route_orchard(Some("/nonexistent/config.toml"), "3", "3.5", "20", "40,116", "0"), 2);
     // route uses [geo] zone: a point in zone 20 projected into 20, not its own 20 … and 121.5° E into 20 too
-    let o = run(&[
-        "--config",
-        c,
-        "route",
-        "orchard",
-        "--rows",
-        "3",
-        "--spacing",
-        "3.5",
-        "--length",
-        "20",
-        "--start",
-        "40,121.5",
-        "--bearing",
-        "0",
-    ]);
+    let o = route_orchard(Some(c), "3", "3.5", "20", "40,121.5", "0");
     assert_exit(&o, 0);
-    let o2 = run(&[
-        "route",
-        "orchard",
-        "--rows",
-        "3",
-        "--spacing",
-        "3.5",
-        "--length",
-        "20",
-        "--start",
-        "40,121.5",
-        "--bearing",
-        "0",
-    ]);
+    let o2 = route_orchard(None, "3", "3.5", "20", "40,121.5", "0");
     assert_exit(&o2, 0);
     assert_ne!(o.stdout, o2.stdout, "the zone of the configuration changes the route's ground geometry");
 }

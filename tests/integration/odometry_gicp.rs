@@ -57,6 +57,18 @@ fn random_transform(rng: &mut impl rand::Rng) -> Isometry3<f64> {
     Isometry3::from_parts(Translation3::from(t), rotation)
 }
 
+/// `scene`'s points in the frame of a sensor at `t_scene_sensor`.
+fn seen_from(scene: &[[f64; 3]], t_scene_sensor: &Isometry3<f64>) -> Vec<[f64; 3]> {
+    let inv = t_scene_sensor.inverse();
+    scene
+        .iter()
+        .map(|p| {
+            let q = inv * nalgebra::Point3::new(p[0], p[1], p[2]);
+            [q.x, q.y, q.z]
+        })
+        .collect()
+}
+
 #[test]
 fn random_known_transforms_are_recovered_from_a_structured_scene() {
     let scene = orchard_scene();
@@ -64,15 +76,7 @@ fn random_known_transforms_are_recovered_from_a_structured_scene() {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(42);
     for trial in 0..8 {
         let t_target_source = random_transform(&mut rng);
-        let inv = t_target_source.inverse();
-        let source_pts: Vec<[f64; 3]> = scene
-            .iter()
-            .map(|p| {
-                let q = inv * nalgebra::Point3::new(p[0], p[1], p[2]);
-                [q.x, q.y, q.z]
-            })
-            .collect();
-        let source = PreprocessedCloud::from_points(source_pts, 20, 1).unwrap();
+        let source = PreprocessedCloud::from_points(seen_from(&scene, &t_target_source), 20, 1).unwrap();
         let params = GicpParams {
             rotation_eps_rad: 0.001f64.to_radians(),
             translation_eps_m: 1e-5,
@@ -95,15 +99,7 @@ fn robust_kernels_recover_the_transform_too() {
     let target = PreprocessedCloud::from_points(scene.clone(), 20, 1).unwrap();
     let t =
         Isometry3::from_parts(Translation3::new(0.2, -0.1, 0.03), UnitQuaternion::from_euler_angles(0.01, -0.02, 0.05));
-    let inv = t.inverse();
-    let source_pts: Vec<[f64; 3]> = scene
-        .iter()
-        .map(|p| {
-            let q = inv * nalgebra::Point3::new(p[0], p[1], p[2]);
-            [q.x, q.y, q.z]
-        })
-        .collect();
-    let source = PreprocessedCloud::from_points(source_pts, 20, 1).unwrap();
+    let source = PreprocessedCloud::from_points(seen_from(&scene, &t), 20, 1).unwrap();
     for kernel in [RobustKernel::Huber { width: 0.5 }, RobustKernel::Cauchy { width: 0.5 }] {
         let params = GicpParams {
             kernel,
