@@ -416,12 +416,12 @@ impl Odometer {
             Some(points) if points.len() >= needed => Some(PreprocessedCloud::from_points_with(points, k, par)?),
             _ => None,
         };
-        let ground_of = |c: &Option<PreprocessedCloud>| c.as_ref().map(|c| c.points().to_vec()).unwrap_or_default();
+        let ground: &[[f64; 3]] = source_ground.as_ref().map_or(&[], |c| c.points());
         let init = self.pose * motion;
         let Some(map) = &self.map else {
             // the first scan (after a reset) is the first keyframe
             self.pose = init;
-            self.add_keyframe(scan.end, source.points(), &ground_of(&source_ground));
+            self.add_keyframe(scan.end, source.points(), ground);
             self.last_stamp = Some(scan.end);
             return Ok(self.output(scan.end, Matrix6::zeros(), None, 1.0, 0.0, 0, source.len(), true, false, 1.0));
         };
@@ -440,7 +440,7 @@ impl Odometer {
             if self.lost >= LOST_LIMIT {
                 // lost: start a new map where the prediction says the sensor is
                 self.keyframes.clear();
-                self.add_keyframe(scan.end, source.points(), &ground_of(&source_ground));
+                self.add_keyframe(scan.end, source.points(), ground);
             }
             return Ok(self.output(scan.end, Matrix6::zeros(), None, 0.0, 0.0, 0, source.len(), false, true, 0.0));
         };
@@ -466,7 +466,7 @@ impl Odometer {
         let covariance = reg.hessian.try_inverse().map_or(Matrix6::zeros(), |c| c * reg.fitness.max(1e-12));
         let keyframe = self.needs_keyframe(scan.end);
         if keyframe {
-            self.add_keyframe(scan.end, source.points(), &ground_of(&source_ground));
+            self.add_keyframe(scan.end, source.points(), ground);
         }
         let quality = reg.inliers as f64 / source.len().max(1) as f64;
         Ok(self.output(
