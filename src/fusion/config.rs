@@ -86,6 +86,12 @@ pub struct LocalizerConfig {
     pub odom_drift_m_per_sqrt_m: f64,
     pub odom_drift_yaw_deg_per_sqrt_m: f64,
     pub odom_drift_yaw_deg_per_sqrt_rad: f64,
+    /// `fused` estimates the odometer's scale error (a row is a corridor: along it the odometer
+    /// measures distances a few tenths of a percent short or long) as a state of its own while RTK is
+    /// good: its σ before any fix (a fraction: 0.005 is 0.5 %), and how much it may wander per √m
+    /// travelled (from one row to the next).
+    pub odom_scale_sigma: f64,
+    pub odom_scale_drift_per_sqrt_m: f64,
     /// Dead reckoning between scans: σ of the track speed as a fraction of it, and of the sideways
     /// slip (m/s at 0.3 m/s, in proportion to the speed).
     pub speed_sigma_fraction: f64,
@@ -127,9 +133,11 @@ impl Default for LocalizerConfig {
             odom_sigma_cross_m: 0.008,
             odom_sigma_yaw_deg: 0.2,
             odom_degenerate_factor: 4.0,
-            odom_drift_m_per_sqrt_m: 0.012,
+            odom_drift_m_per_sqrt_m: 0.004,
             odom_drift_yaw_deg_per_sqrt_m: 0.02,
             odom_drift_yaw_deg_per_sqrt_rad: 0.3,
+            odom_scale_sigma: 0.005,
+            odom_scale_drift_per_sqrt_m: 1e-4,
             speed_sigma_fraction: 0.05,
             side_slip_sigma_mps: 0.02,
             gyro_arw_deg_per_sqrt_h: 1.0,
@@ -164,6 +172,8 @@ impl LocalizerConfig {
         in_range(e, "localizer.odom_drift_m_per_sqrt_m", self.odom_drift_m_per_sqrt_m, 0.0, 1.0);
         in_range(e, "localizer.odom_drift_yaw_deg_per_sqrt_m", self.odom_drift_yaw_deg_per_sqrt_m, 0.0, 10.0);
         in_range(e, "localizer.odom_drift_yaw_deg_per_sqrt_rad", self.odom_drift_yaw_deg_per_sqrt_rad, 0.0, 10.0);
+        in_range(e, "localizer.odom_scale_sigma", self.odom_scale_sigma, 0.0, 0.2);
+        in_range(e, "localizer.odom_scale_drift_per_sqrt_m", self.odom_scale_drift_per_sqrt_m, 0.0, 0.01);
         in_range(e, "localizer.speed_sigma_fraction", self.speed_sigma_fraction, 1e-3, 1.0);
         in_range(e, "localizer.side_slip_sigma_mps", self.side_slip_sigma_mps, 0.0, 1.0);
         in_range(e, "localizer.gyro_arw_deg_per_sqrt_h", self.gyro_arw_deg_per_sqrt_h, 1e-3, 100.0);

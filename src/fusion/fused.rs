@@ -1,11 +1,18 @@
 //! `fused`: one extended Kalman filter of everything the vehicle knows about its motion.
 //!
-//! **State** (7): the chassis' planar pose (x, y, yaw), the gyro's bias about the vertical, and the
-//! pose of the odometer's frame in the navigation frame (ox, oy, oyaw). The odometer is read as what
-//! it is — a pose in a frame of its own that slowly drifts, with a little white noise on each scan —
-//! so its frame is part of the state: RTK pins it down in the open, and under the net it drifts as a
-//! random walk per metre travelled and per radian turned, rotating about the vehicle (where the
-//! drift is made), not about the frame's distant origin.
+//! **State** (8): the chassis' planar pose (x, y, yaw), the gyro's bias about the vertical, the
+//! pose of the odometer's frame in the navigation frame (ox, oy, oyaw), and the odometer's scale
+//! error k. The odometer is read as what it is — a pose in a frame of its own that slowly drifts,
+//! with a little white noise on each scan, and distances a few tenths of a percent short or long —
+//! so its frame and its scale are part of the state: RTK pins them down in the open, and under the
+//! net the frame drifts as a random walk per metre travelled and per radian turned, rotating about
+//! the vehicle (where the drift is made), not about the frame's distant origin, while the scale
+//! learnt in the open corrects the distance. In a row (a corridor, where the trees repeat) the
+//! odometer's error is mostly such a scale error: on the simulated orchards it measured distances
+//! 0.23 % short, an error growing with the distance, not with its root (README, the drift table), and
+//! with the scale as a state the error under the paper orchard's net fell from 0.034 / 0.065 m
+//! (mean / max) to 0.014 / 0.029 m. The scale is about the frame's first position (the odometer's
+//! reset), where the odometer's distances start.
 //!
 //! **Propagation** between measurements, on every IMU sample: the gyro's yaw rate (turned out of the
 //! tilted body by [`Tilt`]) less the bias, and the measured or commanded track speed (without one,
@@ -16,7 +23,7 @@
 //! epoch): the pose is taken from a 2 s history of the propagated poses at that time, the innovation
 //! formed there and the correction applied to the present (the delay is a few hundred milliseconds;
 //! the covariance barely moves in it).
-//! - *Odometer pose*: `o⁻¹ ⊕ x` with σ along and across the vehicle and in yaw, the along-direction σ
+//! - *Odometer pose*: `o⁻¹ ⊕ x`, its distance from the frame's first position stretched by `1 + k`, with σ along and across the vehicle and in yaw, the along-direction σ
 //!   widened along a degenerate scan's weak direction (a row is a corridor). Gated (χ², 3 dof); a run
 //!   of rejections means the odometer's frame jumped (a lost track, a rebuilt map), and its frame is
 //!   taken afresh. The first pose after a reset (a new anchor) only sets the frame: the odometer's
@@ -50,7 +57,7 @@ use crate::geo::{Pose2, wrap_pi};
 use crate::msg::{HealthReason, ImuSample, PoseSource};
 use crate::time::Stamp;
 
-const N: usize = 7;
+const N: usize = 8;
 type Vn = SVector<f64, N>;
 type Mn = SMatrix<f64, N, N>;
 const PX: usize = 0;
@@ -60,6 +67,7 @@ const BG: usize = 3;
 const OX: usize = 4;
 const OY: usize = 5;
 const OT: usize = 6;
+const KS: usize = 7;
 
 /// Longest step of the propagation (s).
 const MAX_STEP_S: f64 = 0.02;
@@ -151,6 +159,8 @@ struct Params {
     drift_m_per_sqrt_m: f64,
     drift_yaw_per_sqrt_m: f64,
     drift_yaw_per_sqrt_rad: f64,
+    scale_sigma: f64,
+    scale_drift_per_sqrt_m: f64,
     speed_fraction: f64,
     side_slip_mps: f64,
     gyro_arw_rad_per_sqrt_s: f64,
@@ -176,6 +186,8 @@ impl Params {
             drift_m_per_sqrt_m: c.odom_drift_m_per_sqrt_m,
             drift_yaw_per_sqrt_m: c.odom_drift_yaw_deg_per_sqrt_m.to_radians(),
             drift_yaw_per_sqrt_rad: c.odom_drift_yaw_deg_per_sqrt_rad.to_radians(),
+            scale_sigma: c.odom_scale_sigma,
+            scale_drift_per_sqrt_m: c.odom_scale_drift_per_sqrt_m,
             speed_fraction: c.speed_sigma_fraction,
             side_slip_mps: c.side_slip_sigma_mps,
             gyro_arw_rad_per_sqrt_s: c.gyro_arw_deg_per_sqrt_h.to_radians() / 60.0,
@@ -191,6 +203,8 @@ impl Params {
 #[derive(Debug, Clone, Copy)]
 struct Chain {
     anchor: u32,
+    /// The odometer's first position in this frame: its scale error stretches the distance from here.
+    origin: Vector2<f64>,
     /// The last pose used, for the speed and the height.
     last: Option<(Stamp, Pose2, f64)>,
     rejects: u32,
@@ -289,6 +303,7 @@ impl Fused {
             p[(i, i)] = 1.0;
         }
         p[(OT, OT)] = 1.0;
+        p[(KS, KS)] = p_.scale_sigma.powi(2);
         let mut history = VecDeque::new();
         history.push_back((t, pose));
         Fused {
@@ -318,6 +333,11 @@ impl Fused {
 
     pub fn counters(&self) -> FusedCounters {
         self.counters
+    }
+
+    /// The odometer's estimated scale error (its distances are `1 + k` times the true ones) and its σ.
+    pub fn odometer_scale(&self) -> (f64, f64) {
+        (self.x[KS], self.p[(KS, KS)].max(0.0).sqrt())
     }
 
     fn pose(&self) -> Pose2 {
@@ -389,6 +409,7 @@ impl Fused {
             let g = Matrix3::new(1.0, 0.0, -rel.y, 0.0, 1.0, rel.x, 0.0, 0.0, 1.0);
             let qo = g * Matrix3::from_diagonal(&Vector3::new(qt, qt, qr)) * g.transpose();
             q.fixed_view_mut::<3, 3>(OX, OX).copy_from(&qo);
+            q[(KS, KS)] = self.p_.scale_drift_per_sqrt_m.powi(2) * d;
         }
         self.p = f * self.p * f.transpose() + q;
     }
@@ -622,7 +643,8 @@ impl Fused {
         self.x[OX] = frame.x_m;
         self.x[OY] = frame.y_m;
         self.x[OT] = frame.yaw_rad;
-        self.chain = Some(Chain { anchor: o.anchor, last: Some((o.time, o.pose, o.z_m)), rejects: 0 });
+        let origin = Vector2::new(o.pose.x_m, o.pose.y_m);
+        self.chain = Some(Chain { anchor: o.anchor, origin, last: Some((o.time, o.pose, o.z_m)), rejects: 0 });
         self.counters.odometer_frames += 1;
         out.events.push(LocEvent::OdometerFrame { t_s: o.time.as_secs_f64(), anchor: o.anchor });
     }
@@ -641,17 +663,22 @@ impl Fused {
         let frame = self.odom_frame();
         let (sf, cf) = frame.yaw_rad.sin_cos();
         let dp = Vector2::new(pose.x_m - frame.x_m, pose.y_m - frame.y_m);
-        // h = o⁻¹ ⊕ x
+        // h = o⁻¹ ⊕ x, its distance from the frame's first position stretched by the scale
         let hp = Vector2::new(cf * dp.x + sf * dp.y, -sf * dp.x + cf * dp.y);
+        let stretch = 1.0 + self.x[KS];
+        let from_origin = hp - chain.origin;
+        let hs = chain.origin + stretch * from_origin;
         let hth = wrap_pi(pose.yaw_rad - frame.yaw_rad);
-        let y = Vector3::new(o.pose.x_m - hp.x, o.pose.y_m - hp.y, wrap_pi(o.pose.yaw_rad - hth));
-        let rt = Matrix2::new(cf, sf, -sf, cf); // R(−oθ)
+        let y = Vector3::new(o.pose.x_m - hs.x, o.pose.y_m - hs.y, wrap_pi(o.pose.yaw_rad - hth));
+        let rt = Matrix2::new(cf, sf, -sf, cf) * stretch; // (1 + k)·R(−oθ)
         let mut h = SMatrix::<f64, 3, N>::zeros();
         h.fixed_view_mut::<2, 2>(0, PX).copy_from(&rt);
         h.fixed_view_mut::<2, 2>(0, OX).copy_from(&(-rt));
         // ∂(R(−oθ)·dp)/∂oθ = −J·h_p
-        h[(0, OT)] = hp.y;
-        h[(1, OT)] = -hp.x;
+        h[(0, OT)] = stretch * hp.y;
+        h[(1, OT)] = -stretch * hp.x;
+        h[(0, KS)] = from_origin.x;
+        h[(1, KS)] = from_origin.y;
         h[(2, TH)] = 1.0;
         h[(2, OT)] = -1.0;
         let (sq, cq) = o.pose.yaw_rad.sin_cos();
@@ -708,7 +735,7 @@ impl Fused {
             }
             self.z_m += o.z_m - z0;
         }
-        self.chain = Some(Chain { anchor: chain.anchor, last: Some((o.time, o.pose, o.z_m)), rejects: 0 });
+        self.chain = Some(Chain { last: Some((o.time, o.pose, o.z_m)), rejects: 0, ..chain });
     }
 }
 

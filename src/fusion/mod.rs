@@ -511,7 +511,8 @@ mod tests {
         let odom = |t: f64| Some(drive.odom(t, drifting(t.min(50.0)), 1));
         let mut l = localizer(Method::Fused);
         let out = run(&mut l, &Feed { drive: &drive, fix: &fix, odom: &odom }, 0.0, 80.0);
-        // under the net the drift shows: 9 cm by the end of it
+        // under the net the drift shows: 0.16 m by the end of it — 1 % of the distance sideways, far
+        // beyond the configured drift, so the returning fixes fail the gate at first
         let at_50 = out.iter().find(|(t, ..)| *t >= 49.9).unwrap();
         assert!(error(&at_50.1, &at_50.2) > 0.05, "{}", error(&at_50.1, &at_50.2));
         let mut worst_excess: f64 = 0.0;
@@ -521,11 +522,37 @@ mod tests {
             worst_excess = worst_excess.max(moved - truth);
         }
         assert!(worst_excess <= 0.02, "the estimate jumped {worst_excess} m beyond the truth's motion");
-        // and it is pulled over: within 2 cm 10 s after RTK is back
-        let late: f64 = out.iter().filter(|(t, ..)| *t >= 62.0).map(|(_, p, tr)| error(p, tr)).fold(0.0, f64::max);
+        // and it is pulled over: once the fixes have agreed with each other for `rtk_rejoin_s` (10 s)
+        // the estimate is re-anchored on them, and within 2 cm 16 s after RTK is back
+        let late: f64 = out.iter().filter(|(t, ..)| *t >= 66.0).map(|(_, p, tr)| error(p, tr)).fold(0.0, f64::max);
         assert!(late < 0.02, "{late}");
         let events = l.take_events();
-        assert!(events.iter().any(|e| matches!(e, LocEvent::RtkReturned { .. })), "{events:?}");
+        assert!(events.iter().any(|e| matches!(e, LocEvent::Rejoined { .. })), "{events:?}");
+    }
+
+    /// The odometer measures every distance 0.5 % short (a row is a corridor). Without RTK the
+    /// frame's drift alone would put the estimate 0.15 m behind after 30 m; the scale is learnt while
+    /// RTK is good, the estimate under the net stays within 3 cm, and its ellipse still holds the truth.
+    #[test]
+    fn the_odometers_scale_is_learnt_under_rtk_and_used_under_the_net() {
+        let drive = Drive::new(0.3, 0.0);
+        let fix = |t: f64| {
+            let rtk = t < 200.0;
+            let (q, e) = if rtk { (FixQuality::RtkFixed, 0.01) } else { (FixQuality::Dgps, 0.5) };
+            Some(drive.fix(t, q, [e * noise(t), e * noise(t + 0.5)], if rtk { 0.01 } else { 0.3 }))
+        };
+        // straight along x: the short-measured pose is the true one moved back by 0.5 % of x
+        let odom = |t: f64| Some(drive.odom(t, Pose2::new(-0.005 * drive.pose(t).x_m, 0.0, 0.0), 1));
+        let mut l = localizer(Method::Fused);
+        let out = run(&mut l, &Feed { drive: &drive, fix: &fix, odom: &odom }, 0.0, 300.0);
+        let under_net: Vec<_> = out.iter().filter(|(t, ..)| *t >= 200.0).collect();
+        let worst = under_net.iter().map(|(_, p, tr)| error(p, tr)).fold(0.0, f64::max);
+        assert!(worst < 0.03, "30 m under the net: {worst} m off");
+        let outside = under_net.iter().filter(|(_, p, tr)| error(p, tr) > p.position_sigma95_m()).count();
+        assert_eq!(outside, 0, "the ellipse missed the truth in {outside} of {} epochs", under_net.len());
+        // and the covariance is not blown up to get there: σ95 after 30 m stays under 0.15 m
+        let last = under_net.last().unwrap();
+        assert!(last.1.position_sigma95_m() < 0.15, "{}", last.1.position_sigma95_m());
     }
 
     #[test]

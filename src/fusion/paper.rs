@@ -52,6 +52,7 @@ pub struct Paper {
     mounting: Mounting,
     max_age_s: f64,
     drift_m_per_sqrt_m: f64,
+    scale_sigma: f64,
     white_m: f64,
     /// The two latest GNSS poses with status 2, for interpolating at a scan's time.
     gnss: [Option<GnssPose>; 2],
@@ -70,6 +71,7 @@ impl Paper {
             mounting,
             max_age_s: c.max_input_age_s,
             drift_m_per_sqrt_m: c.odom_drift_m_per_sqrt_m,
+            scale_sigma: c.odom_scale_sigma,
             white_m: c.odom_sigma_along_m,
             gnss: [None, Some(g)],
             latest: Some(g),
@@ -180,7 +182,10 @@ impl Estimator for Paper {
         if let (Some((t, pose, z)), Some(a)) = (self.odom, self.alignment)
             && fresh(t)
         {
-            let var = self.white_m.powi(2) + self.drift_m_per_sqrt_m.powi(2) * a.distance_m;
+            // the printed method does not estimate the odometer's scale: its whole prior counts
+            let var = self.white_m.powi(2)
+                + self.drift_m_per_sqrt_m.powi(2) * a.distance_m
+                + (self.scale_sigma * a.distance_m).powi(2);
             return Estimate {
                 pose,
                 z_m: z,
