@@ -82,6 +82,12 @@ const ODOM_REJECTS_RESTART: u32 = 10;
 const RTK_OUTAGE_S: f64 = 1.0;
 /// A track speed, gyro rate or odometer speed older than this is not used (s).
 const INPUT_FRESH_S: f64 = 0.5;
+/// The odometer's drift per radian turned counts the turn rate smoothed over this long (s). Summed
+/// as |ω|·dt at 100 Hz, the gyro's noise (1°/√h is 0.17°/s a sample) and the chassis' shaking add
+/// up to a tenth of a radian a minute on a straight lane: under the paper orchard's 67 s net the
+/// yaw's σ grew from 0.04 to 0.2° and the across-row σ from 0.008 to 0.045 m, while the true error
+/// across the row stayed 0.009 m (RMS).
+const TURN_SMOOTHING_S: f64 = 1.0;
 /// Correlation time of the track-speed error (slip changes over about a second).
 const SPEED_ERROR_CORRELATION_S: f64 = 1.0;
 /// The σ of the position at which a reset of the odometer is made, at most (m).
@@ -264,6 +270,8 @@ pub struct Fused {
     /// The means of the odometer's recent innovations' χ² per degree of freedom against its
     /// configured noise, position and yaw: the factors their σ² are scaled by.
     odom_noise_scale: Vector2<f64>,
+    /// The turn rate smoothed over [`TURN_SMOOTHING_S`] (rad/s).
+    turn_smoothed: f64,
     counters: FusedCounters,
 }
 
@@ -327,6 +335,7 @@ impl Fused {
             failed_scans: 0,
             last_scan_used: None,
             odom_noise_scale: Vector2::new(1.0, 1.0),
+            turn_smoothed: 0.0,
             counters: FusedCounters::default(),
         }
     }
@@ -377,6 +386,7 @@ impl Fused {
         let now = self.t;
         let (v, sv) = self.speed(now);
         let (w, sw, gyro) = self.turn_rate(now);
+        self.turn_smoothed += (dt / TURN_SMOOTHING_S).min(1.0) * (w - self.turn_smoothed);
         let th = self.x[TH];
         let (s, c) = (th + 0.5 * w * dt).sin_cos();
         self.x[PX] += v * dt * c;
@@ -403,7 +413,8 @@ impl Fused {
         if self.chain.is_some() {
             let d = v.abs() * dt;
             let qt = self.p_.drift_m_per_sqrt_m.powi(2) * d;
-            let qr = self.p_.drift_yaw_per_sqrt_m.powi(2) * d + self.p_.drift_yaw_per_sqrt_rad.powi(2) * (w * dt).abs();
+            let turned = (self.turn_smoothed * dt).abs();
+            let qr = self.p_.drift_yaw_per_sqrt_m.powi(2) * d + self.p_.drift_yaw_per_sqrt_rad.powi(2) * turned;
             // the odometer's frame turns about the vehicle, where the drift is made
             let rel = Vector2::new(self.x[OX] - self.x[PX], self.x[OY] - self.x[PY]);
             let g = Matrix3::new(1.0, 0.0, -rel.y, 0.0, 1.0, rel.x, 0.0, 0.0, 1.0);

@@ -555,6 +555,33 @@ mod tests {
         assert!(last.1.position_sigma95_m() < 0.15, "{}", last.1.position_sigma95_m());
     }
 
+    /// A straight lane under the net, the gyro's rate noisy (±0.4°/s a sample, zero mean, as a MEMS gyro at
+    /// 100 Hz): the noise is no turn, and the yaw's σ grows as it does with a quiet gyro.
+    #[test]
+    fn gyro_noise_on_a_straight_lane_is_not_counted_as_turning() {
+        let drive = Drive::new(0.3, 0.0);
+        let yaw_sigma_after_net = |gyro_noise_radps: f64| {
+            let mut l = localizer(Method::Fused);
+            for k in 0..8000u64 {
+                let t = k as f64 * 0.01;
+                let mut imu = drive.imu(t);
+                imu.gyro_radps[2] += gyro_noise_radps * (k as f64 * 2.399).sin();
+                l.handle_imu(&imu);
+                if k % 10 == 0 {
+                    let q = if t < 20.0 { FixQuality::RtkFixed } else { FixQuality::Single };
+                    l.handle_fix(&drive.fix(t, q, [0.0, 0.0], if t < 20.0 { 0.01 } else { 1.5 }));
+                    l.handle_odom(&drive.odom(t, Pose2::default(), 1));
+                }
+                if k % 5 == 0 {
+                    l.handle_tracks(Stamp::from_secs_f64(t), TrackSpeeds { left_mps: 0.3, right_mps: 0.3 });
+                }
+            }
+            l.pose_at(Stamp::from_secs_f64(80.0)).covariance[2][2].sqrt().to_degrees()
+        };
+        let (quiet, noisy) = (yaw_sigma_after_net(0.0), yaw_sigma_after_net(0.007));
+        assert!(noisy < 1.1 * quiet, "60 s under the net: yaw σ {noisy}° with a noisy gyro, {quiet}° with a quiet one");
+    }
+
     #[test]
     fn fixed_fixes_a_metre_off_do_not_move_the_estimate() {
         let drive = Drive::new(0.3, 0.02);
