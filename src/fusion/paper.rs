@@ -16,9 +16,14 @@
 //! younger than `max_input_age_s`, and the pose is lost without either.
 //!
 //! The covariance is not part of the method; it is reported for the health only: the fix's σ, or
-//! the odometer drift model of `[localizer]` over the distance since its frame was set.
+//! a random walk of [`DRIFT_M_PER_SQRT_M`] over the distance since the odometer's frame was set.
 
 use nalgebra::{Matrix3, Vector3};
+
+/// The odometer's drift without its scale estimated, as one random walk (m/√m): the drift table of
+/// the README, along the row at 20–30 m. (`fused` estimates the scale and uses
+/// `odom_drift_m_per_sqrt_m` for what is left.)
+const DRIFT_M_PER_SQRT_M: f64 = 0.012;
 
 use super::geometry::{FixObs, Mounting, OdomObs, base_from_antenna, between, compose, interpolate, inverse};
 use super::{Action, Estimate, Estimator, LocEvent, LocalizerConfig, Outbox, ResetReason};
@@ -51,8 +56,6 @@ struct Alignment {
 pub struct Paper {
     mounting: Mounting,
     max_age_s: f64,
-    drift_m_per_sqrt_m: f64,
-    scale_sigma: f64,
     white_m: f64,
     /// The two latest GNSS poses with status 2, for interpolating at a scan's time.
     gnss: [Option<GnssPose>; 2],
@@ -70,8 +73,6 @@ impl Paper {
         Paper {
             mounting,
             max_age_s: c.max_input_age_s,
-            drift_m_per_sqrt_m: c.odom_drift_m_per_sqrt_m,
-            scale_sigma: c.odom_scale_sigma,
             white_m: c.odom_sigma_along_m,
             gnss: [None, Some(g)],
             latest: Some(g),
@@ -182,10 +183,7 @@ impl Estimator for Paper {
         if let (Some((t, pose, z)), Some(a)) = (self.odom, self.alignment)
             && fresh(t)
         {
-            // the printed method does not estimate the odometer's scale: its whole prior counts
-            let var = self.white_m.powi(2)
-                + self.drift_m_per_sqrt_m.powi(2) * a.distance_m
-                + (self.scale_sigma * a.distance_m).powi(2);
+            let var = self.white_m.powi(2) + DRIFT_M_PER_SQRT_M.powi(2) * a.distance_m;
             return Estimate {
                 pose,
                 z_m: z,
