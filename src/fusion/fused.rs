@@ -11,7 +11,7 @@
 //! odometer's error is mostly such a scale error: on the simulated orchards it measured distances
 //! 0.23 % short, an error growing with the distance, not with its root (README, the drift table), and
 //! with the scale as a state the error under the paper orchard's net fell from 0.034 / 0.065 m
-//! (mean / max) to 0.014 / 0.029 m. The scale is about the frame's first position (the odometer's
+//! (mean / max) to 0.015 / 0.037 m (seed 1). The scale is about the frame's first position (the odometer's
 //! reset), where the odometer's distances start.
 //!
 //! **Propagation** between measurements, on every IMU sample: the gyro's yaw rate (turned out of the
@@ -83,10 +83,9 @@ const RTK_OUTAGE_S: f64 = 1.0;
 /// A track speed, gyro rate or odometer speed older than this is not used (s).
 const INPUT_FRESH_S: f64 = 0.5;
 /// The odometer's drift per radian turned counts the turn rate smoothed over this long (s). Summed
-/// as |ω|·dt at 100 Hz, the gyro's noise (1°/√h is 0.17°/s a sample) and the chassis' shaking add
-/// up to a tenth of a radian a minute on a straight lane: under the paper orchard's 67 s net the
-/// yaw's σ grew from 0.04 to 0.2° and the across-row σ from 0.008 to 0.045 m, while the true error
-/// across the row stayed 0.009 m (RMS).
+/// as |ω|·dt at 100 Hz, the gyro's noise (1°/√h is 0.17°/s a sample) adds up to a tenth of a radian
+/// a minute on a straight lane, which is no turn (test
+/// `gyro_noise_on_a_straight_lane_is_not_counted_as_turning`).
 const TURN_SMOOTHING_S: f64 = 1.0;
 /// Correlation time of the track-speed error (slip changes over about a second).
 const SPEED_ERROR_CORRELATION_S: f64 = 1.0;
