@@ -11,8 +11,8 @@
 //! odometer's error is mostly such a scale error: on the simulated orchards it measured distances
 //! 0.23 % short, an error growing with the distance, not with its root (README, the drift table), and
 //! with the scale as a state the error under the paper orchard's net fell from 0.034 / 0.065 m
-//! (mean / max) to 0.015 / 0.037 m (seed 1). The scale is about the frame's first position (the odometer's
-//! reset), where the odometer's distances start.
+//! (mean / max) to 0.015 / 0.037 m (seed 1). The scale is about the frame's first position (the
+//! odometer's reset), where the odometer's distances start.
 //!
 //! **Propagation** between measurements, on every IMU sample: the gyro's yaw rate (turned out of the
 //! tilted body by [`Tilt`]) less the bias, and the measured or commanded track speed (without one,
@@ -23,8 +23,8 @@
 //! epoch): the pose is taken from a 2 s history of the propagated poses at that time, the innovation
 //! formed there and the correction applied to the present (the delay is a few hundred milliseconds;
 //! the covariance barely moves in it).
-//! - *Odometer pose*: `o⁻¹ ⊕ x`, its distance from the frame's first position stretched by `1 + k`, with σ along and across the vehicle and in yaw, the along-direction σ
-//!   widened along a degenerate scan's weak direction (a row is a corridor). Gated (χ², 3 dof); a run
+//! - *Odometer pose*: `o⁻¹ ⊕ x`, its distance from the frame's first position stretched by `1 + k`,
+//!   with σ along and across the vehicle and in yaw, the along-direction σ widened along a degenerate scan's weak direction (a row is a corridor). Gated (χ², 3 dof); a run
 //!   of rejections means the odometer's frame jumped (a lost track, a rebuilt map), and its frame is
 //!   taken afresh. The first pose after a reset (a new anchor) only sets the frame: the odometer's
 //!   reset tells nothing about where the vehicle is.
@@ -341,11 +341,6 @@ impl Fused {
 
     pub fn counters(&self) -> FusedCounters {
         self.counters
-    }
-
-    /// The odometer's estimated scale error (its distances are `1 + k` times the true ones) and its σ.
-    pub fn odometer_scale(&self) -> (f64, f64) {
-        (self.x[KS], self.p[(KS, KS)].max(0.0).sqrt())
     }
 
     fn pose(&self) -> Pose2 {
@@ -684,7 +679,7 @@ impl Fused {
         let mut h = SMatrix::<f64, 3, N>::zeros();
         h.fixed_view_mut::<2, 2>(0, PX).copy_from(&rt);
         h.fixed_view_mut::<2, 2>(0, OX).copy_from(&(-rt));
-        // ∂(R(−oθ)·dp)/∂oθ = −J·h_p
+        // ∂((1 + k)·R(−oθ)·dp)/∂oθ = −(1 + k)·J·h_p
         h[(0, OT)] = stretch * hp.y;
         h[(1, OT)] = -stretch * hp.x;
         h[(0, KS)] = from_origin.x;

@@ -559,24 +559,16 @@ mod tests {
     /// 100 Hz): the noise is no turn, and the yaw's σ grows as it does with a quiet gyro.
     #[test]
     fn gyro_noise_on_a_straight_lane_is_not_counted_as_turning() {
-        let drive = Drive::new(0.3, 0.0);
         let yaw_sigma_after_net = |gyro_noise_radps: f64| {
+            let drive = Drive { gyro_noise_radps, ..Drive::new(0.3, 0.0) };
+            let fix = |t: f64| {
+                let q = if t < 20.0 { FixQuality::RtkFixed } else { FixQuality::Single };
+                Some(drive.fix(t, q, [0.0, 0.0], if t < 20.0 { 0.01 } else { 1.5 }))
+            };
+            let odom = |t: f64| Some(drive.odom(t, Pose2::default(), 1));
             let mut l = localizer(Method::Fused);
-            for k in 0..8000u64 {
-                let t = k as f64 * 0.01;
-                let mut imu = drive.imu(t);
-                imu.gyro_radps[2] += gyro_noise_radps * (k as f64 * 2.399).sin();
-                l.handle_imu(&imu);
-                if k % 10 == 0 {
-                    let q = if t < 20.0 { FixQuality::RtkFixed } else { FixQuality::Single };
-                    l.handle_fix(&drive.fix(t, q, [0.0, 0.0], if t < 20.0 { 0.01 } else { 1.5 }));
-                    l.handle_odom(&drive.odom(t, Pose2::default(), 1));
-                }
-                if k % 5 == 0 {
-                    l.handle_tracks(Stamp::from_secs_f64(t), TrackSpeeds { left_mps: 0.3, right_mps: 0.3 });
-                }
-            }
-            l.pose_at(Stamp::from_secs_f64(80.0)).covariance[2][2].sqrt().to_degrees()
+            let out = run(&mut l, &Feed { drive: &drive, fix: &fix, odom: &odom }, 0.0, 80.0);
+            out.last().unwrap().1.covariance[2][2].sqrt().to_degrees()
         };
         let (quiet, noisy) = (yaw_sigma_after_net(0.0), yaw_sigma_after_net(0.007));
         assert!(noisy < 1.1 * quiet, "60 s under the net: yaw σ {noisy}° with a noisy gyro, {quiet}° with a quiet one");

@@ -20,16 +20,16 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-/// The odometer's drift without its scale estimated, as one random walk (m/√m): the drift table of
-/// the README, along the row at 20–30 m. (`fused` estimates the scale and uses
-/// `odom_drift_m_per_sqrt_m` for what is left.)
-const DRIFT_M_PER_SQRT_M: f64 = 0.012;
-
 use super::geometry::{FixObs, Mounting, OdomObs, base_from_antenna, between, compose, interpolate, inverse};
 use super::{Action, Estimate, Estimator, LocEvent, LocalizerConfig, Outbox, ResetReason};
 use crate::geo::Pose2;
 use crate::msg::{HealthReason, ImuSample, PoseSource, STATUS_GBAS_FIX};
 use crate::time::Stamp;
+
+/// The odometer's drift without its scale estimated, as one random walk (m/√m): the drift table of
+/// the README, along the row at 20–30 m. (`fused` estimates the scale and uses
+/// `odom_drift_m_per_sqrt_m` for what is left.)
+const DRIFT_M_PER_SQRT_M: f64 = 0.012;
 
 /// A GNSS/INS pose of the chassis.
 #[derive(Debug, Clone, Copy)]

@@ -16,13 +16,21 @@ pub struct Drive {
     pub turn_radps: f64,
     pub frame: OdomFrame,
     pub mounting: Mounting,
+    /// Amplitude of a zero-mean noise on the gyro's yaw rate, changing every 10 ms sample (rad/s).
+    pub gyro_noise_radps: f64,
 }
 
 impl Drive {
     pub fn new(speed_mps: f64, turn_radps: f64) -> Drive {
         let frame =
             OdomFrame::at_start(GeoPoint::new(40.0, 116.4), 30.0, ZoneChoice::Auto).unwrap_or_else(|_| unreachable!());
-        Drive { speed_mps, turn_radps, frame, mounting: Mounting::new(&VehicleConfig::default()) }
+        Drive {
+            speed_mps,
+            turn_radps,
+            frame,
+            mounting: Mounting::new(&VehicleConfig::default()),
+            gyro_noise_radps: 0.0,
+        }
     }
 
     pub fn pose(&self, t_s: f64) -> Pose2 {
@@ -64,7 +72,8 @@ impl Drive {
         let w = self.turn_radps;
         let r = self.mounting.imu_m;
         let accel = [-w * w * r.x, self.speed_mps * w - w * w * r.y, GRAVITY_MPS2];
-        ImuSample { stamp: Stamp::from_secs_f64(t_s), gyro_radps: [0.0, 0.0, w], accel_mps2: accel }
+        let noise = self.gyro_noise_radps * ((t_s * 100.0).round() * 2.399).sin();
+        ImuSample { stamp: Stamp::from_secs_f64(t_s), gyro_radps: [0.0, 0.0, w + noise], accel_mps2: accel }
     }
 
     /// The odometer's pose at `t_s` in a frame that is the navigation frame moved by `offset`, with
