@@ -39,6 +39,7 @@ use serde::Serialize;
 use tokio::sync::mpsc;
 
 use super::core::NavCore;
+use super::heap::{self, HeapStats};
 use super::journal::{Input, Item, Recorder};
 use super::notify::Notifier;
 use super::slot::{CommandSlot, Heartbeat};
@@ -66,6 +67,8 @@ pub const MCAP_FILE: &str = "run.mcap";
 const VIEW_SCAN_EVERY: u64 = 5;
 /// Service status lines this often.
 const STATUS_EVERY: Duration = Duration::from_secs(1);
+/// The allocator's counters read (and logged at debug level) this often.
+const HEAP_EVERY: Duration = Duration::from_secs(60);
 
 /// How to run.
 #[derive(Debug, Clone)]
@@ -119,6 +122,8 @@ pub struct RunSummary {
     pub recording_failed: bool,
     pub mode: NavMode,
     pub motor: Option<MotorStatus>,
+    /// The allocator's counters at the end (glibc only).
+    pub heap: Option<HeapStats>,
 }
 
 /// A run that could not start or had to end.
@@ -392,12 +397,14 @@ async fn run_loop(options: RunOptions) -> Result<RunSummary, RunError> {
         recording_failed: false,
         mode: NavMode::WaitingForFrame,
         motor: None,
+        heap: None,
     };
     let mut late = Samples::new(4096);
     let mut scan_latency = Samples::new(4096);
     let mut last_tick: Option<tokio::time::Instant> = None;
     let mut ready = false;
     let mut last_status: Option<tokio::time::Instant> = None;
+    let mut last_heap = tokio::time::Instant::now();
     let mut motor_lost_since: Option<Stamp> = None;
     let mut final_since: Option<Stamp> = None;
     let mut failure: Option<RunError> = None;
@@ -539,6 +546,12 @@ async fn run_loop(options: RunOptions) -> Result<RunSummary, RunError> {
                         if answering { "answering" } else { "not answering" }
                     ));
                 }
+                if actual.saturating_duration_since(last_heap) >= HEAP_EVERY {
+                    last_heap = actual;
+                    if let Some(h) = heap::stats() {
+                        tracing::debug!(in_use = h.in_use, free_held = h.free_held, "heap");
+                    }
+                }
                 if out.decision.mode.is_final() {
                     let since = *final_since.get_or_insert(now);
                     if exit_at_end && now.saturating_since(since) >= Duration::from_secs(1) {
@@ -568,6 +581,7 @@ async fn run_loop(options: RunOptions) -> Result<RunSummary, RunError> {
     summary.odometer_poses = counts.odometer_poses;
     summary.scans_skipped = odometry.dropped_inputs;
     summary.scan_to_pose_ms = scan_latency.p50_p99();
+    summary.heap = heap::stats();
     if let Some(v) = view.take() {
         match v.finish() {
             Ok(Some(path)) => tracing::info!("wrote {}", path.display()),

@@ -6,6 +6,7 @@
 
 pub mod core;
 pub mod doctor;
+pub mod heap;
 pub mod journal;
 pub mod live;
 pub mod notify;

@@ -23,11 +23,13 @@
 //! - **Bounds**: a scan holds at most [`ScanLimits::max_packets`] packets; past that it is
 //!   emitted as incomplete (a sensor whose azimuth never crosses the split cannot grow memory).
 //! - **The stream's totals** ([`ScanAssembler::flush`]): the packets seen are kept as one bit per
-//!   packet slot of sensor time (a few hundred kB for an hour), so that a packet seen twice, however
-//!   far apart, is a duplicate (dropped, its points not taken twice), and at the end of the stream
-//!   the lost packets are the empty slots within the span — holes up to [`MAX_GAP_NS`] long; longer
-//!   ones are stream breaks — whatever order the packets came in. (While the stream runs, the
-//!   counters are the running estimates above.)
+//!   packet slot of sensor time over the last 65,536 slots (84 s of an RS-LiDAR-16; 16 kB), so
+//!   that a packet seen twice within that is a duplicate (dropped, its points not taken twice), and
+//!   at the end of the stream the lost packets are the empty slots within the span — holes up to
+//!   [`MAX_GAP_NS`] long; longer ones are stream breaks — whatever order the packets came in within
+//!   the window. Older slots are settled into those counts as the window moves on, so a daemon's
+//!   stream of weeks holds no more than a minute's. (While the stream runs, the counters are the
+//!   running estimates above.)
 
 use super::{PacketInfo, PacketPoint};
 use crate::msg::{Scan, ScanPoint};
@@ -88,26 +90,92 @@ pub struct ScanAssembler {
     ledger: Ledger,
 }
 
-/// One bit per packet slot of sensor time: which packets the stream has carried.
+/// Packet slots the ledger keeps bit by bit behind the newest one (64 per word): 84 s of an
+/// RS-LiDAR-16 at 781 packets/s, 44 s of the dual-return stream.
+const LEDGER_WORDS: i64 = 1024;
+
+/// One bit per packet slot of sensor time: which packets the stream has carried, for the last
+/// [`LEDGER_WORDS`] words; older words are settled into the counts of lost packets and breaks, so
+/// the ledger's memory is bounded however long the stream runs.
 #[derive(Debug, Default)]
 struct Ledger {
     /// First packet's sensor time, the packet duration and the clock's period.
     origin: Option<(u64, u32, Option<u64>)>,
     words: std::collections::BTreeMap<i64, u64>,
+    /// Words below this one are settled (none until the window first moves).
+    floor: Option<i64>,
+    settled: Holes,
+}
+
+/// Lost packets and breaks counted over slots in order, and the last marked slot so far.
+#[derive(Debug, Default, Clone, Copy)]
+struct Holes {
+    lost: u64,
+    breaks: u64,
+    last: Option<i64>,
+}
+
+impl Holes {
+    /// Counts one word's marked slots, continuing from the slots before it.
+    fn add_word(&mut self, w: i64, bits: u64, max_gap_slots: u64) {
+        let mut b = bits;
+        while b != 0 {
+            let slot = w * 64 + i64::from(b.trailing_zeros());
+            b &= b - 1;
+            if let Some(prev) = self.last {
+                let hole = u64::try_from(slot - prev - 1).unwrap_or(0);
+                if hole > max_gap_slots { self.breaks += 1 } else { self.lost += hole }
+            }
+            self.last = Some(slot);
+        }
+    }
 }
 
 impl Ledger {
     /// Marks the slot of a packet at sensor time `t`; false if it was marked already (a duplicate).
+    /// A packet older than the window cannot be told from a duplicate: it is taken (and its slot
+    /// stays counted as lost); one older by more than a break is the stream jumping back — a new
+    /// stretch of it, counted as a break.
     fn mark(&mut self, t: u64, duration_ns: u32, period: Option<u64>) -> bool {
         let (t0, d, p) = *self.origin.get_or_insert((t, duration_ns.max(1), period));
+        let max_gap_slots = MAX_GAP_NS / u64::from(d);
         let delta = time_delta(t, t0, p);
         let slot = (delta + i128::from(d) / 2).div_euclid(i128::from(d));
         let Ok(slot) = i64::try_from(slot) else { return true };
-        let word = self.words.entry(slot.div_euclid(64)).or_default();
+        let w = slot.div_euclid(64);
+        if let Some(floor) = self.floor
+            && w < floor
+        {
+            if u64::try_from((floor * 64).saturating_sub(slot)).unwrap_or(u64::MAX) <= max_gap_slots {
+                return true;
+            }
+            self.settle_below(i64::MAX, max_gap_slots);
+            if self.settled.last.take().is_some() {
+                self.settled.breaks += 1;
+            }
+            self.floor = None;
+        }
+        let word = self.words.entry(w).or_default();
         let bit = 1u64 << slot.rem_euclid(64);
         let fresh = *word & bit == 0;
         *word |= bit;
+        if let Some((&top, _)) = self.words.last_key_value()
+            && top - LEDGER_WORDS > self.floor.unwrap_or(i64::MIN)
+        {
+            self.settle_below(top - LEDGER_WORDS, max_gap_slots);
+            self.floor = Some(top - LEDGER_WORDS);
+        }
         fresh
+    }
+
+    /// Settles the words below `w`, in order.
+    fn settle_below(&mut self, w: i64, max_gap_slots: u64) {
+        while let Some(e) = self.words.first_entry()
+            && *e.key() < w
+        {
+            let (k, bits) = e.remove_entry();
+            self.settled.add_word(k, bits, max_gap_slots);
+        }
     }
 
     /// (lost packets, stream breaks): the empty slots between marked ones, holes longer than
@@ -115,21 +183,11 @@ impl Ledger {
     fn holes(&self) -> Option<(u64, u64)> {
         let (_, d, _) = self.origin?;
         let max_gap_slots = MAX_GAP_NS / u64::from(d);
-        let (mut lost, mut breaks) = (0u64, 0u64);
-        let mut last: Option<i64> = None;
+        let mut h = self.settled;
         for (&w, &bits) in &self.words {
-            let mut b = bits;
-            while b != 0 {
-                let slot = w * 64 + i64::from(b.trailing_zeros());
-                b &= b - 1;
-                if let Some(prev) = last {
-                    let hole = u64::try_from(slot - prev - 1).unwrap_or(0);
-                    if hole > max_gap_slots { breaks += 1 } else { lost += hole }
-                }
-                last = Some(slot);
-            }
+            h.add_word(w, bits, max_gap_slots);
         }
-        Some((lost, breaks))
+        Some((h.lost, h.breaks))
     }
 }
 
@@ -466,6 +524,31 @@ mod tests {
         assert!(asm.push(&b, &pb, Stamp(2)).is_some());
         assert_eq!(asm.counts().stream_breaks, 1);
         assert_eq!(time_delta(5, 3_600_000_000_000 - 5, Some(3_600_000_000_000)), 10);
+    }
+
+    #[test]
+    fn the_ledger_of_an_hour_holds_a_minute_and_still_counts_every_hole() {
+        // 1332 µs packets (750/s) for 66 minutes: every 1000th lost, every 5000th sent twice, and
+        // halfway the sensor's clock jumps back an hour (a new stretch of the stream)
+        let d = 1_332_000u64;
+        let mut ledger = Ledger::default();
+        let (mut duplicates, mut lost, mut most_words) = (0, 0, 0);
+        for i in 0..3_000_000u64 {
+            let t = if i < 1_500_000 { 4_000_000_000_000 + i * d } else { 1_000_000_000 + (i - 1_500_000) * d };
+            if i % 1000 == 999 {
+                lost += 1;
+                continue;
+            }
+            assert!(ledger.mark(t, d as u32, None), "packet {i} taken for a duplicate");
+            if i % 5000 == 0 && !ledger.mark(t, d as u32, None) {
+                duplicates += 1;
+            }
+            most_words = most_words.max(ledger.words.len());
+        }
+        assert_eq!(duplicates, 600);
+        assert!(most_words <= LEDGER_WORDS as usize + 1, "{most_words} words");
+        // the packets skipped last in each stretch are no hole between two packets
+        assert_eq!(ledger.holes(), Some((lost - 2, 1)));
     }
 
     #[test]
