@@ -82,11 +82,15 @@ const ODOM_REJECTS_RESTART: u32 = 10;
 const RTK_OUTAGE_S: f64 = 1.0;
 /// A track speed, gyro rate or odometer speed older than this is not used (s).
 const INPUT_FRESH_S: f64 = 0.5;
-/// The odometer's drift per radian turned counts the turn rate smoothed over this long (s). Summed
-/// as |ω|·dt at 100 Hz, the gyro's noise (1°/√h is 0.17°/s a sample) adds up to a tenth of a radian
-/// a minute on a straight lane, which is no turn (test
-/// `gyro_noise_on_a_straight_lane_is_not_counted_as_turning`).
-const TURN_SMOOTHING_S: f64 = 1.0;
+/// The odometer's drift per radian turned counts the heading's moves beyond this band (rad): the
+/// heading drags a reference along once it is more than this from it, and only the drag counts (a
+/// backlash). A heading that comes back within it is no turn — the gyro's noise (1°/√h), a
+/// tracker's steering and the tracks' slip (±6° about the lane on the paper orchard's ground), all
+/// of which the per-metre drift measured in the lanes already holds — while a headland turn counts
+/// all but this much. Summed as |ω|·dt, the steering made a straight 67 s lane 1.3 rad of turning
+/// (tests `gyro_noise_on_a_straight_lane_is_not_counted_as_turning`,
+/// `steering_wobble_is_not_counted_as_turning_and_a_sustained_turn_is`).
+const TURN_BAND_RAD: f64 = 5.0 * std::f64::consts::PI / 180.0;
 /// Correlation time of the track-speed error (slip changes over about a second).
 const SPEED_ERROR_CORRELATION_S: f64 = 1.0;
 /// The σ of the position at which a reset of the odometer is made, at most (m).
@@ -269,8 +273,8 @@ pub struct Fused {
     /// The means of the odometer's recent innovations' χ² per degree of freedom against its
     /// configured noise, position and yaw: the factors their σ² are scaled by.
     odom_noise_scale: Vector2<f64>,
-    /// The turn rate smoothed over [`TURN_SMOOTHING_S`] (rad/s).
-    turn_smoothed: f64,
+    /// The heading's reference for the turn counted ([`TURN_BAND_RAD`]); set on the first step.
+    turn_ref: Option<f64>,
     counters: FusedCounters,
 }
 
@@ -334,7 +338,7 @@ impl Fused {
             failed_scans: 0,
             last_scan_used: None,
             odom_noise_scale: Vector2::new(1.0, 1.0),
-            turn_smoothed: 0.0,
+            turn_ref: None,
             counters: FusedCounters::default(),
         }
     }
@@ -380,12 +384,12 @@ impl Fused {
         let now = self.t;
         let (v, sv) = self.speed(now);
         let (w, sw, gyro) = self.turn_rate(now);
-        self.turn_smoothed += (dt / TURN_SMOOTHING_S).min(1.0) * (w - self.turn_smoothed);
         let th = self.x[TH];
         let (s, c) = (th + 0.5 * w * dt).sin_cos();
         self.x[PX] += v * dt * c;
         self.x[PY] += v * dt * s;
         self.x[TH] = wrap_pi(th + w * dt);
+        let turned = self.turn_counted();
         let mut f = Mn::identity();
         f[(PX, TH)] = -v * dt * s;
         f[(PY, TH)] = v * dt * c;
@@ -407,7 +411,6 @@ impl Fused {
         if self.chain.is_some() {
             let d = v.abs() * dt;
             let qt = self.p_.drift_m_per_sqrt_m.powi(2) * d;
-            let turned = (self.turn_smoothed * dt).abs();
             let qr = self.p_.drift_yaw_per_sqrt_m.powi(2) * d + self.p_.drift_yaw_per_sqrt_rad.powi(2) * turned;
             // the odometer's frame turns about the vehicle, where the drift is made
             let rel = Vector2::new(self.x[OX] - self.x[PX], self.x[OY] - self.x[PY]);
@@ -417,6 +420,19 @@ impl Fused {
             q[(KS, KS)] = self.p_.scale_drift_per_sqrt_m.powi(2) * d;
         }
         self.p = f * self.p * f.transpose() + q;
+    }
+
+    /// The turn of the last step beyond the band: how far the heading dragged its reference (rad).
+    fn turn_counted(&mut self) -> f64 {
+        let th = self.x[TH];
+        let r = *self.turn_ref.get_or_insert(th);
+        let d = wrap_pi(th - r);
+        let beyond = d.abs() - TURN_BAND_RAD;
+        if beyond <= 0.0 {
+            return 0.0;
+        }
+        self.turn_ref = Some(wrap_pi(th - d.signum() * TURN_BAND_RAD));
+        beyond
     }
 
     /// Propagates the state to `to` (no-op for an earlier time).

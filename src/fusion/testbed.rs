@@ -6,11 +6,13 @@ use nalgebra::{Isometry3, Matrix6, Point2};
 
 use super::geometry::{GRAVITY_MPS2, Mounting};
 use crate::geo::{GeoPoint, OdomFrame, Pose2, ZoneChoice};
-use crate::msg::{FixQuality, GnssFix, ImuSample, OdomPose};
+use crate::msg::{FixQuality, GnssFix, ImuSample, OdomPose, TrackSpeeds};
 use crate::time::Stamp;
 use crate::vehicle::VehicleConfig;
 
-/// A chassis at 0.3 m/s along x turning at `turn_radps`, starting at the frame's origin heading 0.
+/// A chassis at `speed_mps` along x turning at `turn_radps`, starting at the frame's origin heading 0;
+/// on a straight line (`turn_radps` 0) its heading may wobble about the line as a tracker's steering
+/// does (`wobble_rad`, `wobble_period_s`).
 pub struct Drive {
     pub speed_mps: f64,
     pub turn_radps: f64,
@@ -18,6 +20,10 @@ pub struct Drive {
     pub mounting: Mounting,
     /// Amplitude of a zero-mean noise on the gyro's yaw rate, changing every 10 ms sample (rad/s).
     pub gyro_noise_radps: f64,
+    /// On a straight line: the heading's wobble, `atan(A sin Ωt)`, amplitude A (rad) ...
+    pub wobble_rad: f64,
+    /// ... and period 2π/Ω (s).
+    pub wobble_period_s: f64,
 }
 
 impl Drive {
@@ -30,11 +36,51 @@ impl Drive {
             frame,
             mounting: Mounting::new(&VehicleConfig::default()),
             gyro_noise_radps: 0.0,
+            wobble_rad: 0.0,
+            wobble_period_s: 4.0,
         }
+    }
+
+    fn wobbling(&self) -> bool {
+        self.turn_radps.abs() < 1e-12 && self.wobble_rad != 0.0
+    }
+
+    /// The chassis' speed along its path at `t_s`.
+    pub fn speed(&self, t_s: f64) -> f64 {
+        if !self.wobbling() {
+            return self.speed_mps;
+        }
+        let a = self.wobble_rad * (self.omega() * t_s).sin();
+        self.speed_mps * (1.0 + a * a).sqrt()
+    }
+
+    /// The chassis' yaw rate at `t_s`.
+    pub fn rate(&self, t_s: f64) -> f64 {
+        if !self.wobbling() {
+            return self.turn_radps;
+        }
+        let (s, c) = (self.omega() * t_s).sin_cos();
+        let a = self.wobble_rad;
+        a * self.omega() * c / (1.0 + a * a * s * s)
+    }
+
+    /// The track speeds (0.6 m between the tracks) of the chassis' motion at `t_s`.
+    pub fn tracks(&self, t_s: f64) -> TrackSpeeds {
+        let (v, w) = (self.speed(t_s), self.rate(t_s) * 0.3);
+        TrackSpeeds { left_mps: v - w, right_mps: v + w }
+    }
+
+    fn omega(&self) -> f64 {
+        std::f64::consts::TAU / self.wobble_period_s
     }
 
     pub fn pose(&self, t_s: f64) -> Pose2 {
         let (v, w) = (self.speed_mps, self.turn_radps);
+        if self.wobbling() {
+            // y' = A sin Ωt along x at speed v: the heading is atan(A sin Ωt)
+            let (a, o) = (self.wobble_rad, self.omega());
+            return Pose2::new(v * t_s, v * a * (1.0 - (o * t_s).cos()) / o, (a * (o * t_s).sin()).atan());
+        }
         if w.abs() < 1e-12 {
             return Pose2::new(v * t_s, 0.0, 0.0);
         }
@@ -69,9 +115,9 @@ impl Drive {
 
     pub fn imu(&self, t_s: f64) -> ImuSample {
         // at the IMU, ahead of the centre: the centripetal acceleration of the path and of the turn about the centre
-        let w = self.turn_radps;
+        let w = self.rate(t_s);
         let r = self.mounting.imu_m;
-        let accel = [-w * w * r.x, self.speed_mps * w - w * w * r.y, GRAVITY_MPS2];
+        let accel = [-w * w * r.x, self.speed(t_s) * w - w * w * r.y, GRAVITY_MPS2];
         let noise = self.gyro_noise_radps * ((t_s * 100.0).round() * 2.399).sin();
         ImuSample { stamp: Stamp::from_secs_f64(t_s), gyro_radps: [0.0, 0.0, w + noise], accel_mps2: accel }
     }
