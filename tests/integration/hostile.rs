@@ -148,12 +148,18 @@ fn route_orchard(config: Option<&str>, rows: &str, spacing: &str, length: &str, 
 
 #[test]
 fn an_orchard_of_absurd_size_is_refused_at_once() {
-    for spacing in ["1e7", "1e5", "0", "-3.5", "nan"] {
-        let start = std::time::Instant::now();
+    // refused by the argument's own parser, before anything is generated: nothing on stdout
+    for spacing in ["1e7", "1e5", "0", "nan"] {
         let o = route_orchard(None, "5", spacing, "95", "40,116", "0");
         assert_exit(&o, 2);
-        assert!(start.elapsed().as_secs() < 5, "{spacing}: took {:?}", start.elapsed());
+        assert!(o.stdout.is_empty());
+        assert!(
+            text(&o.stderr).contains("'--spacing <SPACING>'") && text(&o.stderr).contains("[0.5, 20]"),
+            "{}",
+            text(&o.stderr)
+        );
     }
+    assert_exit(&route_orchard(None, "5", "-3.5", "95", "40,116", "0"), 2);
     assert_exit(&route_orchard(None, "5000", "3.5", "95", "40,116", "0"), 2);
     // --rows counts tree rows: the paper's 5 rows are 4 lanes
     let o = route_orchard(None, "5", "3.5", "95", "40.1786,116.4497", "12");
