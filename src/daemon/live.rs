@@ -103,7 +103,7 @@ pub struct RunSummary {
     pub seconds: f64,
     pub ticks: u64,
     pub missed_ticks: u64,
-    /// Control-tick lateness, p50 and p99 (ms).
+    /// Control-tick lateness, p50 and p99 over the whole run (ms, to 0.1 ms).
     pub tick_late_ms: [f64; 2],
     pub fixes: u64,
     /// Times the GNSS port was opened again after it had failed or been unplugged.
@@ -112,7 +112,7 @@ pub struct RunSummary {
     pub odometer_poses: u64,
     /// Scans the odometer did not take (a newer one replaced them in its slot).
     pub scans_skipped: u64,
-    /// Scan end → its pose back in the loop, p50 and p99 (ms).
+    /// Scan end → its pose back in the loop, p50 and p99 over the whole run (ms, to 0.1 ms).
     pub scan_to_pose_ms: [f64; 2],
     /// Datagrams from a sender other than `[lidar] source_address`, dropped.
     pub foreign_datagrams: u64,
@@ -158,27 +158,48 @@ fn phase_code(p: DrivePhase) -> u8 {
     }
 }
 
-/// A bounded sample of values for percentiles (the newest `cap`).
+/// Milliseconds counted in buckets of [`Millis::BUCKET_MS`] up to [`Millis::TOP_MS`] (larger ones
+/// in the last): percentiles over the whole run in a fixed 80 kB, however long it runs.
 #[derive(Debug)]
-struct Samples {
-    v: std::collections::VecDeque<f64>,
-    cap: usize,
+struct Millis {
+    counts: Vec<u64>,
+    n: u64,
 }
 
-impl Samples {
-    fn new(cap: usize) -> Samples {
-        Samples { v: std::collections::VecDeque::with_capacity(cap), cap }
+impl Millis {
+    const BUCKET_MS: f64 = 0.1;
+    const TOP_MS: f64 = 1000.0;
+
+    fn new() -> Millis {
+        Millis { counts: vec![0; (Self::TOP_MS / Self::BUCKET_MS) as usize + 1], n: 0 }
     }
-    fn push(&mut self, x: f64) {
-        if self.v.len() == self.cap {
-            self.v.pop_front();
+
+    fn push(&mut self, ms: f64) {
+        let last = self.counts.len() - 1;
+        // NaN and negatives count in the first bucket; the cast saturates
+        let i = ((ms / Self::BUCKET_MS) as usize).min(last);
+        if let Some(c) = self.counts.get_mut(i) {
+            *c += 1;
         }
-        self.v.push_back(x);
+        self.n += 1;
     }
+
+    /// p50 and p99 (ms): the upper edge of the bucket that holds each (0 without samples).
     fn p50_p99(&self) -> [f64; 2] {
-        let mut s: Vec<f64> = self.v.iter().copied().collect();
-        s.sort_by(f64::total_cmp);
-        let at = |q: f64| if s.is_empty() { 0.0 } else { s[((s.len() - 1) as f64 * q).round() as usize] };
+        let at = |q: f64| {
+            if self.n == 0 {
+                return 0.0;
+            }
+            let rank = ((self.n - 1) as f64 * q).round() as u64;
+            let mut seen = 0;
+            for (i, c) in self.counts.iter().enumerate() {
+                seen += c;
+                if seen > rank {
+                    return (i + 1) as f64 * Self::BUCKET_MS;
+                }
+            }
+            Self::TOP_MS
+        };
         [at(0.5), at(0.99)]
     }
 }
@@ -399,8 +420,8 @@ async fn run_loop(options: RunOptions) -> Result<RunSummary, RunError> {
         motor: None,
         heap: None,
     };
-    let mut late = Samples::new(4096);
-    let mut scan_latency = Samples::new(4096);
+    let mut late = Millis::new();
+    let mut scan_latency = Millis::new();
     let mut last_tick: Option<tokio::time::Instant> = None;
     let mut ready = false;
     let mut last_status: Option<tokio::time::Instant> = None;
@@ -640,4 +661,38 @@ fn datagram(
         return None;
     }
     Some(Datagram { stamp, src: Some(src), dst_port: port, payload: buf.get(..len).unwrap_or_default().to_vec() })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Millis;
+
+    #[test]
+    fn percentiles_cover_the_whole_run_to_a_tenth_of_a_millisecond() {
+        let mut m = Millis::new();
+        assert_eq!(m.p50_p99(), [0.0, 0.0]);
+        // an hour of 10 Hz latencies, 2 % of them slow, early and late in the run: against the
+        // exact percentiles of all of them, within the bucket above
+        let all: Vec<f64> = (0..36_000u32)
+            .map(|i| if i % 50 == 7 { 60.0 + f64::from(i % 7) } else { 1.0 + f64::from(i % 997) * 0.01 })
+            .collect();
+        for &x in &all {
+            m.push(x);
+        }
+        let mut sorted = all.clone();
+        sorted.sort_by(f64::total_cmp);
+        let exact = |q: f64| sorted[((sorted.len() - 1) as f64 * q).round() as usize];
+        for (got, q) in m.p50_p99().into_iter().zip([0.5, 0.99]) {
+            assert!(
+                got >= exact(q) - 1e-9 && got <= exact(q) + Millis::BUCKET_MS + 1e-9,
+                "p{q}: {got} against {}",
+                exact(q)
+            );
+        }
+        // whatever comes in is counted, nothing panics
+        for x in [f64::NAN, -5.0, 1e300, f64::INFINITY] {
+            m.push(x);
+        }
+        assert_eq!(m.n, 36_004);
+    }
 }
