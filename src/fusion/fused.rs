@@ -87,8 +87,8 @@ const INPUT_FRESH_S: f64 = 0.5;
 /// backlash). A heading that comes back within it is no turn — the gyro's noise (1°/√h), a
 /// tracker's steering and the tracks' slip (±6° about the lane on the paper orchard's ground), all
 /// of which the per-metre drift measured in the lanes already holds — while a headland turn counts
-/// all but this much. Summed as |ω|·dt, the steering made a straight 67 s lane 1.3 rad of turning
-/// (tests `gyro_noise_on_a_straight_lane_is_not_counted_as_turning`,
+/// all but this much. Smoothed over 1 s and summed, the steering made a straight 67 s lane 1.3 rad
+/// of turning (tests `gyro_noise_on_a_straight_lane_is_not_counted_as_turning`,
 /// `steering_wobble_is_not_counted_as_turning_and_a_sustained_turn_is`).
 const TURN_BAND_RAD: f64 = 5.0 * std::f64::consts::PI / 180.0;
 /// Correlation time of the track-speed error (slip changes over about a second).
