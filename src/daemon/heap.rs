@@ -2,8 +2,8 @@
 //!
 //! A daemon that runs for weeks must not grow. RSS alone cannot tell a leak (bytes in use grow) from
 //! an allocator that keeps freed memory in its per-thread arenas (bytes in use flat, free bytes
-//! held grow); glibc's `mallinfo2` tells them apart, and `malloc_trim` hands what is free back to
-//! the system. Both exist only with glibc; elsewhere [`stats`] is `None` and [`trim`] does nothing.
+//! held grow); glibc's `mallinfo2` tells them apart. It exists only with glibc; elsewhere [`stats`]
+//! is `None`.
 
 use serde::Serialize;
 
@@ -30,19 +30,6 @@ pub fn stats() -> Option<HeapStats> {
     None
 }
 
-/// Returns the free memory of every arena to the system (whole free pages inside an arena too).
-#[cfg(all(target_os = "linux", target_env = "gnu"))]
-#[allow(unsafe_code)]
-pub fn trim() {
-    // SAFETY: malloc_trim only releases memory the allocator holds free; no pointer is passed.
-    unsafe {
-        libc::malloc_trim(0);
-    }
-}
-
-#[cfg(not(all(target_os = "linux", target_env = "gnu")))]
-pub fn trim() {}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -55,7 +42,6 @@ mod tests {
         let during = stats().unwrap();
         assert!(during.in_use >= 64 << 20, "{during:?}");
         drop(std::hint::black_box(block));
-        trim();
         let after = stats().unwrap();
         assert!(after.in_use < during.in_use, "{during:?} → {after:?}");
     }

@@ -481,6 +481,20 @@ mod tests {
         out
     }
 
+    /// `fused` on `drive` with 20 s of RTK fixes, then 60 s of single fixes (the net), the odometer
+    /// exact throughout: the yaw's variance at the end (rad²).
+    fn yaw_var_after_net(drive: Drive, config: LocalizerConfig) -> f64 {
+        let fix = |t: f64| {
+            let q = if t < 20.0 { FixQuality::RtkFixed } else { FixQuality::Single };
+            Some(drive.fix(t, q, [0.0, 0.0], if t < 20.0 { 0.01 } else { 1.5 }))
+        };
+        let odom = |t: f64| Some(drive.odom(t, Pose2::default(), 1));
+        let c = LocalizerConfig { method: Method::Fused, ..config };
+        let mut l = Localizer::new(&c, &VehicleConfig::default(), ZoneChoice::Auto, None);
+        let out = run(&mut l, &Feed { drive: &drive, fix: &fix, odom: &odom }, 0.0, 80.0);
+        out.last().map_or(f64::NAN, |(_, p, _)| p.covariance[2][2])
+    }
+
     fn error(p: &NavPose, truth: &Pose2) -> f64 {
         (p.x_m - truth.x_m).hypot(p.y_m - truth.y_m)
     }
@@ -557,14 +571,7 @@ mod tests {
     fn gyro_noise_on_a_straight_lane_is_not_counted_as_turning() {
         let yaw_sigma_after_net = |gyro_noise_radps: f64| {
             let drive = Drive { gyro_noise_radps, ..Drive::new(0.3, 0.0) };
-            let fix = |t: f64| {
-                let q = if t < 20.0 { FixQuality::RtkFixed } else { FixQuality::Single };
-                Some(drive.fix(t, q, [0.0, 0.0], if t < 20.0 { 0.01 } else { 1.5 }))
-            };
-            let odom = |t: f64| Some(drive.odom(t, Pose2::default(), 1));
-            let mut l = localizer(Method::Fused);
-            let out = run(&mut l, &Feed { drive: &drive, fix: &fix, odom: &odom }, 0.0, 80.0);
-            out.last().unwrap().1.covariance[2][2].sqrt().to_degrees()
+            yaw_var_after_net(drive, LocalizerConfig::default()).sqrt().to_degrees()
         };
         let (quiet, noisy) = (yaw_sigma_after_net(0.0), yaw_sigma_after_net(0.007));
         assert!(noisy < 1.1 * quiet, "60 s under the net: yaw σ {noisy}° with a noisy gyro, {quiet}° with a quiet one");
@@ -572,28 +579,17 @@ mod tests {
 
     #[test]
     fn steering_wobble_is_not_counted_as_turning_and_a_sustained_turn_is() {
-        // 60 s without RTK after 20 s with it; the yaw's σ² at the end
-        let yaw_var_after_net_with = |drive: Drive, c: LocalizerConfig| {
-            let fix = |t: f64| {
-                let q = if t < 20.0 { FixQuality::RtkFixed } else { FixQuality::Single };
-                Some(drive.fix(t, q, [0.0, 0.0], if t < 20.0 { 0.01 } else { 1.5 }))
-            };
-            let odom = |t: f64| Some(drive.odom(t, Pose2::default(), 1));
-            let mut l = Localizer::new(&c, &VehicleConfig::default(), ZoneChoice::Auto, None);
-            let out = run(&mut l, &Feed { drive: &drive, fix: &fix, odom: &odom }, 0.0, 80.0);
-            out.last().unwrap().1.covariance[2][2]
-        };
-        let yaw_var_after_net = |drive: Drive| yaw_var_after_net_with(drive, LocalizerConfig::default());
-        let straight = yaw_var_after_net(Drive::new(0.3, 0.0));
+        let defaults = LocalizerConfig::default;
+        let straight = yaw_var_after_net(Drive::new(0.3, 0.0), defaults());
         // a tracker's steering: ±1.5° of heading every 4 s, 1.4°/s at most, undone as it is made
-        let wobbling = yaw_var_after_net(Drive { wobble_rad: 1.5f64.to_radians(), ..Drive::new(0.3, 0.0) });
+        let wobbling = yaw_var_after_net(Drive { wobble_rad: 1.5f64.to_radians(), ..Drive::new(0.3, 0.0) }, defaults());
         let deg = |v: f64| v.sqrt().to_degrees();
         assert!(wobbling < 1.2 * straight, "yaw σ {:.3}° wobbling, {:.3}° straight", deg(wobbling), deg(straight));
         // a sustained turn (6 rad in the 60 s) is counted: the drift per radian widens the yaw
         // (without that term the turning drive's σ is the straight one's)
-        let turning = yaw_var_after_net(Drive::new(0.3, 0.1));
-        let no_turn_term = LocalizerConfig { odom_drift_yaw_deg_per_sqrt_rad: 0.0, ..LocalizerConfig::default() };
-        let turning_without = yaw_var_after_net_with(Drive::new(0.3, 0.1), no_turn_term);
+        let turning = yaw_var_after_net(Drive::new(0.3, 0.1), defaults());
+        let no_turn_term = LocalizerConfig { odom_drift_yaw_deg_per_sqrt_rad: 0.0, ..defaults() };
+        let turning_without = yaw_var_after_net(Drive::new(0.3, 0.1), no_turn_term);
         assert!(turning_without < 1.2 * straight, "{:.3}° {:.3}°", deg(turning_without), deg(straight));
         assert!(turning > 6.0 * straight, "yaw σ {:.3}° turning, {:.3}° straight", deg(turning), deg(straight));
     }
