@@ -82,7 +82,9 @@ pub struct LocalizerConfig {
     /// Along the weak direction of a degenerate scan the odometer's σ is this many times larger.
     pub odom_degenerate_factor: f64,
     /// The odometer's frame drifts as a random walk: σ after 1 m of travel (m, and ° of yaw), and
-    /// per radian turned (°).
+    /// per radian turned (°). The position's: the odometer's error across the row, and along it
+    /// once its scale is taken out, does not grow from 5 to 30 m of travel (0.011–0.012 m RMS, the
+    /// README's drift table); a walk of 0.0025 m/√m reaches that level in 20 m, a net's length.
     pub odom_drift_m_per_sqrt_m: f64,
     pub odom_drift_yaw_deg_per_sqrt_m: f64,
     pub odom_drift_yaw_deg_per_sqrt_rad: f64,
@@ -133,7 +135,7 @@ impl Default for LocalizerConfig {
             odom_sigma_cross_m: 0.008,
             odom_sigma_yaw_deg: 0.2,
             odom_degenerate_factor: 4.0,
-            odom_drift_m_per_sqrt_m: 0.004,
+            odom_drift_m_per_sqrt_m: 0.0025,
             odom_drift_yaw_deg_per_sqrt_m: 0.02,
             odom_drift_yaw_deg_per_sqrt_rad: 0.3,
             odom_scale_sigma: 0.005,

@@ -7,7 +7,7 @@
 //! | file | content |
 //! |---|---|
 //! | `estimate.tum`, `truth.tum` | the estimate and the true chassis pose at every control tick, navigation frame, UTC seconds (evo reads them) |
-//! | `timeline.jsonl` | one line per tick: time, mode, pose source, fix quality, health, 95 % radius, error, lateral deviation |
+//! | `timeline.jsonl` | one line per tick: time, mode, pose source, fix quality, health, 95 % radius, the position's covariance (xx, xy, yy), error, lateral deviation |
 //! | `events.jsonl` | the localizer's events (switches, rejected fixes, resets, RTK lost and back) |
 //!
 //! and the whole: `report.md` and `report.json` (the tables below), and SVG figures. Everything
@@ -252,6 +252,8 @@ struct TimelineLine<'a> {
     health: crate::msg::Health,
     reasons: &'a [crate::msg::HealthReason],
     sigma95_m: f64,
+    /// The reported position covariance: xx, xy, yy (m²).
+    position_covariance_m2: [f64; 3],
     error_m: f64,
     lateral_m: f64,
     under_net: bool,
@@ -280,6 +282,7 @@ pub fn write_run(dir: &Path, run: &LoopRun, start_unix_s: f64) -> Result<Vec<Pat
             health: e.health,
             reasons: &e.reasons,
             sigma95_m: round(e.position_sigma95_m(), 4),
+            position_covariance_m2: [e.covariance[0][0], e.covariance[0][1], e.covariance[1][1]].map(|v| round(v, 8)),
             error_m: round(s.error_m, 4),
             lateral_m: round(s.lateral_m, 4),
             under_net: s.under_net,
