@@ -230,6 +230,9 @@ struct RtkGate {
     failing: Option<(Stamp, Vector2<f64>)>,
     /// An outage was reported (for the event of RTK's return).
     out_reported: bool,
+    /// The newest fix was RTK fixed and used. An outage shows first as a float fix: the odometer is
+    /// not re-anchored after one, though the last fixed fix is still recent.
+    newest_used: bool,
     /// Since when the INS headings have failed the heading gate while agreeing, and the first
     /// innovation (rad).
     heading_failing: Option<(Stamp, f64)>,
@@ -327,7 +330,7 @@ impl Fused {
             inputs: Inputs::default(),
             tilt: Tilt::default(),
             chain: None,
-            rtk: RtkGate { accepted: Some(t), ..RtkGate::default() },
+            rtk: RtkGate { accepted: Some(t), newest_used: true, ..RtkGate::default() },
             z_m,
             offset: Vector3::zeros(),
             last_output: None,
@@ -509,8 +512,13 @@ impl Fused {
         self.rtk.accepted.is_some_and(|t| since(now, t) <= 0.5) && self.rtk.passing_since.is_none()
     }
 
+    /// Resets the odometer to the estimate at a row end and every `reanchor_interval_s`, while RTK is
+    /// good and its newest fix was used: a reset throws the odometer's map away, and one made after
+    /// the first float fix of an outage (the last fixed one less than 0.5 s old) left the odometer a
+    /// map of one scan where the net begins (paper seed 2: its error under the net 0.035 m across
+    /// the row, from the first two seconds under it).
     fn reanchor_if_due(&mut self, now: Stamp, out: &mut Outbox) {
-        if !self.rtk_good(now) || self.position_sigma_m() > REANCHOR_SIGMA_M {
+        if !self.rtk_good(now) || !self.rtk.newest_used || self.position_sigma_m() > REANCHOR_SIGMA_M {
             return;
         }
         let periodic = self.p_.reanchor_interval_s > 0.0
@@ -601,6 +609,7 @@ impl Fused {
         self.counters.rtk_fixes_used += 1;
         self.use_fix(f, pose, tilt, sigma);
         self.rtk.accepted = Some(t);
+        self.rtk.newest_used = true;
         if let Some(yaw) = f.yaw_rad
             && let Some(pose) = self.pose_then(t)
         {
@@ -763,6 +772,7 @@ impl Fused {
 impl Estimator for Fused {
     fn fix(&mut self, f: &FixObs, out: &mut Outbox) {
         self.last_fix_time = Some(f.time);
+        self.rtk.newest_used = false;
         if f.is_rtk_fixed() {
             self.rtk_fix(f, out);
         } else {

@@ -700,6 +700,36 @@ mod tests {
         assert!(matches!(late[..], [Action::ResetOdometer { reason: ResetReason::RowEnd, .. }]), "{late:?}");
     }
 
+    /// A periodic re-anchoring throws the odometer's map away: not after the first float fix of an
+    /// outage, though the last fixed one is less than 0.5 s old (the estimate's tick after it was
+    /// such a moment), only once a fixed fix is used again.
+    #[test]
+    fn the_odometer_is_not_re_anchored_after_rtk_has_gone_float() {
+        let drive = Drive::new(0.3, 0.0);
+        // RTK fixed until just before the periodic re-anchoring is due (30 s after the set-up)
+        let fix = |t: f64| {
+            let rtk = !(29.95..40.0).contains(&t);
+            Some(drive.fix(t, if rtk { FixQuality::RtkFixed } else { FixQuality::RtkFloat }, [0.0, 0.0], 0.01))
+        };
+        let odom = |t: f64| Some(drive.odom(t, Pose2::default(), 1));
+        let mut l = localizer(Method::Fused);
+        let feed = Feed { drive: &drive, fix: &fix, odom: &odom };
+        run(&mut l, &feed, 0.0, 29.9);
+        let setup = l.take_actions();
+        let [Action::ResetOdometer { stamp, reason: ResetReason::Setup, .. }] = setup[..] else { panic!("{setup:?}") };
+        assert!(stamp.as_secs_f64() < 0.05, "{stamp:?}");
+        run(&mut l, &feed, 29.9, 40.0);
+        let during = l.take_actions();
+        assert!(during.is_empty(), "re-anchored after RTK went float: {during:?}");
+        // RTK's return, debounced: then it is due
+        run(&mut l, &feed, 40.0, 43.0);
+        let after = l.take_actions();
+        let [Action::ResetOdometer { stamp, reason: ResetReason::Periodic, .. }] = after[..] else {
+            panic!("{after:?}")
+        };
+        assert!(stamp.as_secs_f64() >= 41.0, "{stamp:?}");
+    }
+
     /// Without a gyro the yaw is carried by the tracks, whose difference overstates a skid-steered
     /// turn (the tracks slip): every INS heading then corrects the yaw a little, and those
     /// corrections must reach the tracker, not pile up in the output's smoothing.
