@@ -507,7 +507,7 @@ pub struct OdometryArgs {
     /// `kiss_icp_run.py` reads), into this folder.
     #[arg(long)]
     pub scans_out: Option<PathBuf>,
-    /// Also write one JSON line per scan (pose quality, degeneracy, timing) to this file.
+    /// Also write one JSON line per scan (pose quality, degeneracy, the step's wall-clock and CPU time) to this file.
     #[arg(long)]
     pub log: Option<PathBuf>,
 }

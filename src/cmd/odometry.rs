@@ -80,6 +80,9 @@ struct OdometryRun {
     counts: OdometerCounts,
     median_ms: f64,
     max_ms: f64,
+    /// The step's CPU time on its thread (one thread: all of its work), median: what the machine's
+    /// other tenants do not move, as they move the wall-clock time.
+    median_cpu_ms: f64,
     path_length_m: f64,
     /// The capture's packet counts, for a capture.
     stream: Option<ScanCounts>,
@@ -104,7 +107,7 @@ pub fn run(args: &OdometryArgs, config: &Config) -> Result<(), Failure> {
         odometry(args, &config.odometry, &config.lidar).map_err(|e| Failure { status: e.exit(), error: e.into() })?;
     let skipped = if args.skip > 0 { format!(" after skipping {}", args.skip.min(run.scans)) } else { String::new() };
     outln!(
-        "odometry: {} poses from {} scans{skipped} ({} without a pose, {} on the prediction alone), {:.1} m travelled; {} keyframes, {} degenerate; {:.1} ms/scan median, {:.1} max; poses in {}",
+        "odometry: {} poses from {} scans{skipped} ({} without a pose, {} on the prediction alone), {:.1} m travelled; {} keyframes, {} degenerate; {:.1} ms/scan median ({:.1} ms of CPU), {:.1} max; poses in {}",
         run.poses,
         run.run_over,
         run.no_pose,
@@ -113,6 +116,7 @@ pub fn run(args: &OdometryArgs, config: &Config) -> Result<(), Failure> {
         run.counts.keyframes,
         run.counts.degenerate,
         run.median_ms,
+        run.median_cpu_ms,
         run.max_ms,
         args.out.display()
     );
@@ -175,6 +179,7 @@ fn odometry(
     let mut odometer = Odometer::new(params, Isometry3::identity());
     let mut run = OdometryRun::default();
     let mut times_ms = Vec::new();
+    let mut cpu_ms = Vec::new();
     let mut last_position = None::<nalgebra::Vector3<f64>>;
     let started = Instant::now();
     let mut write_error = None;
@@ -199,12 +204,14 @@ fn odometry(
                 return false;
             }
         }
-        let t0 = Instant::now();
+        let (t0, c0) = (Instant::now(), thread_cpu_ms());
         let result = odometer.process(scan);
         let ms = t0.elapsed().as_secs_f64() * 1e3;
+        let cpu = thread_cpu_ms().zip(c0).map(|(b, a)| b - a);
         match result {
             Ok(pose) => {
                 times_ms.push(ms);
+                cpu_ms.extend(cpu);
                 run.poses += 1;
                 let p = pose.pose.translation.vector;
                 if let Some(l) = last_position {
@@ -218,7 +225,7 @@ fn odometry(
                     return false;
                 }
                 if let Some(l) = log.as_mut()
-                    && let Err(e) = write_log(l, &pose, base, ms)
+                    && let Err(e) = write_log(l, &pose, base, ms, cpu)
                 {
                     let path = args.log.clone().unwrap_or_default();
                     write_error.get_or_insert(OdometryCmdError::Io { path, source: e });
@@ -275,15 +282,24 @@ fn odometry(
     run.counts = odometer.counts();
     run.median_ms = median(&mut times_ms);
     run.max_ms = times_ms.iter().copied().fold(0.0, f64::max);
+    run.median_cpu_ms = median(&mut cpu_ms);
     Ok(run)
 }
 
-fn write_log(w: &mut impl Write, pose: &OdomPose, base: TimeBase, ms: f64) -> std::io::Result<()> {
+/// This thread's CPU time so far (ms), if the system tells it.
+fn thread_cpu_ms() -> Option<f64> {
+    use nix::time::{ClockId, clock_gettime};
+    let t = clock_gettime(ClockId::CLOCK_THREAD_CPUTIME_ID).ok()?;
+    Some(t.tv_sec() as f64 * 1e3 + t.tv_nsec() as f64 * 1e-6)
+}
+
+fn write_log(w: &mut impl Write, pose: &OdomPose, base: TimeBase, ms: f64, cpu_ms: Option<f64>) -> std::io::Result<()> {
     let t = pose.pose.translation.vector;
     let v = serde_json::json!({
         "t_s": base.unix_s(pose.stamp),
         "xyz_m": [t.x, t.y, t.z],
         "ms": (ms * 1e3).round() / 1e3,
+        "cpu_ms": cpu_ms.map(|c| (c * 1e3).round() / 1e3),
         "quality": pose.quality,
         "fitness": pose.fitness,
         "iterations": pose.iterations,
