@@ -159,7 +159,9 @@ fn phase_code(p: DrivePhase) -> u8 {
 }
 
 /// Milliseconds counted in buckets of [`Millis::BUCKET_MS`] up to [`Millis::TOP_MS`] (larger ones
-/// in the last): percentiles over the whole run in a fixed 80 kB, however long it runs.
+/// in the last): percentiles over the whole run in a fixed 80 kB, however long it runs. A bucket's
+/// edge is its number divided by [`Millis::PER_MS`], so that it prints as it is (30.4, not
+/// 30.400000000000002).
 #[derive(Debug)]
 struct Millis {
     counts: Vec<u64>,
@@ -167,7 +169,8 @@ struct Millis {
 }
 
 impl Millis {
-    const BUCKET_MS: f64 = 0.1;
+    const PER_MS: f64 = 10.0;
+    const BUCKET_MS: f64 = 1.0 / Self::PER_MS;
     const TOP_MS: f64 = 1000.0;
 
     fn new() -> Millis {
@@ -177,7 +180,7 @@ impl Millis {
     fn push(&mut self, ms: f64) {
         let last = self.counts.len() - 1;
         // NaN and negatives count in the first bucket; the cast saturates
-        let i = ((ms / Self::BUCKET_MS) as usize).min(last);
+        let i = ((ms * Self::PER_MS) as usize).min(last);
         if let Some(c) = self.counts.get_mut(i) {
             *c += 1;
         }
@@ -195,7 +198,7 @@ impl Millis {
             for (i, c) in self.counts.iter().enumerate() {
                 seen += c;
                 if seen > rank {
-                    return (i + 1) as f64 * Self::BUCKET_MS;
+                    return (i + 1) as f64 / Self::PER_MS;
                 }
             }
             Self::TOP_MS
@@ -689,6 +692,10 @@ mod tests {
                 exact(q)
             );
         }
+        // the edges print as they are: 304 × 0.1 would be 30.400000000000002
+        let mut one = Millis::new();
+        one.push(30.35);
+        assert_eq!(format!("{:?}", one.p50_p99()), "[30.4, 30.4]");
         // whatever comes in is counted, nothing panics
         for x in [f64::NAN, -5.0, 1e300, f64::INFINITY] {
             m.push(x);
