@@ -80,8 +80,9 @@ struct OdometryRun {
     counts: OdometerCounts,
     median_ms: f64,
     max_ms: f64,
-    /// The step's CPU time on its thread (one thread: all of its work), median: what the machine's
-    /// other tenants do not move, as they move the wall-clock time.
+    /// The step's CPU time on its thread (one thread: all of its work), median: what preemption by
+    /// the machine's other processes does not move, as it moves the wall-clock time (a virtual
+    /// machine's stolen cycles and shared caches still move it).
     median_cpu_ms: f64,
     path_length_m: f64,
     /// The capture's packet counts, for a capture.
