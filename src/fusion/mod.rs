@@ -444,6 +444,12 @@ mod tests {
         }
     }
 
+    /// An exact fix at `t`: RTK fixed, but float during `float` (s).
+    fn float_during(drive: &Drive, float: std::ops::Range<f64>, t: f64) -> Option<GnssFix> {
+        let q = if float.contains(&t) { FixQuality::RtkFloat } else { FixQuality::RtkFixed };
+        Some(drive.fix(t, q, [0.0, 0.0], 0.01))
+    }
+
     /// One second of inputs at 100 Hz: IMU every step, a fix and an odometer pose every 10th, track
     /// speeds every 5th; `fix(t)` and `odom(t)` say what the devices report (None: nothing).
     struct Feed<'a> {
@@ -672,10 +678,7 @@ mod tests {
     #[test]
     fn a_row_end_resets_the_odometer_to_the_estimate_once_rtk_is_good() {
         let drive = Drive::new(0.3, 0.0);
-        let fix = |t: f64| {
-            let rtk = !(10.0..20.0).contains(&t);
-            Some(drive.fix(t, if rtk { FixQuality::RtkFixed } else { FixQuality::RtkFloat }, [0.0, 0.0], 0.01))
-        };
+        let fix = |t: f64| float_during(&drive, 10.0..20.0, t);
         let odom = |t: f64| Some(drive.odom(t, Pose2::default(), 1));
         let mut l = localizer(Method::Fused);
         let feed = Feed { drive: &drive, fix: &fix, odom: &odom };
@@ -707,10 +710,7 @@ mod tests {
     fn the_odometer_is_not_re_anchored_after_rtk_has_gone_float() {
         let drive = Drive::new(0.3, 0.0);
         // RTK fixed until just before the periodic re-anchoring is due (30 s after the set-up)
-        let fix = |t: f64| {
-            let rtk = !(29.95..40.0).contains(&t);
-            Some(drive.fix(t, if rtk { FixQuality::RtkFixed } else { FixQuality::RtkFloat }, [0.0, 0.0], 0.01))
-        };
+        let fix = |t: f64| float_during(&drive, 29.95..40.0, t);
         let odom = |t: f64| Some(drive.odom(t, Pose2::default(), 1));
         let mut l = localizer(Method::Fused);
         let feed = Feed { drive: &drive, fix: &fix, odom: &odom };
