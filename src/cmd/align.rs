@@ -44,8 +44,7 @@ struct AlignReport {
 }
 
 fn median_ms(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v.get(v.len() / 2).copied().unwrap_or(0.0) * 1e3
+    super::median(&mut v) * 1e3
 }
 
 /// Reads, preprocesses and registers, `runs` times each; `config` after the arguments' overrides.

@@ -67,6 +67,12 @@ pub fn load_scenario(path: Option<&Path>) -> Result<Scenario, Failure> {
 }
 
 /// Prints the files a command wrote.
+/// The median of `v` (its upper middle for an even count), 0 for none; sorts `v`.
+pub fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied().unwrap_or(0.0)
+}
+
 pub fn print_files(files: &[std::path::PathBuf]) {
     for f in files {
         outln!("wrote {}", f.display());

@@ -33,7 +33,7 @@ use orchard_nav::record::Recording;
 use orchard_nav::record::atomic::{AtomicFile, OutputError, check_outputs};
 use orchard_nav::time::{Stamp, TimeBase};
 
-use super::outln;
+use super::{median, outln};
 use crate::cli::{Exit, Failure, OdometryArgs, Status};
 
 #[derive(Debug, thiserror::Error)]
@@ -311,14 +311,6 @@ fn write_log(w: &mut impl Write, pose: &OdomPose, base: TimeBase, ms: f64, cpu_m
         "predicted_only": pose.predicted_only,
     });
     writeln!(w, "{v}")
-}
-
-fn median(v: &mut [f64]) -> f64 {
-    if v.is_empty() {
-        return 0.0;
-    }
-    v.sort_by(f64::total_cmp);
-    v.get(v.len() / 2).copied().unwrap_or(0.0)
 }
 
 /// Hands each complete scan of a capture to `step` until it returns false; returns the stream's
