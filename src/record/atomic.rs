@@ -52,10 +52,13 @@ pub fn check_outputs(inputs: &[&Path], outputs: &[&Path]) -> Result<(), OutputEr
 }
 
 /// A file written under a temporary name beside its place and renamed there by [`AtomicFile::commit`];
-/// dropped without a commit, the temporary file is removed and the place is untouched.
+/// dropped without a commit, the temporary file is removed and the place is untouched. A path that
+/// names something other than a regular file (a device, a pipe, a terminal, also through a link such
+/// as `/dev/stdout`) is written in place: a file renamed over it would replace the node itself.
 pub struct AtomicFile {
     path: PathBuf,
-    tmp: PathBuf,
+    /// The temporary file, for a regular file's place.
+    tmp: Option<PathBuf>,
     out: Option<BufWriter<File>>,
 }
 
@@ -64,7 +67,11 @@ impl AtomicFile {
         let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
         let tmp = path.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
         let io = |source| OutputError::Io { path: path.to_owned(), source };
-        let file = File::create(&tmp).map_err(io)?;
+        let (file, tmp) = if std::fs::metadata(path).is_ok_and(|m| !m.is_file()) {
+            (std::fs::OpenOptions::new().write(true).open(path).map_err(io)?, None)
+        } else {
+            (File::create(&tmp).map_err(io)?, Some(tmp))
+        };
         Ok(AtomicFile { path: path.to_owned(), tmp, out: Some(BufWriter::with_capacity(1 << 20, file)) })
     }
 
@@ -79,7 +86,10 @@ impl AtomicFile {
         if let Some(out) = self.out.take() {
             out.into_inner().map_err(|e| io(e.into_error()))?;
         }
-        std::fs::rename(&self.tmp, &self.path).map_err(io)
+        match self.tmp.take() {
+            Some(tmp) => std::fs::rename(&tmp, &self.path).map_err(io),
+            None => Ok(()),
+        }
     }
 }
 
@@ -95,8 +105,10 @@ impl Write for AtomicFile {
 
 impl Drop for AtomicFile {
     fn drop(&mut self) {
-        if self.out.take().is_some() {
-            let _ = std::fs::remove_file(&self.tmp);
+        if self.out.take().is_some()
+            && let Some(tmp) = &self.tmp
+        {
+            let _ = std::fs::remove_file(tmp);
         }
     }
 }
@@ -111,6 +123,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::os::unix::fs::FileTypeExt;
 
     #[test]
     fn a_file_appears_only_when_committed_and_never_half() {
@@ -126,6 +139,28 @@ mod tests {
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1, "no temporary file left");
         write_atomic(&p, b"new").unwrap();
         assert_eq!(std::fs::read_to_string(&p).unwrap(), "new");
+    }
+
+    /// A device or a pipe named as an output (`--log /dev/full`, `--out /dev/stdout`) is written to,
+    /// not replaced by a regular file renamed over it; a write that fails there is an error.
+    #[test]
+    fn a_pipe_or_a_device_is_written_in_place_not_replaced() {
+        let dir = tempfile::tempdir().unwrap();
+        let fifo = dir.path().join("pipe");
+        nix::unistd::mkfifo(&fifo, nix::sys::stat::Mode::S_IRWXU).unwrap();
+        let reader = {
+            let fifo = fifo.clone();
+            std::thread::spawn(move || std::fs::read(fifo).unwrap())
+        };
+        write_atomic(&fifo, b"through the pipe").unwrap();
+        assert!(std::fs::symlink_metadata(&fifo).unwrap().file_type().is_fifo(), "the pipe was replaced");
+        assert_eq!(reader.join().unwrap(), b"through the pipe");
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1, "no temporary file left");
+        if Path::new("/dev/full").exists() {
+            let err = write_atomic(Path::new("/dev/full"), b"no room").unwrap_err();
+            assert!(err.to_string().starts_with("/dev/full: "), "{err}");
+            assert!(std::fs::symlink_metadata("/dev/full").unwrap().file_type().is_char_device());
+        }
     }
 
     #[test]
