@@ -16,6 +16,7 @@
 //! ```
 //!
 //! - [`time`]: stamps, the one time base of a run, the clocks (system, manual).
+//! - [`text`]: bounded line reading and short, escaped excerpts of bad input for error messages.
 //! - [`geo`]: Gauss–Krüger 6° projection, meridian convergence, the unified odometer frame (eq. 1–12).
 //! - [`validate`]: reading and checking configuration files, errors that point into the file.
 //! - [`msg`]: the messages that cross modules and threads.
@@ -61,9 +62,10 @@
 //! | `sim` | time, geo, text, validate, msg, vehicle, record, gnss, lidar, motor, odometry, control, fusion, nav, eval, config |
 //! | `daemon` | time, geo, text, validate, msg, vehicle, record, gnss, lidar, motor, odometry, control, fusion, nav, eval, config |
 //!
-//! The core — the codecs, the odometer, the localizer, the navigator, the tracker, everything in
-//! `geo`, `msg`, `vehicle`, `gnss`, `lidar`, `motor`, `odometry`, `control`, `fusion` and `nav` —
-//! opens no file, port or socket, reads no clock, sleeps and spawns nothing. These adapter files are
+//! The core — the codecs, the recordings' formats, the odometer, the localizer, the navigator, the
+//! tracker, the metrics: everything in `geo`, `msg`, `vehicle`, `record`, `gnss`, `lidar`, `motor`,
+//! `odometry`, `control`, `fusion`, `nav` and `eval` — opens no file, port or socket, reads no clock,
+//! sleeps, spawns and starts nothing. These adapter files are
 //! the exceptions, each the thin edge of its device (the same test holds it):
 //!
 //! | adapter | what it does |
@@ -80,6 +82,9 @@
 //! | `odometry/pool.rs` | the odometer's and `align`'s persistent thread pool |
 //! | `odometry/files.rs` | cloud files by path |
 //! | `control/files.rs` | route files by path |
+//! | `record/atomic.rs` | outputs written beside their place and renamed into it |
+//! | `record/manifest.rs` | a recording folder's manifest (its time base) by path |
+//! | `eval/report.rs` | the experiment's report files |
 //! | `daemon/view.rs` | the MCAP file and the live WebSocket view (their threads) |
 
 pub mod config;

@@ -52,13 +52,24 @@ fn adapters(lib: &str) -> BTreeSet<String> {
     table(lib, "| adapter | what it does |").into_iter().map(|(f, _)| f).collect()
 }
 
-/// The code lines of a file: comments dropped, the test module at the end cut off.
+/// The code lines of a file: comments dropped, test-only code left out — a `#[cfg(test)]` module
+/// block ends the file (test modules sit at the end), a `#[cfg(test)]` one-line item (`mod x;`,
+/// `use …;`) is skipped; any other attributed item still counts.
 fn code_lines(text: &str) -> Vec<(usize, &str)> {
     let mut out = Vec::new();
-    for (i, line) in text.lines().enumerate() {
+    let mut lines = text.lines().enumerate().peekable();
+    while let Some((i, line)) = lines.next() {
         let t = line.trim_start();
         if t.starts_with("#[cfg(test)]") {
-            break;
+            let next = lines.peek().map_or("", |(_, l)| l.trim());
+            let is_mod = next.split_whitespace().any(|w| w == "mod");
+            if is_mod && next.ends_with('{') {
+                break;
+            }
+            if next.ends_with(';') {
+                lines.next();
+            }
+            continue;
         }
         if t.starts_with("//") {
             continue;
@@ -68,24 +79,55 @@ fn code_lines(text: &str) -> Vec<(usize, &str)> {
     out
 }
 
-/// `crate::x` paths in `text` that `module` may not use.
+/// The first segment of each item of a `use` brace list (`a, b::c, d::{e, f}` → a, b, d), the
+/// braces nested at any depth.
+fn top_level_names(inner: &str) -> Vec<String> {
+    let mut names = Vec::new();
+    let mut depth = 0usize;
+    let mut item = String::new();
+    for c in inner.chars().chain([',']) {
+        match c {
+            '{' => depth += 1,
+            '}' => depth = depth.saturating_sub(1),
+            ',' if depth == 0 => {
+                names.push(item.trim().split("::").next().unwrap_or("").trim().to_owned());
+                item.clear();
+                continue;
+            }
+            _ => {}
+        }
+        if depth == 0 {
+            item.push(c);
+        }
+    }
+    names
+}
+
+/// `crate::x` paths in `text` that `module` may not use — inline paths, `use` lines and brace lists,
+/// one over several lines included (as rustfmt writes a long one).
 fn bad_imports(allowed: &BTreeMap<String, BTreeSet<String>>, module: &str, file: &str, text: &str) -> Vec<String> {
     let mut bad = Vec::new();
     let uses = allowed.get(module);
-    for (n, line) in code_lines(text) {
+    let lines = code_lines(text);
+    for (k, &(n, line)) in lines.iter().enumerate() {
         let mut rest = line;
         while let Some(at) = rest.find("crate::") {
             let after = &rest[at + "crate::".len()..];
             let name: String = after.chars().take_while(|c| c.is_ascii_alphanumeric() || *c == '_').collect();
             rest = &after[name.len()..];
-            // a brace list: `crate::{a, b::c}`
+            // a brace list: `crate::{a, b::c}`, perhaps closed lines below
             let names: Vec<String> = if name.is_empty() && after.starts_with('{') {
-                let inner = after[1..].split('}').next().unwrap_or("");
-                inner.split(',').map(|p| p.trim().split("::").next().unwrap_or("").to_owned()).collect()
+                let mut list = after[1..].to_owned();
+                let mut below = lines[k + 1..].iter();
+                while !closes(&list) {
+                    let Some((_, more)) = below.next() else { break };
+                    list.push_str(more);
+                }
+                top_level_names(&list[..closing_at(&list)])
             } else {
                 vec![name]
             };
-            for name in names.into_iter().filter(|n| !n.is_empty() && n != module) {
+            for name in names.into_iter().filter(|n| !n.is_empty() && n != module && n != "self") {
                 if !uses.is_some_and(|u| u.contains(&name)) {
                     bad.push(format!("{file}:{n}: `{module}` may not use `{name}`: {}", line.trim()));
                 }
@@ -95,21 +137,58 @@ fn bad_imports(allowed: &BTreeMap<String, BTreeSet<String>>, module: &str, file:
     bad
 }
 
-/// What a core file may not contain: I/O, clocks, sleeps, threads.
-const FORBIDDEN_IN_CORE: [&str; 11] = [
+/// Where the brace list that `list` continues closes (its length when it does not).
+fn closing_at(list: &str) -> usize {
+    let mut depth = 1usize;
+    for (i, c) in list.char_indices() {
+        match c {
+            '{' => depth += 1,
+            '}' => {
+                depth -= 1;
+                if depth == 0 {
+                    return i;
+                }
+            }
+            _ => {}
+        }
+    }
+    list.len()
+}
+
+fn closes(list: &str) -> bool {
+    closing_at(list) < list.len()
+}
+
+/// What a core file may not contain: files, sockets, ports, clocks, sleeps, threads, processes. (The
+/// address types of `std::net` are values and stay allowed; an injected sleep is the caller's.)
+const FORBIDDEN_IN_CORE: [&str; 24] = [
     "std::fs",
     "File::open",
     "File::create",
+    "OpenOptions",
+    "read_dir",
+    "stdin()",
     "UdpSocket",
     "TcpStream",
     "TcpListener",
+    "UnixDatagram",
+    "UnixStream",
+    "UnixListener",
+    "socket2::",
+    "serialport::",
+    "tokio::",
+    "nix::",
     "Instant::now",
     "SystemTime::now",
     "thread::spawn",
+    "thread::Builder",
     "thread::sleep",
     "thread::scope",
+    "process::Command",
+    "process::exit",
 ];
-const CORE: [&str; 10] = ["geo", "msg", "vehicle", "gnss", "lidar", "motor", "odometry", "control", "fusion", "nav"];
+const CORE: [&str; 12] =
+    ["geo", "msg", "vehicle", "record", "gnss", "lidar", "motor", "odometry", "control", "fusion", "nav", "eval"];
 
 fn impure(file: &str, text: &str) -> Vec<String> {
     let mut bad = Vec::new();
@@ -190,6 +269,16 @@ fn the_checks_fail_on_a_planted_upward_import_and_a_planted_clock() {
     assert!(bad[0].contains("may not use `sim`") && bad[1].contains("may not use `control`"), "{bad:?}");
     // comments and the test module do not count
     assert!(bad_imports(&allowed, "gnss", "x", "// crate::sim\n#[cfg(test)]\nuse crate::sim::x;\n").is_empty());
-    let bad = impure("odometry/planted.rs", "fn now() { let t = std::time::Instant::now(); std::thread::sleep(d); }\n");
-    assert_eq!(bad.len(), 2, "{bad:?}");
+    // a brace list over several lines, nested braces, and `self`
+    let planted = "use crate::{\n    msg::{GnssFix, Scan},\n    sim::{world::World, run},\n    self,\n};\n";
+    let bad = bad_imports(&allowed, "gnss", "gnss/planted.rs", planted);
+    assert_eq!(bad.len(), 1, "{bad:?}");
+    assert!(bad[0].contains("may not use `sim`"), "{bad:?}");
+    // a test-only one-line item is skipped, and code after it still counts
+    let planted = "#[cfg(test)]\nmod testbed;\nuse crate::sim::world::World;\n";
+    assert_eq!(bad_imports(&allowed, "gnss", "x", planted).len(), 1);
+    let planted = "fn now() { let t = std::time::Instant::now(); std::thread::sleep(d); }\n\
+                   fn start() { std::thread::Builder::new().spawn(f); let s = std::fs::read(p); }\n";
+    let bad = impure("odometry/planted.rs", planted);
+    assert_eq!(bad.len(), 4, "{bad:?}");
 }
