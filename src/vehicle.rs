@@ -65,40 +65,51 @@ impl VehicleConfig {
             self.motor_time_constant_s,
             "a number in [0, 2]".into(),
         );
-        for (key, v) in [
-            ("vehicle.antenna_position_m", self.antenna_position_m),
-            ("vehicle.lidar_position_m", self.lidar_position_m),
-            ("vehicle.imu_position_m", self.imu_position_m),
-        ] {
-            check(
-                e,
-                v.iter().all(|c| c.is_finite() && c.abs() <= MAX_LEVER_ARM_M),
-                key,
-                format!("{v:?}"),
-                format!("[x, y, z] in metres, each within ±{MAX_LEVER_ARM_M}"),
-            );
-        }
-        let r = self.lidar_rotation_deg;
-        check(
-            e,
-            r.iter().all(|c| c.is_finite() && c.abs() <= 180.0),
-            "vehicle.lidar_rotation_deg",
-            format!("{r:?}"),
-            "[roll, pitch, yaw] in degrees, each within ±180".into(),
-        );
+        check_lever_arm(e, "vehicle.antenna_position_m", self.antenna_position_m);
+        check_lever_arm(e, "vehicle.lidar_position_m", self.lidar_position_m);
+        check_lever_arm(e, "vehicle.imu_position_m", self.imu_position_m);
+        check_rotation(e, "vehicle.lidar_rotation_deg", self.lidar_rotation_deg);
     }
 
     /// Vehicle ← LiDAR sensor frame.
     pub fn t_base_lidar(&self) -> Isometry3<f64> {
         let [x, y, z] = self.lidar_position_m;
-        let [roll, pitch, yaw] = self.lidar_rotation_deg.map(f64::to_radians);
-        Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_euler_angles(roll, pitch, yaw))
+        Isometry3::from_parts(Translation3::new(x, y, z), mounting_rotation(self.lidar_rotation_deg))
     }
 
     /// The antenna's lever arm in the vehicle frame.
     pub fn antenna_m(&self) -> Vector3<f64> {
         Vector3::from(self.antenna_position_m)
     }
+}
+
+/// A sensor's position in the vehicle frame (`key` names it in the message), within reach of a
+/// vehicle this size. A scenario's vehicle is checked by the same rule.
+pub fn check_lever_arm(e: &mut Vec<Invalid>, key: &'static str, v: [f64; 3]) {
+    check(
+        e,
+        v.iter().all(|c| c.is_finite() && c.abs() <= MAX_LEVER_ARM_M),
+        key,
+        format!("{v:?}"),
+        format!("[x, y, z] in metres, each within ±{MAX_LEVER_ARM_M}"),
+    );
+}
+
+/// A sensor's axes relative to the vehicle's: roll, pitch, yaw in degrees, each within ±180.
+pub fn check_rotation(e: &mut Vec<Invalid>, key: &'static str, r: [f64; 3]) {
+    check(
+        e,
+        r.iter().all(|c| c.is_finite() && c.abs() <= 180.0),
+        key,
+        format!("{r:?}"),
+        "[roll, pitch, yaw] in degrees, each within ±180".into(),
+    );
+}
+
+/// The rotation of roll, pitch, yaw in degrees (fixed axes, in that order: REP-103's `rpy`).
+pub fn mounting_rotation(rpy_deg: [f64; 3]) -> UnitQuaternion<f64> {
+    let [roll, pitch, yaw] = rpy_deg.map(f64::to_radians);
+    UnitQuaternion::from_euler_angles(roll, pitch, yaw)
 }
 
 #[cfg(test)]

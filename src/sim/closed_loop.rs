@@ -199,7 +199,7 @@ pub fn run_closed_loop(
     let wall = Instant::now();
     let config = loop_config(s, settings.method);
     let Rig { world, route, geo_route, mut vehicle, mut lidar, mut gnss } = Rig::build(s)?;
-    let mut imu = ImuTwin::new(&s.imu, &world, s.vehicle.lidar_position_m, sub_seed(s.seed, 4))?;
+    let mut imu = ImuTwin::new(&s.imu, &world, s.vehicle.imu_position(), sub_seed(s.seed, 4))?;
     let uses_lidar = settings.method.uses_lidar();
     let time_base = TimeBase::from_unix_s(s.start_unix_s);
     let localizer = Localizer::new(&config.localizer, &config.vehicle, config.geo.zone.0, time_base);

@@ -345,7 +345,7 @@ mod tests {
         // identity can give a NaN axis; the twin must never send one
         let s = crate::sim::scenario::Scenario::default();
         let world = World::build(&s).unwrap();
-        let mut twin = ImuTwin::new(&s.imu, &world, s.vehicle.lidar_position_m, 3).unwrap();
+        let mut twin = ImuTwin::new(&s.imu, &world, s.vehicle.imu_position(), 3).unwrap();
         // two attitudes 1e-10 rad apart, seen on a vehicle coming to a stop in the paper orchard
         let before = (0.0021897402469631387, -0.02291721189449419, 0.11512902874292663);
         let after = (0.002189740246634688, -0.02291721184253321, 0.11512902815222008);

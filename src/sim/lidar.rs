@@ -15,7 +15,7 @@
 //! Not modelled: beam divergence and mixed pixels at edges, the sensor's own body, rain and dust,
 //! intensity-dependent dropouts.
 
-use nalgebra::Vector3;
+use nalgebra::{Rotation3, Vector3};
 use rand::{Rng, RngExt};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -26,6 +26,7 @@ use super::vehicle::Pose3;
 use super::world::World;
 use crate::lidar::sim::{Firing, LidarPacket, LidarSimError, Rs16Emitter, Rs16Settings, Scene, SensorPose};
 use crate::time::Stamp;
+use crate::vehicle::mounting_rotation;
 
 /// Calibrated reflectivity of each surface (RS-LiDAR-16 intensity, 0–255).
 fn reflectivity(surface: Surface) -> f64 {
@@ -183,6 +184,8 @@ pub struct LidarTwin {
     scene: OrchardScene,
     /// The LiDAR's origin in the vehicle frame (its axes are the vehicle's).
     mount_m: Vector3<f64>,
+    /// The sensor's axes in the vehicle's (`lidar_rotation_deg`; none: level, looking forward).
+    mount_rotation: Option<Rotation3<f64>>,
 }
 
 impl LidarTwin {
@@ -208,6 +211,7 @@ impl LidarTwin {
                 counts: LidarTwinCounts::default(),
             },
             mount_m: Vector3::from(scenario.vehicle.lidar_position_m),
+            mount_rotation: scenario.vehicle.lidar_rotation_deg.map(|r| mounting_rotation(r).to_rotation_matrix()),
         })
     }
 
@@ -231,11 +235,15 @@ impl LidarTwin {
         out: &mut dyn FnMut(LidarPacket),
         observe: &mut dyn FnMut(&FiringTruth),
     ) -> Result<(), LidarSimError> {
-        let mount = self.mount_m;
+        let (mount, mount_rotation) = (self.mount_m, self.mount_rotation);
         let sensor_at = |t: Stamp| {
             let pose = pose_at(t);
-            let rotation = pose.rotation().into_inner();
-            SensorPose { rotation, origin: rotation * mount + pose.position }
+            let vehicle = pose.rotation();
+            let rotation = match mount_rotation {
+                Some(r) => (vehicle * r).into_inner(),
+                None => vehicle.into_inner(),
+            };
+            SensorPose { rotation, origin: vehicle.into_inner() * mount + pose.position }
         };
         let mut scene = Observed { scene: &mut self.scene, observe };
         self.emitter.run_until(until, &sensor_at, &mut scene, out)

@@ -49,6 +49,7 @@ use crate::record::atomic::{AtomicFile, OutputError, write_atomic};
 use crate::record::{ImuCsvWriter, MANIFEST, Manifest, RawHeader, RawWriter, RecordError};
 use crate::sim::imu::{ImuOutput, ImuSimError, ImuTwin};
 use crate::time::{Stamp, TimeBase};
+use crate::vehicle::mounting_rotation;
 
 /// The files a recording holds besides `summary.json`.
 pub const RECORDING_FILES: [&str; 9] = [
@@ -139,7 +140,8 @@ fn create(dir: &Path, name: &str) -> Result<AtomicFile, SimError> {
 }
 
 /// The vehicle's configuration for the vehicle of a scenario: its chassis, its sensors' mounting
-/// (the scenario's `[vehicle]` has the same keys as `config.toml`'s) and the route's speed.
+/// (the scenario's `[vehicle]` has `config.toml`'s mounting keys, the IMU at the LiDAR and the LiDAR
+/// level when it leaves them out) and the route's speed.
 pub fn driver_config(s: &Scenario) -> Config {
     let mut c = Config::default();
     c.vehicle.track_centre_distance_m = s.vehicle.track_centre_distance_m;
@@ -148,22 +150,24 @@ pub fn driver_config(s: &Scenario) -> Config {
     c.vehicle.motor_time_constant_s = s.vehicle.motor_time_constant_s;
     c.vehicle.antenna_position_m = s.vehicle.antenna_position_m;
     c.vehicle.lidar_position_m = s.vehicle.lidar_position_m;
-    // the IMU twin sits at the LiDAR
-    c.vehicle.imu_position_m = s.vehicle.lidar_position_m;
+    c.vehicle.lidar_rotation_deg = s.vehicle.lidar_rotation();
+    c.vehicle.imu_position_m = s.vehicle.imu_position();
     c.path.cruise_speed_mps = s.route.speed_mps;
     c
 }
 
-fn tum(pose: &Pose3, start_unix_s: f64, offset_m: Option<&[f64; 3]>) -> String {
+/// A TUM line of the vehicle's pose, or of a sensor's on it: `offset_m` where it sits, `rotation_deg`
+/// how its axes are turned (roll, pitch, yaw; none: the vehicle's).
+fn tum(pose: &Pose3, start_unix_s: f64, offset_m: Option<&[f64; 3]>, rotation_deg: Option<[f64; 3]>) -> String {
     let position = match offset_m {
         Some(o) => pose.transform(&nalgebra::Vector3::new(o[0], o[1], o[2])),
         None => pose.position,
     };
-    tum_line(&TumPose {
-        t_s: start_unix_s + pose.stamp.as_secs_f64(),
-        position_m: position,
-        orientation: pose.quaternion(),
-    })
+    let orientation = match rotation_deg {
+        Some(r) => pose.quaternion() * mounting_rotation(r),
+        None => pose.quaternion(),
+    };
+    tum_line(&TumPose { t_s: start_unix_s + pose.stamp.as_secs_f64(), position_m: position, orientation })
 }
 
 /// What both ways of running a scenario (`simulate`, `sim-vehicle`) start from: the world, its route,
@@ -198,7 +202,7 @@ pub fn simulate(s: &Scenario, out: &Path, progress: &mut dyn FnMut(&Progress)) -
     let route_length_m = route.length_m();
     let mut tracker =
         PathTracker::new(route.clone(), TrackerSettings::new(&config.vehicle, &config.path, &config.control));
-    let mut imu = ImuTwin::new(&s.imu, &world, s.vehicle.lidar_position_m, sub_seed(s.seed, 4))?;
+    let mut imu = ImuTwin::new(&s.imu, &world, s.vehicle.imu_position(), sub_seed(s.seed, 4))?;
 
     let record_err = |name: &str| {
         let path = out.join(name);
@@ -267,10 +271,9 @@ pub fn simulate(s: &Scenario, out: &Path, progress: &mut dyn FnMut(&Progress)) -
         let pose = if k == 0 { vehicle.pose() } else { vehicle.step(&world, command, STEP.as_secs_f64()) };
         truth.push(pose);
         counts.truth_poses += 1;
-        truth_tum.write_all(tum(&pose, s.start_unix_s, None).as_bytes()).map_err(io("truth.tum"))?;
-        truth_lidar_tum
-            .write_all(tum(&pose, s.start_unix_s, Some(&s.vehicle.lidar_position_m)).as_bytes())
-            .map_err(io("truth_lidar.tum"))?;
+        truth_tum.write_all(tum(&pose, s.start_unix_s, None, None).as_bytes()).map_err(io("truth.tum"))?;
+        let lidar_line = tum(&pose, s.start_unix_s, Some(&s.vehicle.lidar_position_m), s.vehicle.lidar_rotation_deg);
+        truth_lidar_tum.write_all(lidar_line.as_bytes()).map_err(io("truth_lidar.tum"))?;
         let pose_at = |q: Stamp| truth.pose_at(q).unwrap_or(pose);
         lidar.run_until(t, &pose_at, &mut |p: LidarPacket| {
             counts.lidar_packets += 1;

@@ -12,6 +12,7 @@ use std::path::Path;
 
 pub use crate::gnss::sim::GnssFormat;
 use crate::validate::{ConfigError, Invalid, check, in_range, parse_validated, read_text, shown};
+use crate::vehicle::{check_lever_arm, check_rotation};
 
 /// The whole scenario.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -230,6 +231,25 @@ pub struct VehicleSpec {
     pub lidar_position_m: [f64; 3],
     /// GNSS antenna phase centre in the vehicle frame (the lever arm).
     pub antenna_position_m: [f64; 3],
+    /// LiDAR axes relative to the vehicle's, roll, pitch, yaw (degrees, as `config.toml`'s key);
+    /// left out: mounted level, looking forward.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lidar_rotation_deg: Option<[f64; 3]>,
+    /// IMU origin in the vehicle frame (its axes are the vehicle's); left out: at the LiDAR.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub imu_position_m: Option<[f64; 3]>,
+}
+
+impl VehicleSpec {
+    /// The IMU twin's place: `imu_position_m`, or the LiDAR's when it is left out.
+    pub fn imu_position(&self) -> [f64; 3] {
+        self.imu_position_m.unwrap_or(self.lidar_position_m)
+    }
+
+    /// The LiDAR's axes relative to the vehicle's (level when left out).
+    pub fn lidar_rotation(&self) -> [f64; 3] {
+        self.lidar_rotation_deg.unwrap_or([0.0; 3])
+    }
 }
 
 impl Default for VehicleSpec {
@@ -247,6 +267,8 @@ impl Default for VehicleSpec {
             slip_correlation_s: 1.0,
             lidar_position_m: [0.35, 0.0, 0.95],
             antenna_position_m: [-0.2, 0.0, 1.3],
+            lidar_rotation_deg: None,
+            imu_position_m: None,
         }
     }
 }
@@ -528,6 +550,10 @@ impl Scenario {
         non_negative(&mut e, "vehicle.slip_noise", v.slip_noise, 0.3);
         non_negative(&mut e, "vehicle.side_slip_mps", v.side_slip_mps, 1.0);
         in_range(&mut e, "vehicle.slip_correlation_s", v.slip_correlation_s, 0.0, 100.0);
+        check_lever_arm(&mut e, "vehicle.lidar_position_m", v.lidar_position_m);
+        check_lever_arm(&mut e, "vehicle.antenna_position_m", v.antenna_position_m);
+        check_lever_arm(&mut e, "vehicle.imu_position_m", v.imu_position());
+        check_rotation(&mut e, "vehicle.lidar_rotation_deg", v.lidar_rotation());
         let s = &self.gnss;
         check(
             &mut e,

@@ -249,3 +249,31 @@ fn slicing_time_differently_changes_nothing() {
     assert!(!whole.is_empty());
     assert_eq!(whole, sliced);
 }
+
+#[test]
+fn a_lidar_mounted_turned_sees_the_orchard_through_its_mounting() {
+    // `[vehicle] lidar_rotation_deg` of a scenario turns the sensor's axes: its points, turned back by
+    // the same mounting (as the localizer's `t_base_lidar` does), lie where the rays hit; read as if
+    // mounted level they do not
+    let mut s = Scenario::default();
+    s.vehicle.lidar_rotation_deg = Some([3.0, -4.0, 90.0]);
+    let world = World::build(&s).unwrap();
+    let pose = standing(&world, 30.0, world.lanes_y_m[2], 0.3);
+    let r = run(&s, &world, pose, 5, 1);
+    let config = orchard_nav::sim::run::driver_config(&s);
+    assert_eq!(config.vehicle.lidar_rotation_deg, [3.0, -4.0, 90.0]);
+    let t_base_lidar = config.vehicle.t_base_lidar();
+    let sent: Vec<&FiringTruth> = r.firings.iter().filter(|f| f.sent_range_m.is_some()).collect();
+    assert!(sent.len() > 10_000, "{} returns", sent.len());
+    let (mut mounted, mut level) = (Vec::new(), Vec::new());
+    for (p, f) in r.points.iter().zip(&sent) {
+        let hit = f.hit.unwrap().point;
+        let xyz = nalgebra::Point3::new(p.xyz_m[0], p.xyz_m[1], p.xyz_m[2]).cast::<f64>();
+        let in_vehicle = t_base_lidar * xyz;
+        mounted.push((pose.transform(&in_vehicle.coords) - hit).norm());
+        let as_level = xyz.coords + Vector3::from(s.vehicle.lidar_position_m);
+        level.push((pose.transform(&as_level) - hit).norm());
+    }
+    assert!(median(mounted) < 0.025);
+    assert!(median(level) > 1.0);
+}
