@@ -5,7 +5,7 @@
 //! Exit status: see [`Exit`].
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use orchard_nav::geo::GeoPoint;
@@ -219,7 +219,7 @@ pub enum RouteCommand {
     /// as GeoJSON on stdout: one Feature per lane and turn.
     ///
     /// Example (the paper's orchard: 5 rows, 4 lanes): orchard-nav route orchard --rows 5 --spacing 3.5
-    /// --length 95 --start 40.1786,116.4497 --bearing 12 > route.geojson
+    /// --length 90 --start 40.1786,116.4497 --bearing 12 > route.geojson
     Orchard {
         /// Number of tree rows (2..=201): the route drives the lanes between them, one fewer.
         #[arg(long, value_parser = tree_rows, required_unless_present = "lanes", conflicts_with = "lanes")]
@@ -769,8 +769,116 @@ pub fn describe(error: &anyhow::Error) -> String {
     text
 }
 
+/// The paths a command names: what it reads (to protect, the configuration file included), which of
+/// them must be there as a file or a folder, and what it will write — files, and the files it puts in
+/// an output folder.
+#[derive(Default)]
+struct Paths {
+    inputs: Vec<PathBuf>,
+    files: Vec<PathBuf>,
+    folders: Vec<PathBuf>,
+    outputs: Vec<PathBuf>,
+}
+
+impl Paths {
+    fn of(command: &Command, config: Option<&Path>) -> Paths {
+        use orchard_nav::daemon::journal::{DECISIONS, EVENTS, GNSS_RAW, INPUTS, LIDAR_PCAP};
+        use orchard_nav::daemon::live::MCAP_FILE;
+        use orchard_nav::record::manifest::MANIFEST;
+        let mut p = Paths { inputs: config.map(Path::to_path_buf).into_iter().collect(), ..Paths::default() };
+        let folder = |dir: &Path, names: &[&str]| -> Vec<PathBuf> {
+            std::iter::once(dir.to_path_buf()).chain(names.iter().map(|n| dir.join(n))).collect()
+        };
+        let some = |paths: &[&Option<PathBuf>]| -> Vec<PathBuf> { paths.iter().filter_map(|p| (*p).clone()).collect() };
+        match command {
+            Command::Control(ControlCommand::StepResponse { out, .. }) => {
+                p.outputs = folder(out, &["step_response.csv", "step_response.svg", "summary.json"]);
+            }
+            Command::Control(ControlCommand::Track { route, out, .. }) => {
+                p.files = some(&[route]);
+                p.outputs = folder(out, &["track.csv", "track.svg", "summary.json"]);
+            }
+            Command::Inspect(a) => {
+                // a folder is told apart by inspect itself, which names the recording's files
+                if !a.file.is_dir() {
+                    p.files.push(a.file.clone());
+                }
+                p.outputs = some(&[&a.scans_out]);
+            }
+            Command::Simulate(a) => {
+                p.files = some(&[&a.scenario]);
+                let mut names: Vec<&str> = orchard_nav::sim::run::RECORDING_FILES.to_vec();
+                names.extend(["summary.json", MANIFEST]);
+                p.outputs = folder(&a.out, &names);
+            }
+            Command::SimVehicle(a) => {
+                p.files = some(&[&a.scenario]);
+                p.outputs = some(&[&a.truth_out, &a.route_out, &a.gnss_link]);
+            }
+            Command::Align(a) => p.files = vec![a.target.clone(), a.source.clone()],
+            Command::Odometry(a) => {
+                p.files = some(&[&a.pcap]);
+                p.folders = some(&[&a.scans_dir]);
+                p.outputs = std::iter::once(a.out.clone()).chain(some(&[&a.log, &a.scans_out])).collect();
+            }
+            Command::Evaluate(a) => p.files = vec![a.truth.clone(), a.estimate.clone()],
+            Command::Experiment(a) => {
+                p.files = a.scenario.clone();
+                p.outputs = folder(&a.out, &["report.md", "report.json"]);
+            }
+            Command::Run(a) => {
+                p.files = some(&[&a.route]);
+                if let Some(dir) = &a.record {
+                    p.outputs = folder(dir, &[GNSS_RAW, LIDAR_PCAP, INPUTS, DECISIONS, EVENTS, MANIFEST, MCAP_FILE]);
+                }
+            }
+            Command::Replay(a) => {
+                p.files = some(&[&a.route]);
+                p.folders = vec![a.dir.clone()];
+                p.inputs.extend([GNSS_RAW, LIDAR_PCAP, INPUTS, DECISIONS, EVENTS, MANIFEST].map(|n| a.dir.join(n)));
+                p.outputs = folder(&a.out, &[DECISIONS, EVENTS]);
+            }
+            Command::CheckConfig { .. } | Command::Geo(_) | Command::Route(_) | Command::Doctor(_) => {}
+        }
+        // standard input is a stream, not a file
+        let stdin = |p: &PathBuf| p.as_os_str() != "-";
+        p.files.retain(stdin);
+        p.inputs.extend(p.files.iter().chain(&p.folders).cloned());
+        p
+    }
+
+    /// Before anything is opened or written (exit 2): every input named is there, as a file or a
+    /// folder as wanted; no output is an input (through another path or a link too), and no two
+    /// outputs are one file.
+    fn check(&self) -> Result<(), Failure> {
+        let usage = |m: String| Failure { status: Exit::Usage, error: anyhow::anyhow!(m) };
+        for f in &self.files {
+            match std::fs::metadata(f) {
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                    return Err(usage(format!("{}: no such file", f.display())));
+                }
+                Ok(m) if m.is_dir() => return Err(usage(format!("{} is a folder; give a file", f.display()))),
+                _ => {}
+            }
+        }
+        for d in &self.folders {
+            match std::fs::metadata(d) {
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                    return Err(usage(format!("{}: no such folder", d.display())));
+                }
+                Ok(m) if !m.is_dir() => return Err(usage(format!("{} is not a folder", d.display()))),
+                _ => {}
+            }
+        }
+        let inputs: Vec<&Path> = self.inputs.iter().map(PathBuf::as_path).collect();
+        let outputs: Vec<&Path> = self.outputs.iter().map(PathBuf::as_path).collect();
+        orchard_nav::record::atomic::check_outputs(&inputs, &outputs).status(Exit::Usage)
+    }
+}
+
 fn dispatch(cli: Cli) -> Result<(), Failure> {
     let config = cli.config.as_deref();
+    Paths::of(&cli.command, config).check()?;
     match cli.command {
         Command::CheckConfig { file } => cmd::check_config::run(file.as_deref().or(config)),
         Command::Geo(c) => cmd::geo::run(c, &cmd::load_config(config)?),

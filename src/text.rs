@@ -11,10 +11,26 @@ pub const EXCERPT_CHARS: usize = 40;
 /// characters as escapes), with `…` and the full length when it was cut: what an error message
 /// quotes of bad data, however long the data.
 pub fn excerpt(s: &str) -> String {
+    // what `truncated` adds is printable: escaping it changes nothing
+    truncated(s).escape_debug().collect()
+}
+
+/// Text that is already escaped (JSON, say) cut as [`excerpt`] cuts: its head, and how long it was.
+pub fn truncated(s: &str) -> String {
     let n = s.chars().count();
-    let head: String = s.chars().take(EXCERPT_CHARS).collect();
-    let escaped: String = head.escape_debug().collect();
-    if n > EXCERPT_CHARS { format!("{escaped}… ({n} characters)") } else { escaped }
+    if n > EXCERPT_CHARS {
+        let head: String = s.chars().take(EXCERPT_CHARS).collect();
+        format!("{head}… ({n} characters)")
+    } else {
+        s.to_owned()
+    }
+}
+
+/// A number as an error message quotes it: as written for everyday sizes, in exponent form where
+/// that would run long (1e300 is "1e300", not 301 digits).
+pub fn shown(v: f64) -> String {
+    let plain = v.to_string();
+    if plain.len() <= 24 { plain } else { format!("{v:e}") }
 }
 
 /// A line that did not fit, or was not text.

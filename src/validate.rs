@@ -28,7 +28,7 @@ impl fmt::Display for ConfigError {
             write!(f, ":{}:{}", self.line, self.column)?;
         }
         match &self.key {
-            Some(key) => write!(f, ": `{key}`: {}", self.message),
+            Some(key) => write!(f, ": `{}`: {}", crate::text::excerpt(key), self.message),
             None => write!(f, ": {}", self.message),
         }
     }
@@ -70,12 +70,7 @@ pub fn in_range(errors: &mut Vec<Invalid>, key: &'static str, v: f64, lo: f64, h
     check(errors, v.is_finite() && v > lo && v <= hi, key, shown(v), format!("a number in ({lo}, {hi}]"));
 }
 
-/// A number as an error message quotes it: as written for everyday sizes, in exponent form where
-/// that would run long (1e300 is "1e300", not 301 digits).
-pub fn shown(v: f64) -> String {
-    let plain = v.to_string();
-    if plain.len() <= 24 { plain } else { format!("{v:e}") }
-}
+pub use crate::text::shown;
 
 /// The text of a TOML file, or an error naming it.
 pub fn read_text(path: &Path) -> Result<String, ConfigError> {

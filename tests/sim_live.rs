@@ -159,4 +159,6 @@ fn a_host_that_never_reads_cannot_make_the_vehicle_run_away() {
     stop.store(true, Ordering::Relaxed);
     let summary = live.join().unwrap().unwrap();
     println!("{summary:?}, burst {burst_sent} bytes");
+    assert!(burst_sent >= 1_000_000, "the burst was not sent: {burst_sent} bytes");
+    assert!(summary.motor_answers_dropped_bytes > 0, "no answer was left unread: {summary:?}");
 }

@@ -5,7 +5,6 @@ use serde_json::json;
 use orchard_nav::config::Config;
 use orchard_nav::control::orchard::OrchardLayout;
 use orchard_nav::control::pid::PidPreset;
-use orchard_nav::control::waypoints::GeoRoute;
 use orchard_nav::eval::report::{StepResponse, TrackSummary, write_step_response, write_track};
 use orchard_nav::sim::kinematic::{PlantParams, SlipParams, drive_route, step_response};
 
@@ -85,16 +84,14 @@ pub fn run(cmd: ControlCommand, mut config: Config) -> Result<(), Failure> {
                 SlipParams { left: 0.02, right: 0.0, noise_std: 0.05, side_std_mps: 0.02, correlation_time_s: 1.0 };
             let slip = slip.params().unwrap_or(default_slip);
             let (geo, name) = match &route {
-                Some(path) => (GeoRoute::load(path).status(Exit::BadInput)?, path.display().to_string()),
+                Some(path) => (super::load_route(path, &config)?, path.display().to_string()),
                 None => {
                     let (g, _) =
                         OrchardLayout::paper_experiment().serpentine(config.geo.zone.0).status(Exit::Failed)?;
                     (g, "the paper's orchard (built in)".to_owned())
                 }
             };
-            geo.check_speeds(config.vehicle.max_track_speed_mps, &name).status(Exit::BadInput)?;
-            let frame = geo.start_frame(config.geo.zone.0, &name).status(Exit::BadInput)?;
-            let odom_route = geo.to_route(&frame, &name, config.path.max_gap_m).status(Exit::BadInput)?;
+            let odom_route = super::check_route(&geo, &name, &config)?;
             tracing::info!("driving {name}: {:.1} m, {} segments", odom_route.length_m(), odom_route.segments());
             let samples = drive_route(&config, odom_route.clone(), plant(&config, model, slip), seed, max_duration);
             let summary = TrackSummary::of(&odom_route, &samples);

@@ -199,6 +199,9 @@ fn lidar(
     if report.scan_counts.packets == 0 {
         return Err(anyhow::anyhow!("{name}: no decodable LiDAR point packet")).status(Exit::BadInput);
     }
+    if let Some(m) = orchard_nav::lidar::pipeline::damaged_records(&report.errors) {
+        return Err(anyhow::anyhow!("{name}: {m}")).status(Exit::BadInput);
+    }
     Ok(())
 }
 

@@ -20,6 +20,8 @@ use std::io::Write;
 use std::path::Path;
 
 use orchard_nav::config::Config;
+use orchard_nav::control::route::Route;
+use orchard_nav::control::waypoints::GeoRoute;
 use orchard_nav::sim::scenario::Scenario;
 
 use crate::cli::{Exit, Failure, Status};
@@ -66,13 +68,30 @@ pub fn load_scenario(path: Option<&Path>) -> Result<Scenario, Failure> {
     }
 }
 
-/// Prints the files a command wrote.
+/// A route file as every command that drives one reads it, checked by [`check_route`].
+pub fn load_route(path: &Path, config: &Config) -> Result<GeoRoute, Failure> {
+    let geo = GeoRoute::load(path).status(Exit::BadInput)?;
+    check_route(&geo, &path.display().to_string(), config)?;
+    Ok(geo)
+}
+
+/// A route checked as the vehicle would drive it, before anything moves (exit 3), rather than when
+/// the first fix arrives: no waypoint faster than the tracks (`[vehicle] max_track_speed_mps`), no
+/// line of the file further than `[path] max_gap_m` from where the one before it ended. Returns it in
+/// the frame of its first point.
+pub fn check_route(geo: &GeoRoute, name: &str, config: &Config) -> Result<Route, Failure> {
+    geo.check_speeds(config.vehicle.max_track_speed_mps, name).status(Exit::BadInput)?;
+    let frame = geo.start_frame(config.geo.zone.0, name).status(Exit::BadInput)?;
+    geo.to_route(&frame, name, config.path.max_gap_m).status(Exit::BadInput)
+}
+
 /// The median of `v` (its upper middle for an even count), 0 for none; sorts `v`.
 pub fn median(v: &mut [f64]) -> f64 {
     v.sort_by(f64::total_cmp);
     v.get(v.len() / 2).copied().unwrap_or(0.0)
 }
 
+/// Prints the files a command wrote.
 pub fn print_files(files: &[std::path::PathBuf]) {
     for f in files {
         outln!("wrote {}", f.display());

@@ -23,7 +23,7 @@ use orchard_nav::config::Config;
 use orchard_nav::eval::tum::{TumPose, line as tum_line};
 use orchard_nav::lidar::LidarConfig;
 use orchard_nav::lidar::pcap::{CaptureError, Packets};
-use orchard_nav::lidar::pipeline::{DatagramSource, PcapSource, ScanPipeline, SourceItem};
+use orchard_nav::lidar::pipeline::{DatagramSource, PcapSource, ScanPipeline, SourceItem, damaged_records};
 use orchard_nav::lidar::scan::ScanCounts;
 use orchard_nav::msg::{OdomPose, Scan, ScanPoint};
 use orchard_nav::odometry::cloud_io::{CloudReadError, read_cloud};
@@ -135,7 +135,7 @@ pub fn run(args: &OdometryArgs, config: &Config) -> Result<(), Failure> {
         );
     }
     if let Some(cut) = &run.cut {
-        return Err(anyhow::anyhow!("{cut}: the poses of the scans before it are written")).status(Exit::BadInput);
+        return Err(anyhow::anyhow!("{cut}: the poses of the scans read are written")).status(Exit::BadInput);
     }
     // a run where most scans gave no pose, or only the motion model's prediction, is no trajectory
     let bad = run.no_pose + run.counts.failed;
@@ -263,8 +263,8 @@ fn odometry(
     };
     let (mut stream, mut cut) = (None, None);
     if let Some(pcap) = &args.pcap {
-        let (counts, stopped) = read_capture(pcap, lidar, &mut step)?;
-        (stream, cut) = (Some(counts), stopped);
+        let (counts, stopped, damaged) = read_capture(pcap, lidar, &mut step)?;
+        (stream, cut) = (Some(counts), stopped.map(|e| e.to_string()).or(damaged));
     } else if let Some(dir) = &args.scans_dir {
         read_scans_dir(dir, &mut step)?;
     }
@@ -314,12 +314,12 @@ fn write_log(w: &mut impl Write, pose: &OdomPose, base: TimeBase, ms: f64, cpu_m
 }
 
 /// Hands each complete scan of a capture to `step` until it returns false; returns the stream's
-/// counts and, for a damaged file, where reading stopped.
+/// counts, for a damaged file where reading stopped, and the first damaged record it read past.
 fn read_capture(
     path: &Path,
     lidar: &LidarConfig,
     step: &mut dyn FnMut(&Scan, TimeBase) -> bool,
-) -> Result<(ScanCounts, Option<CaptureError>), OdometryCmdError> {
+) -> Result<(ScanCounts, Option<CaptureError>, Option<String>), OdometryCmdError> {
     let capture = |source| OdometryCmdError::Capture { path: path.to_owned(), source };
     let mut pipeline = ScanPipeline::new(lidar, None).map_err(|e| capture(CaptureError::Format(e)))?;
     let stdin = path == Path::new("-");
@@ -352,7 +352,8 @@ fn read_capture(
         }
     };
     pipeline.finish();
-    Ok((pipeline.counts().scans, stopped))
+    let counts = pipeline.counts();
+    Ok((counts.scans, stopped, damaged_records(&counts.errors)))
 }
 
 /// Hands each scan file of `dir` (sorted by name) to `step` until it returns false.

@@ -3,17 +3,16 @@
 use std::time::Duration;
 
 use orchard_nav::config::Config;
-use orchard_nav::control::waypoints::GeoRoute;
 use orchard_nav::daemon::replay::{ReplayError, ReplayOptions, Speed, replay};
 
 use super::outln;
-use crate::cli::{Exit, Failure, ReplayArgs, Status};
+use crate::cli::{Exit, Failure, ReplayArgs};
 
 pub fn run(args: &ReplayArgs, config: Config) -> Result<(), Failure> {
     let (route, route_name) = match (&args.route, config.path.route_file.is_empty()) {
         (None, true) if args.dir.join("route.geojson").exists() => {
             let p = args.dir.join("route.geojson");
-            (GeoRoute::load(&p).status(Exit::BadInput)?, p.display().to_string())
+            (super::load_route(&p, &config)?, p.display().to_string())
         }
         _ => super::run::route_of(args.route.as_deref(), &config)?,
     };

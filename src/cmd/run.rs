@@ -7,7 +7,7 @@ use orchard_nav::config::Config;
 use orchard_nav::control::waypoints::GeoRoute;
 use orchard_nav::daemon::live::{RunError, RunOptions, run as run_daemon};
 
-use crate::cli::{Exit, Failure, RunArgs, Status};
+use crate::cli::{Exit, Failure, RunArgs};
 
 /// The route of `--route`, or `[path] route_file`.
 pub fn route_of(arg: Option<&std::path::Path>, config: &Config) -> Result<(GeoRoute, String), Failure> {
@@ -21,7 +21,7 @@ pub fn route_of(arg: Option<&std::path::Path>, config: &Config) -> Result<(GeoRo
             });
         }
     };
-    let route = GeoRoute::load(&path).status(Exit::BadInput)?;
+    let route = super::load_route(&path, config)?;
     Ok((route, path.display().to_string()))
 }
 

@@ -20,7 +20,7 @@ use serde_json::{Value, json};
 
 use super::route::{Route, RouteError, RoutePoint, Section};
 use crate::geo::{GeoError, GeoPoint, OdomFrame, ZoneChoice};
-use crate::text::excerpt;
+use crate::text::{excerpt, shown};
 
 /// One waypoint, with an optional speed and the section of the stretch it starts.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -56,16 +56,21 @@ pub enum WaypointError {
         "{file}: at {at}: the line starts {gap_m:.2} m from where the one before it ended (path.max_gap_m = {max_gap_m} m): the route would cross the gap in a straight line"
     )]
     Gap { file: String, at: String, gap_m: f64, max_gap_m: f64 },
-    #[error("{file}: waypoint {index}: speed {speed_mps} m/s is more than vehicle.max_track_speed_mps = {max_mps} m/s")]
+    #[error("{file}: waypoint {index}: speed {} m/s is more than vehicle.max_track_speed_mps = {max_mps} m/s", shown(*speed_mps))]
     TooFast { file: String, index: usize, speed_mps: f64, max_mps: f64 },
+}
+
+/// A JSON value as an error quotes it: its JSON text (escaped as JSON), cut short however long.
+fn quoted(v: &Value) -> String {
+    crate::text::truncated(&v.to_string())
 }
 
 fn check_lat_lon(lat: f64, lon: f64) -> Result<(), String> {
     if !(lat.is_finite() && lat.abs() <= 90.0) {
-        return Err(format!("latitude {lat} is outside [-90, 90]"));
+        return Err(format!("latitude {} is outside [-90, 90]", shown(lat)));
     }
     if !(lon.is_finite() && lon.abs() <= 180.0) {
-        return Err(format!("longitude {lon} is outside [-180, 180]"));
+        return Err(format!("longitude {} is outside [-180, 180]", shown(lon)));
     }
     Ok(())
 }
@@ -112,7 +117,7 @@ impl GeoRoute {
             let speed_mps = if fields.len() == 3 {
                 let v = num(2, "speed_mps")?;
                 if !(v.is_finite() && v > 0.0) {
-                    return Err(err(line, "speed_mps", format!("found {v}, expected a speed > 0")));
+                    return Err(err(line, "speed_mps", format!("found {}, expected a speed > 0", shown(v))));
                 }
                 Some(v)
             } else {
@@ -160,7 +165,7 @@ impl GeoRoute {
                         _ => {
                             return Err((
                                 format!("{at}/properties/speed_mps"),
-                                format!("found {s}, expected a speed > 0"),
+                                format!("found {}, expected a speed > 0", quoted(s)),
                             ));
                         }
                     },
@@ -169,12 +174,15 @@ impl GeoRoute {
                     None | Some(Value::Null) => props.section,
                     Some(kind) => {
                         let kind = kind.as_str().ok_or_else(|| {
-                            (format!("{at}/properties/section"), format!("found {kind}, expected a string"))
+                            (format!("{at}/properties/section"), format!("found {}, expected a string", quoted(kind)))
                         })?;
                         let index = match v.pointer("/properties/index") {
                             None | Some(Value::Null) => None,
                             Some(i) => Some(i.as_u64().and_then(|i| u32::try_from(i).ok()).ok_or_else(|| {
-                                (format!("{at}/properties/index"), format!("found {i}, expected an integer ≥ 0"))
+                                (
+                                    format!("{at}/properties/index"),
+                                    format!("found {}, expected an integer ≥ 0", quoted(i)),
+                                )
                             })?),
                         };
                         Section::from_parts(kind, index).map_err(|m| (format!("{at}/properties/section"), m))?
@@ -196,7 +204,10 @@ impl GeoRoute {
             }
             other => Err((
                 format!("{at}/type"),
-                format!("found \"{other}\", expected a LineString, MultiLineString, Feature or FeatureCollection"),
+                format!(
+                    "found \"{}\", expected a LineString, MultiLineString, Feature or FeatureCollection",
+                    excerpt(other)
+                ),
             )),
         }
     }
@@ -212,8 +223,9 @@ impl GeoRoute {
             let here = format!("{at}/{i}");
             let pos = c.as_array().filter(|a| (2..=3).contains(&a.len()));
             let lon_lat = pos.and_then(|a| Some((a.first()?.as_f64()?, a.get(1)?.as_f64()?)));
-            let (lon, lat) =
-                lon_lat.ok_or_else(|| (here.clone(), format!("found {c}, expected [lon, lat] or [lon, lat, alt]")))?;
+            let (lon, lat) = lon_lat.ok_or_else(|| {
+                (here.clone(), format!("found {}, expected [lon, lat] or [lon, lat, alt]", quoted(c)))
+            })?;
             check_lat_lon(lat, lon).map_err(|m| (here.clone(), m))?;
             self.waypoints.push(Waypoint {
                 geo: GeoPoint::new(lat, lon),

@@ -17,6 +17,8 @@
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
+use crate::text::shown;
+
 /// WGS-84 semi-major axis (the paper prints "637,8137 m").
 pub const WGS84_A_M: f64 = 6_378_137.0;
 /// WGS-84 inverse flattening (the paper prints 298.257233563).
@@ -32,15 +34,16 @@ const K0: f64 = 1.0;
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum GeoError {
-    #[error("latitude {lat_deg}° is outside [-90°, 90°]")]
+    #[error("latitude {}° is outside [-90°, 90°]", shown(*lat_deg))]
     LatitudeOutOfRange { lat_deg: f64 },
-    #[error("longitude {lon_deg}° is outside [-180°, 180°]")]
+    #[error("longitude {}° is outside [-180°, 180°]", shown(*lon_deg))]
     LongitudeOutOfRange { lon_deg: f64 },
-    #[error("northing {northing_m} m lies beyond the pole (|northing| ≤ {pole_m:.3} m, the meridian's quarter)")]
+    #[error("northing {} m lies beyond the pole (|northing| ≤ {pole_m:.3} m, the meridian's quarter)", shown(*northing_m))]
     BeyondPole { northing_m: f64, pole_m: f64 },
     #[error(
-        "easting {easting_m} m is {distance_deg:.3}° from the central meridian of zone {zone} \
-         (at most {MAX_MERIDIAN_DISTANCE_DEG}° allowed)"
+        "easting {} m is {distance_deg:.3}° from the central meridian of zone {zone} \
+         (at most {MAX_MERIDIAN_DISTANCE_DEG}° allowed)",
+        shown(*easting_m)
     )]
     EastingTooFar { easting_m: f64, zone: u8, distance_deg: f64 },
     #[error("{what} is not a finite number")]
@@ -48,8 +51,9 @@ pub enum GeoError {
     #[error("zone {zone} does not exist (zones are 1..=60)")]
     NoSuchZone { zone: i64 },
     #[error(
-        "longitude {lon_deg}° is {distance_deg:.3}° from the central meridian of zone {zone} \
-         (at most {MAX_MERIDIAN_DISTANCE_DEG}° allowed)"
+        "longitude {}° is {distance_deg:.3}° from the central meridian of zone {zone} \
+         (at most {MAX_MERIDIAN_DISTANCE_DEG}° allowed)",
+        shown(*lon_deg)
     )]
     TooFarFromMeridian { lon_deg: f64, zone: u8, distance_deg: f64 },
     #[error("point is in zone {found}, the frame is in zone {expected}")]

@@ -64,6 +64,23 @@ pub enum CaptureError {
     Record { record: u64, offset: u64, message: String },
 }
 
+/// A file that ends before its header does.
+fn in_header(e: io::Error) -> CaptureError {
+    if e.kind() == io::ErrorKind::UnexpectedEof {
+        CaptureError::Format("the file ends inside its header (cut short?): not a whole capture".into())
+    } else {
+        CaptureError::Io(e)
+    }
+}
+
+fn header_failure(e: pcap_file::PcapError) -> CaptureError {
+    match e {
+        pcap_file::PcapError::IncompleteBuffer => in_header(io::ErrorKind::UnexpectedEof.into()),
+        pcap_file::PcapError::IoError(io) => in_header(io),
+        other => CaptureError::Format(other.to_string()),
+    }
+}
+
 impl From<pcap_file::PcapError> for CaptureError {
     fn from(e: pcap_file::PcapError) -> Self {
         match e {
@@ -103,13 +120,13 @@ impl<R: Read> Packets<R> {
     /// Reads the file header; the format is told by its magic number.
     pub fn new(mut reader: R) -> Result<Packets<R>, CaptureError> {
         let mut magic = [0u8; 4];
-        reader.read_exact(&mut magic)?;
+        reader.read_exact(&mut magic).map_err(in_header)?;
         let mut head = magic.to_vec();
         let mut shb_len = 0;
         if magic == [0x0A, 0x0D, 0x0D, 0x0A] {
             // the section header block's length, in the byte order its byte-order magic says
             let mut more = [0u8; 8];
-            reader.read_exact(&mut more)?;
+            reader.read_exact(&mut more).map_err(in_header)?;
             let (len, order) = more.split_at(4);
             let len: [u8; 4] = len.try_into().unwrap_or_default();
             shb_len = if order == [0x4D, 0x3C, 0x2B, 0x1A] { u32::from_le_bytes(len) } else { u32::from_be_bytes(len) };
@@ -117,12 +134,14 @@ impl<R: Read> Packets<R> {
         }
         let source = io::Cursor::new(head).chain(reader);
         let (inner, offset) = match magic {
-            [0x0A, 0x0D, 0x0D, 0x0A] => (Inner::PcapNg(PcapNgReader::new(source)?), u64::from(shb_len)),
+            [0x0A, 0x0D, 0x0D, 0x0A] => {
+                (Inner::PcapNg(PcapNgReader::new(source).map_err(header_failure)?), u64::from(shb_len))
+            }
             [0xD4, 0xC3, 0xB2, 0xA1]
             | [0xA1, 0xB2, 0xC3, 0xD4]
             | [0x4D, 0x3C, 0xB2, 0xA1]
             | [0xA1, 0xB2, 0x3C, 0x4D] => {
-                let reader = PcapReader::new(source)?;
+                let reader = PcapReader::new(source).map_err(header_failure)?;
                 let h = reader.header();
                 let nanos = h.ts_resolution == pcap_file::TsResolution::NanoSecond;
                 let inner = Inner::Pcap { link: u32::from(h.datalink), snaplen: h.snaplen, nanos, reader };
@@ -170,10 +189,11 @@ impl<R: Read> Packets<R> {
                     return Err(self.at(format!("captured length {incl} is more than {MAX_RECORD_BYTES} bytes")));
                 }
                 let frac_limit = if nanos { 1_000_000_000 } else { 1_000_000 };
+                let start = self.offset;
                 self.offset += PCAP_RECORD_HEADER_BYTES + data.len() as u64;
                 if ts_frac >= frac_limit {
                     return Ok(Some(Err(format!(
-                        "timestamp fraction {ts_frac} is not below one second ({frac_limit} {})",
+                        "at byte {start}: timestamp fraction {ts_frac} is not below one second ({frac_limit} {})",
                         if nanos { "ns" } else { "µs" }
                     ))));
                 }

@@ -88,6 +88,23 @@ pub struct FirstPacket {
     pub first_message: String,
 }
 
+/// Kinds of [`PipelineCounts::errors`] that are damage to the capture file itself, not packets
+/// of another kind: the records are skipped, the file read on, and the run ends as bad input.
+pub const DAMAGED_RECORD_KINDS: [&str; 1] = ["bad timestamp"];
+
+/// The first damaged record of `errors` (see [`DAMAGED_RECORD_KINDS`]) as a message naming its
+/// record and byte, with how many there were.
+pub fn damaged_records(errors: &BTreeMap<String, FirstPacket>) -> Option<String> {
+    DAMAGED_RECORD_KINDS.iter().find_map(|kind| {
+        errors.get(*kind).map(|e| {
+            format!(
+                "record {} {} ({} damaged record(s) skipped, the rest read)",
+                e.first_record, e.first_message, e.count
+            )
+        })
+    })
+}
+
 /// Everything the pipeline has seen.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct PipelineCounts {

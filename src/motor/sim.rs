@@ -920,6 +920,45 @@ mod tests {
     }
 
     #[test]
+    fn status_queries_alone_keep_the_watchdog_fed_as_the_drivers_spec_says() {
+        // motor.md §1.3: any frame from the host is a keep-alive, status queries included — so the
+        // host must zero a stale command itself (the drive machine does), never rely on the driver
+        let mut twin = KeyaTwin::new(&MotorConfig::default());
+        let mut out = Vec::new();
+        twin.on_frame(Stamp::ZERO, &cmd(Command::Enable(Channel::A)), &mut out);
+        twin.on_frame(Stamp::ZERO, &cmd(Command::SetSpeed(Channel::A, 4775)), &mut out);
+        for ms in (500..=5000).step_by(500) {
+            twin.on_frame(Stamp::from_millis(ms), &cmd(Command::Query(crate::motor::keya::Query::Faults)), &mut out);
+            twin.tick(Stamp::from_millis(ms + 400), &mut out);
+        }
+        let r = twin.report();
+        assert!(r.enabled[0] && (r.tracks.left_mps - 0.5).abs() < 1e-3, "5 s of queries alone: {r:?}");
+        assert_eq!(r.counters.watchdog_trips, 0);
+        twin.tick(Stamp::from_millis(6001), &mut out);
+        assert!(!twin.report().enabled[0], "a second of silence still trips it");
+    }
+
+    #[test]
+    fn a_twin_whose_io_thread_ended_says_so_and_why() {
+        // the live loop asks every step and ends the run with this error (sim::live::run_live)
+        let (_master, slave, path) = pty().unwrap();
+        let thread = std::thread::spawn(|| Err(io::Error::other("write to the host failed")));
+        let mut handle = TwinHandle {
+            twin: Arc::new(Mutex::new(KeyaTwin::new(&MotorConfig::default()))),
+            stop: Arc::new(AtomicBool::new(false)),
+            thread: Some(thread),
+            path,
+            _slave: slave,
+        };
+        while handle.thread.as_ref().is_some_and(|t| !t.is_finished()) {
+            std::thread::yield_now();
+        }
+        let e = handle.check().unwrap_err().to_string();
+        assert!(e.contains("I/O thread has ended") && e.contains("write to the host failed"), "{e}");
+        assert!(handle.check().is_err(), "and stays ended");
+    }
+
+    #[test]
     fn a_zlac_alarm_stays_latched_until_cleared_after_the_condition_ends() {
         let config = MotorConfig { driver: crate::motor::DriverKind::Zlac8015d, ..MotorConfig::default() };
         let mut twin = ZlacTwin::new(&config);

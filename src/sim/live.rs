@@ -53,6 +53,9 @@ pub struct LiveSummary {
     /// Time the simulated world fell behind the wall clock and did not catch up (s): a stall longer
     /// than [`MAX_CATCH_UP`] slows the world down instead of bursting it out.
     pub lost_s: f64,
+    /// Bytes of the motor twin's answers dropped because the host did not read them (the twin's
+    /// I/O never blocks on a host that does not read).
+    pub motor_answers_dropped_bytes: u64,
 }
 
 /// How far behind the wall clock the simulation catches up by running its steps back to back (its
@@ -327,6 +330,7 @@ pub fn run_live(
         let _ = std::fs::remove_file(link);
     }
     if let Some(tw) = twin {
+        summary.motor_answers_dropped_bytes = tw.with(|t| t.report().counters.output_dropped_bytes);
         let _ = tw.stop();
     }
     if let Some((mut f, path)) = truth_out {

@@ -419,6 +419,13 @@ fn duplicated_or_shuffled_packets_are_counted_once_and_lose_nothing() {
     assert!(lost < 5, "{lost} lost of {} records", s["records"]);
     assert_eq!(s["scan_counts"]["duplicate_packets"], 0);
     assert_eq!(s["records"], plain["records"]);
+    // neighbours swapped, as a network reorders them: each swap counted, nothing lost, every point kept
+    let swapped = rearranged_capture(tmp.path(), "swapped.pcap", |n| (0..n).map(|k| (k ^ 1).min(n - 1)).collect());
+    let w = report(&swapped);
+    let reordered = w["scan_counts"]["reordered_packets"].as_u64().unwrap();
+    assert!(reordered > 1000, "{}", w["scan_counts"]);
+    assert_eq!(w["scan_counts"]["lost_packets"], 0, "{}", w["scan_counts"]);
+    assert_eq!(w["scan_counts"]["duplicate_packets"], 0, "{}", w["scan_counts"]);
 }
 
 // ---- 19. VLP-16 firmware quirks ----
@@ -530,4 +537,287 @@ fn files_can_come_from_standard_input() {
     let truth = std::fs::read(recording().join("truth.tum")).unwrap();
     let o = run_with_stdin(&["evaluate", "-", recording().join("truth.tum").to_str().unwrap()], &truth);
     assert_exit(&o, 0);
+}
+
+// ---- 2. every command: no output is an input, the configuration file included ----
+
+#[test]
+fn no_command_writes_over_one_of_its_inputs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let scenario = d.join("s.toml");
+    std::fs::write(&scenario, "name = \"kept\"\n").unwrap();
+    let route = d.join("track.csv");
+    std::fs::write(&route, "40.0,116.0\n40.0001,116.0\n").unwrap();
+    let config = d.join("c.toml");
+    std::fs::write(&config, "[control]\npreset = \"robust\"\n").unwrap();
+    // a configuration named as a file the command writes into its folder
+    let summary = d.join("summary.json");
+    std::fs::write(&summary, "[control]\npreset = \"robust\"\n").unwrap();
+    let rec = d.join("rec");
+    std::fs::create_dir(&rec).unwrap();
+    let kept = d.join("rec/decisions.jsonl");
+    std::fs::write(&kept, "{}\n").unwrap();
+    let (s, r, c, dir) =
+        (scenario.to_str().unwrap(), route.to_str().unwrap(), config.to_str().unwrap(), d.to_str().unwrap());
+    let pcap = recording().join("lidar.pcap");
+    let pcap = pcap.to_str().unwrap();
+    let cases: Vec<Vec<&str>> = vec![
+        vec!["sim-vehicle", "--scenario", s, "--truth-out", s],
+        vec!["sim-vehicle", "--truth-out", r, "--route-out", r],
+        vec!["control", "track", "--route", r, "--out", dir],
+        vec!["--config", c, "odometry", "--pcap", pcap, "--out", c],
+        vec!["--config", summary.to_str().unwrap(), "control", "step-response", "--out", dir],
+        vec!["run", "--route", kept.to_str().unwrap(), "--record", rec.to_str().unwrap()],
+        vec!["replay", rec.to_str().unwrap(), "--out", rec.to_str().unwrap()],
+    ];
+    for args in &cases {
+        let o = run(args);
+        assert_exit(&o, 2);
+        let stderr = text(&o.stderr);
+        assert!(stderr.contains("is the input") || stderr.contains("cannot share it"), "{args:?}: {stderr}");
+    }
+    assert_eq!(std::fs::read_to_string(&scenario).unwrap(), "name = \"kept\"\n");
+    assert_eq!(std::fs::read_to_string(&route).unwrap(), "40.0,116.0\n40.0001,116.0\n");
+    assert_eq!(std::fs::read_to_string(&config).unwrap(), "[control]\npreset = \"robust\"\n");
+    assert_eq!(std::fs::read_to_string(&summary).unwrap(), "[control]\npreset = \"robust\"\n");
+    assert_eq!(std::fs::read_to_string(&kept).unwrap(), "{}\n");
+}
+
+// ---- 13. one table of exit codes: a folder or nothing where a file is wanted is bad usage ----
+
+#[test]
+fn a_missing_input_or_a_folder_for_a_file_is_bad_usage_for_every_command() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().to_str().unwrap();
+    let missing = tmp.path().join("nothing-here");
+    let missing = missing.to_str().unwrap();
+    let out = tmp.path().join("o.tum");
+    let out = out.to_str().unwrap();
+    for input in [dir, missing] {
+        for args in [
+            vec!["odometry", "--pcap", input, "--out", out],
+            vec!["evaluate", input, input],
+            vec!["control", "track", "--route", input, "--out", dir],
+            vec!["align", input, input],
+            vec!["simulate", "--scenario", input, "--out", dir],
+            vec!["run", "--route", input],
+        ] {
+            let o = run(&args);
+            assert_exit(&o, 2);
+            let stderr = text(&o.stderr);
+            assert!(
+                stderr.contains("is a folder; give a file") || stderr.contains("no such file"),
+                "{args:?}: {stderr}"
+            );
+        }
+    }
+    assert_exit(&run(&["inspect", missing]), 2);
+    assert_exit(&run(&["replay", missing, "--out", dir]), 2);
+    let o = run(&["odometry", "--scans-dir", missing, "--out", out]);
+    assert_exit(&o, 2);
+}
+
+// ---- 6. bad data quoted short everywhere, numbers as written ----
+
+#[test]
+fn long_or_huge_bad_values_are_quoted_short_in_every_reader() {
+    let tmp = tempfile::tempdir().unwrap();
+    let long = "k".repeat(300_000);
+    let config = tmp.path().join("c.toml");
+    std::fs::write(&config, format!("[control]\n{long} = 1\n")).unwrap();
+    let scenario = tmp.path().join("s.toml");
+    std::fs::write(&scenario, format!("[{long}]\nx = 1\n")).unwrap();
+    let geojson = tmp.path().join("r.geojson");
+    std::fs::write(&geojson, format!(r#"{{"type":"{long}"}}"#)).unwrap();
+    let coords = tmp.path().join("c.geojson");
+    let many: Vec<String> = (0..50_000).map(|i| i.to_string()).collect();
+    std::fs::write(&coords, format!(r#"{{"type":"LineString","coordinates":[[{}]]}}"#, many.join(","))).unwrap();
+    let out = tmp.path().to_str().unwrap();
+    for (args, code) in [
+        (vec!["--config", config.to_str().unwrap(), "check-config"], 2),
+        (vec!["simulate", "--scenario", scenario.to_str().unwrap(), "--out", out], 2),
+        (vec!["control", "track", "--route", geojson.to_str().unwrap(), "--out", out], 3),
+        (vec!["control", "track", "--route", coords.to_str().unwrap(), "--out", out], 3),
+    ] {
+        let o = run(&args);
+        assert_exit(&o, code);
+        assert!(o.stderr.len() < 1000, "{args:?}: {} bytes on stderr", o.stderr.len());
+    }
+    // a number far out of range is shown as written, not in 301 digits
+    let o = run_with_stdin(&["geo", "forward"], b"1e300,116\n");
+    assert_exit(&o, 3);
+    assert!(text(&o.stderr).contains("latitude 1e300°"), "{}", text(&o.stderr));
+    let route = tmp.path().join("far.csv");
+    std::fs::write(&route, "40.0,1e300\n").unwrap();
+    let o = run(&["control", "track", "--route", route.to_str().unwrap(), "--out", out]);
+    assert_exit(&o, 3);
+    assert!(text(&o.stderr).contains("longitude 1e300 is outside"), "{}", text(&o.stderr));
+}
+
+// ---- 7. every kind of point outside the projection, with its reason ----
+
+#[test]
+fn northings_beyond_the_pole_and_eastings_outside_the_zone_say_why() {
+    for (row, reason) in [
+        ("20,10003000,500000", "beyond the pole"),
+        ("20,15000000,500000", "beyond the pole"),
+        ("20,-15000000,500000", "beyond the pole"),
+        ("20,4000000,5000000", "from the central meridian of zone 20"),
+        ("20,4000000,nan", "expected a finite number"),
+    ] {
+        let o = run_with_stdin(&["geo", "inverse"], format!("{row}\n").as_bytes());
+        assert_exit(&o, 3);
+        let stderr = text(&o.stderr);
+        assert_eq!(stderr.matches(reason).count(), 1, "{row}: {stderr}");
+    }
+}
+
+// ---- 8. a damaged record is named, skipped, and the run ends as bad input ----
+
+/// The recording's capture with the records `damage` picks changed by it: (record index, its bytes
+/// after the 16-byte record header).
+fn damaged_capture(dir: &Path, name: &str, damage: impl Fn(usize, &mut [u8], &mut [u8])) -> (PathBuf, Vec<u64>) {
+    let bytes = std::fs::read(recording().join("lidar.pcap")).unwrap();
+    let mut out = bytes[..24].to_vec();
+    let mut offsets = Vec::new();
+    let mut at = 24;
+    let mut i = 0;
+    while at + 16 <= bytes.len() {
+        let len = u32::from_le_bytes(bytes[at + 8..at + 12].try_into().unwrap()) as usize;
+        let mut header = bytes[at..at + 16].to_vec();
+        let mut data = bytes[at + 16..at + 16 + len].to_vec();
+        offsets.push(out.len() as u64);
+        damage(i, &mut header, &mut data);
+        out.extend_from_slice(&header);
+        out.extend_from_slice(&data);
+        at += 16 + len;
+        i += 1;
+    }
+    let path = dir.join(name);
+    std::fs::write(&path, out).unwrap();
+    (path, offsets)
+}
+
+#[test]
+fn a_record_with_a_bad_timestamp_is_named_by_record_and_byte_and_the_rest_is_read() {
+    let tmp = tempfile::tempdir().unwrap();
+    // record 1000 (1-based 1001) claims two seconds' worth of fraction (in µs or ns)
+    let (bad, offsets) = damaged_capture(tmp.path(), "bad-ts.pcap", |i, header, _| {
+        if i == 1000 {
+            header[4..8].copy_from_slice(&2_000_000_000u32.to_le_bytes());
+        }
+    });
+    let o = run(&["inspect", bad.to_str().unwrap()]);
+    assert_exit(&o, 3);
+    let stderr = text(&o.stderr);
+    assert!(stderr.contains(&format!("record 1001 at byte {}", offsets[1000])), "{stderr}");
+    assert!(stderr.contains("1 damaged record(s) skipped"), "{stderr}");
+    assert!(text(&o.stdout).contains("scans: "), "the report: {}", text(&o.stdout));
+    let poses = tmp.path().join("p.tum");
+    let o = run(&["odometry", "--pcap", bad.to_str().unwrap(), "--out", poses.to_str().unwrap()]);
+    assert_exit(&o, 3);
+    assert!(text(&o.stderr).contains(&format!("record 1001 at byte {}", offsets[1000])), "{}", text(&o.stderr));
+    assert!(std::fs::read_to_string(&poses).unwrap().lines().count() > 20, "the poses are written");
+    // a snap length below the records' lengths: the records are whole, the file is read
+    let mut small_snap = std::fs::read(recording().join("lidar.pcap")).unwrap();
+    small_snap[16..20].copy_from_slice(&100u32.to_le_bytes());
+    let small = tmp.path().join("snap.pcap");
+    std::fs::write(&small, &small_snap).unwrap();
+    assert_exit(&run(&["inspect", small.to_str().unwrap()]), 0);
+    // a file cut inside its header
+    let head = tmp.path().join("head.pcap");
+    std::fs::write(&head, &small_snap[..10]).unwrap();
+    let o = run(&["inspect", head.to_str().unwrap()]);
+    assert_exit(&o, 3);
+    assert!(text(&o.stderr).contains("ends inside its header"), "{}", text(&o.stderr));
+}
+
+// ---- 15. odometry ends as bad input when most scans give no pose ----
+
+#[test]
+fn odometry_exits_3_when_most_scans_give_no_registered_pose() {
+    let tmp = tempfile::tempdir().unwrap();
+    // after the first third of the capture, every MSOP's distances are zero: no return at all
+    let (_, offsets) = damaged_capture(tmp.path(), "blank.pcap", |_, _, _| {});
+    let third = offsets.len() / 3;
+    let (blank, _) = damaged_capture(tmp.path(), "blank.pcap", |i, _, data| {
+        // Ethernet + IPv4 + UDP = 42 bytes, then the 1248-byte MSOP: 42-byte header, 12 blocks of 100
+        if i > third && data.len() == 42 + 1248 {
+            for block in 0..12 {
+                for ch in 0..32 {
+                    let at = 42 + 42 + block * 100 + 4 + ch * 3;
+                    data[at] = 0;
+                    data[at + 1] = 0;
+                }
+            }
+        }
+    });
+    let poses = tmp.path().join("p.tum");
+    let o = run(&["odometry", "--pcap", blank.to_str().unwrap(), "--out", poses.to_str().unwrap()]);
+    assert_exit(&o, 3);
+    assert!(text(&o.stderr).contains("scans gave no registered pose"), "{}", text(&o.stderr));
+    assert!(poses.exists(), "the poses it found are written");
+}
+
+// ---- 14. a raw recording's own error is among the errors ----
+
+#[test]
+fn a_cut_gnss_recording_reports_its_error_among_the_errors() {
+    let tmp = tempfile::tempdir().unwrap();
+    let raw = std::fs::read(recording().join("gnss.raw")).unwrap();
+    let cut = tmp.path().join("gnss.raw");
+    std::fs::write(&cut, &raw[..raw.len() - 7]).unwrap();
+    let o = run(&["inspect", cut.to_str().unwrap(), "--json"]);
+    assert_exit(&o, 3);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(v["errors"]["recording"].is_object(), "{}", v["errors"]);
+}
+
+// ---- 4. memory bounded by the work, output streamed ----
+
+#[test]
+fn inspect_of_an_endless_input_stays_small() {
+    let mut child = bin().args(["inspect", "/dev/zero"]).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+    std::thread::sleep(std::time::Duration::from_secs(3));
+    let status = std::fs::read_to_string(format!("/proc/{}/status", child.id())).unwrap_or_default();
+    let _ = child.kill();
+    let _ = child.wait();
+    let kb = |key: &str| -> u64 {
+        status.lines().find(|l| l.starts_with(key)).and_then(|l| l.split_whitespace().nth(1)?.parse().ok()).unwrap_or(0)
+    };
+    // it read gigabytes of zeros in those seconds (0.9 GB/s of growth before the fix)
+    assert!(kb("VmHWM:") > 0 && kb("VmHWM:") < 64 * 1024, "peak RSS {} kB\n{status}", kb("VmHWM:"));
+}
+
+#[test]
+fn geo_answers_each_row_while_its_input_is_still_open() {
+    let mut child = bin()
+        .args(["geo", "forward"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut input = child.stdin.take().unwrap();
+    let stdout = child.stdout.take().unwrap();
+    let (tx, rx) = std::sync::mpsc::channel();
+    let reader = std::thread::spawn(move || {
+        use std::io::BufRead;
+        for line in std::io::BufReader::new(stdout).lines() {
+            if tx.send(line.unwrap()).is_err() {
+                break;
+            }
+        }
+    });
+    input.write_all(b"40.1786,116.4497\n").unwrap();
+    input.flush().unwrap();
+    let mut got = Vec::new();
+    while got.len() < 2 {
+        got.push(rx.recv_timeout(std::time::Duration::from_secs(30)).expect("no row came out while stdin was open"));
+    }
+    assert!(got[1].split(',').count() >= 3, "{got:?}");
+    drop(input);
+    assert!(child.wait().unwrap().success());
+    reader.join().unwrap();
 }
