@@ -21,7 +21,7 @@ pub struct HeapStats {
 #[allow(unsafe_code)]
 pub fn stats() -> Option<HeapStats> {
     // SAFETY: mallinfo2 takes no arguments and returns a plain struct by value (glibc ≥ 2.33).
-    let m = unsafe { libc::mallinfo2() };
+    let m = unsafe { nix::libc::mallinfo2() };
     Some(HeapStats { in_use: (m.uordblks + m.hblkhd) as u64, free_held: m.fordblks as u64 })
 }
 
