@@ -8,8 +8,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::sync::OnceLock;
 
+/// The binary under test: this build's, or another's named by `ORCHARD_NAV_BIN` (to show which of
+/// these tests an earlier build fails).
 fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_orchard-nav"))
+    Command::new(std::env::var_os("ORCHARD_NAV_BIN").unwrap_or_else(|| env!("CARGO_BIN_EXE_orchard-nav").into()))
 }
 
 fn run(args: &[&str]) -> Output {
@@ -117,6 +119,71 @@ fn absurd_numbers_are_refused_with_exit_2_never_a_panic() {
         &["odometry", "--pcap", "a.pcap", "--out", "o.tum", "--max-scans", "0"],
         &["evaluate", "a.tum", "b.tum", "--segment", "nan"],
         &["geo", "forward", "--zone", "61"],
+        &["run", "--max-duration", "nan"],
+        &["run", "--max-duration", "-1"],
+        &["replay", "rec", "--out", "x", "--speed", "inf"],
+        &["replay", "rec", "--out", "x", "--odometer-latency-ms", "1e9"],
+        &["doctor", "--seconds", "-1"],
+        &["experiment", "--out", "x", "--duration", "nan"],
+        &["experiment", "--out", "x", "--jobs", "0"],
+        &[
+            "route",
+            "orchard",
+            "--rows",
+            "5",
+            "--spacing",
+            "3.5",
+            "--length",
+            "1e7",
+            "--start",
+            "40,116",
+            "--bearing",
+            "0",
+        ],
+        &[
+            "route",
+            "orchard",
+            "--lanes",
+            "0",
+            "--spacing",
+            "3.5",
+            "--length",
+            "90",
+            "--start",
+            "40,116",
+            "--bearing",
+            "0",
+        ],
+        &[
+            "route",
+            "orchard",
+            "--rows",
+            "5",
+            "--spacing",
+            "3.5",
+            "--length",
+            "90",
+            "--start",
+            "40,116",
+            "--bearing",
+            "0",
+            "--turn-radius",
+            "1e5",
+        ],
+        &[
+            "route",
+            "orchard",
+            "--rows",
+            "5",
+            "--spacing",
+            "3.5",
+            "--length",
+            "90",
+            "--start",
+            "40,116",
+            "--bearing",
+            "nan",
+        ],
     ];
     for args in cases {
         let o = run(args);
