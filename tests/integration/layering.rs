@@ -161,7 +161,7 @@ fn closes(list: &str) -> bool {
 
 /// What a core file may not contain: files, sockets, ports, clocks, sleeps, threads, processes. (The
 /// address types of `std::net` are values and stay allowed; an injected sleep is the caller's.)
-const FORBIDDEN_IN_CORE: [&str; 24] = [
+const FORBIDDEN_IN_CORE: [&str; 25] = [
     "std::fs",
     "File::open",
     "File::create",
@@ -176,6 +176,7 @@ const FORBIDDEN_IN_CORE: [&str; 24] = [
     "UnixListener",
     "socket2::",
     "serialport::",
+    "socketcan::",
     "tokio::",
     "nix::",
     "Instant::now",
