@@ -583,6 +583,29 @@ fn a_route_too_fast_or_with_a_gap_is_refused_and_a_route_reads_from_stdin() {
     assert!(text(&o.stderr).contains("from where the one before it ended"), "{}", text(&o.stderr));
     let o = run_with_stdin(&["control", "track", "--route", "-", "--out", out], b"40.0,116.0\n40.0001,116.0\n");
     assert_exit(&o, 0);
+    // the daemon and the replay check a route as `control track` does, before anything moves
+    let replay_out = tmp.path().join("replay");
+    for args in [
+        vec!["run", "--route", csv.to_str().unwrap(), "--max-duration", "1"],
+        vec!["run", "--route", gap.to_str().unwrap(), "--max-duration", "1"],
+        vec![
+            "replay",
+            recording().to_str().unwrap(),
+            "--out",
+            replay_out.to_str().unwrap(),
+            "--route",
+            csv.to_str().unwrap(),
+        ],
+    ] {
+        let o = run(&args);
+        assert_exit(&o, 3);
+        let stderr = text(&o.stderr);
+        assert!(
+            stderr.contains("more than vehicle.max_track_speed_mps")
+                || stderr.contains("from where the one before it ended"),
+            "{args:?}: {stderr}"
+        );
+    }
 }
 
 // ---- 4. `-` for standard input where a file is read ----
