@@ -128,7 +128,11 @@ fn a_host_that_never_reads_cannot_make_the_vehicle_run_away() {
     port.open(Bitrate::K500).unwrap();
     let start = Instant::now();
     let mut burst_sent = 0usize;
-    while start.elapsed() < Duration::from_secs(3) {
+    // three seconds at least, and until the whole megabyte is written (the pty takes it at the pace
+    // the twin reads it: a few seconds)
+    while (start.elapsed() < Duration::from_secs(3) || burst_sent < 1_000_000)
+        && start.elapsed() < Duration::from_secs(60)
+    {
         for c in [Command::Enable(Channel::A), Command::Enable(Channel::B)] {
             let _ = port.send(&frame(c));
         }
