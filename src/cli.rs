@@ -852,21 +852,17 @@ impl Paths {
     /// outputs are one file.
     fn check(&self) -> Result<(), Failure> {
         let usage = |m: String| Failure { status: Exit::Usage, error: anyhow::anyhow!(m) };
-        for f in &self.files {
-            match std::fs::metadata(f) {
+        let wanted = self.files.iter().map(|p| (p, false)).chain(self.folders.iter().map(|p| (p, true)));
+        for (p, folder) in wanted {
+            let kind = if folder { "folder" } else { "file" };
+            match std::fs::metadata(p) {
                 Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-                    return Err(usage(format!("{}: no such file", f.display())));
+                    return Err(usage(format!("{}: no such {kind}", p.display())));
                 }
-                Ok(m) if m.is_dir() => return Err(usage(format!("{} is a folder; give a file", f.display()))),
-                _ => {}
-            }
-        }
-        for d in &self.folders {
-            match std::fs::metadata(d) {
-                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-                    return Err(usage(format!("{}: no such folder", d.display())));
+                Ok(m) if m.is_dir() && !folder => {
+                    return Err(usage(format!("{} is a folder; give a file", p.display())));
                 }
-                Ok(m) if !m.is_dir() => return Err(usage(format!("{} is not a folder", d.display()))),
+                Ok(m) if !m.is_dir() && folder => return Err(usage(format!("{} is not a folder", p.display()))),
                 _ => {}
             }
         }

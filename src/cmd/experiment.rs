@@ -1,10 +1,10 @@
 //! `orchard-nav experiment`: closed-loop drives per scenario, seed and method, and their report.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-use orchard_nav::record::atomic::{check_outputs, write_atomic};
+use orchard_nav::record::atomic::write_atomic;
 use orchard_nav::sim::closed_loop::LoopSettings;
 use orchard_nav::sim::experiment::{RunMetrics, RunSpec, figures, report_md, run_all, write_run};
 
@@ -38,11 +38,8 @@ pub fn run(args: &ExperimentArgs) -> Result<(), Failure> {
             }
         }
     }
+    // no report is a scenario: checked with every command's paths (`cli::Paths`)
     let out = &args.out;
-    let inputs: Vec<&Path> = args.scenario.iter().map(PathBuf::as_path).collect();
-    let reports = [out.join("report.md"), out.join("report.json"), out.clone()];
-    let outputs: Vec<&Path> = reports.iter().map(PathBuf::as_path).collect();
-    check_outputs(&inputs, &outputs).status(Exit::Usage)?;
     let jobs = args.jobs.map_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()), |j| j as usize);
     eprintln!("experiment: {} runs on {} threads into {}", specs.len(), jobs.min(specs.len()), out.display());
     let settings = LoopSettings {

@@ -30,7 +30,7 @@ use orchard_nav::odometry::cloud_io::{CloudReadError, read_cloud};
 use orchard_nav::odometry::odometer::{Odometer, OdometerCounts, OdometerParams, OdometryError};
 use orchard_nav::odometry::{OdometryConfig, RegistrationError};
 use orchard_nav::record::Recording;
-use orchard_nav::record::atomic::{AtomicFile, OutputError, check_outputs};
+use orchard_nav::record::atomic::{AtomicFile, OutputError};
 use orchard_nav::time::{Stamp, TimeBase};
 
 use super::{median, outln};
@@ -50,8 +50,6 @@ enum OdometryCmdError {
     Config(#[from] RegistrationError),
     #[error("{}: no scan to run over", path.display())]
     Empty { path: PathBuf },
-    #[error("{}: not a folder of scans", path.display())]
-    NotAFolder { path: PathBuf },
 }
 
 impl OdometryCmdError {
@@ -60,8 +58,6 @@ impl OdometryCmdError {
             OdometryCmdError::Read(_) | OdometryCmdError::Capture { .. } | OdometryCmdError::Empty { .. } => {
                 Exit::BadInput
             }
-            OdometryCmdError::Output(OutputError::IsAnInput { .. } | OutputError::SameOutput { .. })
-            | OdometryCmdError::NotAFolder { .. } => Exit::Usage,
             _ => Exit::Failed,
         }
     }
@@ -159,16 +155,9 @@ fn odometry(
         let path = path.to_owned();
         move |source| OdometryCmdError::Io { path: path.clone(), source }
     };
+    // that the scans' folder is one and no output is an input: checked with every command's paths
+    // (`cli::Paths`) before this runs
     let input = args.pcap.as_deref().or(args.scans_dir.as_deref()).unwrap_or(Path::new(""));
-    if let Some(dir) = &args.scans_dir
-        && !dir.is_dir()
-    {
-        return Err(OdometryCmdError::NotAFolder { path: dir.clone() });
-    }
-    let mut outputs: Vec<&Path> = vec![&args.out];
-    outputs.extend(args.log.as_deref());
-    outputs.extend(args.scans_out.as_deref());
-    check_outputs(&[input], &outputs)?;
     let mut out = AtomicFile::create(&args.out)?;
     let mut log = match &args.log {
         Some(p) => Some(AtomicFile::create(p)?),

@@ -2,10 +2,6 @@
 
 use std::time::{Duration, Instant};
 
-use orchard_nav::record::MANIFEST;
-use orchard_nav::record::atomic::check_outputs;
-use orchard_nav::sim::run::RECORDING_FILES;
-
 use super::{load_scenario, outln};
 use crate::cli::{Exit, Failure, SimulateArgs, Status};
 
@@ -17,15 +13,8 @@ pub fn run(args: &SimulateArgs) -> Result<(), Failure> {
     if let Some(d) = args.duration {
         s.duration_s = d;
     }
+    // no file of the recording is the scenario: checked with every command's paths (`cli::Paths`)
     let out = &args.out;
-    // the scenario file is the one input: no file of the recording may be it
-    if let Some(scenario) = &args.scenario {
-        let mut files: Vec<std::path::PathBuf> =
-            RECORDING_FILES.iter().chain(&["summary.json", MANIFEST]).map(|f| out.join(f)).collect();
-        files.push(out.clone());
-        let outputs: Vec<&std::path::Path> = files.iter().map(std::path::PathBuf::as_path).collect();
-        check_outputs(&[scenario], &outputs).status(Exit::Usage)?;
-    }
     eprintln!("simulating \"{}\" (seed {}) into {}", s.name, s.seed, out.display());
     let mut last = Instant::now();
     let summary = orchard_nav::sim::run::simulate(&s, out, &mut |p| {
