@@ -156,15 +156,20 @@ pub fn driver_config(s: &Scenario) -> Config {
     c
 }
 
-/// A TUM line of the vehicle's pose, or of a sensor's on it: `offset_m` where it sits, `rotation_deg`
-/// how its axes are turned (roll, pitch, yaw; none: the vehicle's).
-fn tum(pose: &Pose3, start_unix_s: f64, offset_m: Option<&[f64; 3]>, rotation_deg: Option<[f64; 3]>) -> String {
+/// A TUM line of the vehicle's pose, or of a sensor's on it: `offset_m` where it sits, `rotation` how
+/// its axes are turned (none: the vehicle's).
+fn tum(
+    pose: &Pose3,
+    start_unix_s: f64,
+    offset_m: Option<&[f64; 3]>,
+    rotation: Option<&nalgebra::UnitQuaternion<f64>>,
+) -> String {
     let position = match offset_m {
         Some(o) => pose.transform(&nalgebra::Vector3::new(o[0], o[1], o[2])),
         None => pose.position,
     };
-    let orientation = match rotation_deg {
-        Some(r) => pose.quaternion() * mounting_rotation(r),
+    let orientation = match rotation {
+        Some(r) => pose.quaternion() * r,
         None => pose.quaternion(),
     };
     tum_line(&TumPose { t_s: start_unix_s + pose.stamp.as_secs_f64(), position_m: position, orientation })
@@ -217,6 +222,8 @@ pub fn simulate(s: &Scenario, out: &Path, progress: &mut dyn FnMut(&Progress)) -
     let mut imu_csv = ImuCsvWriter::new(create(out, "imu.csv")?).map_err(record_err("imu.csv"))?;
     let mut truth_tum = create(out, "truth.tum")?;
     let mut truth_lidar_tum = create(out, "truth_lidar.tum")?;
+    // the LiDAR's axes on the vehicle, for its truth (none: level, as the vehicle's)
+    let lidar_rotation = s.vehicle.lidar_rotation_deg.map(mounting_rotation);
     let mut gnss_truth = create(out, "gnss_truth.csv")?;
     let io = |name: &'static str| move |source| SimError::Io { path: out.join(name), source };
     writeln!(
@@ -272,7 +279,7 @@ pub fn simulate(s: &Scenario, out: &Path, progress: &mut dyn FnMut(&Progress)) -
         truth.push(pose);
         counts.truth_poses += 1;
         truth_tum.write_all(tum(&pose, s.start_unix_s, None, None).as_bytes()).map_err(io("truth.tum"))?;
-        let lidar_line = tum(&pose, s.start_unix_s, Some(&s.vehicle.lidar_position_m), s.vehicle.lidar_rotation_deg);
+        let lidar_line = tum(&pose, s.start_unix_s, Some(&s.vehicle.lidar_position_m), lidar_rotation.as_ref());
         truth_lidar_tum.write_all(lidar_line.as_bytes()).map_err(io("truth_lidar.tum"))?;
         let pose_at = |q: Stamp| truth.pose_at(q).unwrap_or(pose);
         lidar.run_until(t, &pose_at, &mut |p: LidarPacket| {
