@@ -126,66 +126,18 @@ fn absurd_numbers_are_refused_with_exit_2_never_a_panic() {
         &["doctor", "--seconds", "-1"],
         &["experiment", "--out", "x", "--duration", "nan"],
         &["experiment", "--out", "x", "--jobs", "0"],
-        &[
-            "route",
-            "orchard",
-            "--rows",
-            "5",
-            "--spacing",
-            "3.5",
-            "--length",
-            "1e7",
-            "--start",
-            "40,116",
-            "--bearing",
-            "0",
-        ],
-        &[
-            "route",
-            "orchard",
-            "--lanes",
-            "0",
-            "--spacing",
-            "3.5",
-            "--length",
-            "90",
-            "--start",
-            "40,116",
-            "--bearing",
-            "0",
-        ],
-        &[
-            "route",
-            "orchard",
-            "--rows",
-            "5",
-            "--spacing",
-            "3.5",
-            "--length",
-            "90",
-            "--start",
-            "40,116",
-            "--bearing",
-            "0",
-            "--turn-radius",
-            "1e5",
-        ],
-        &[
-            "route",
-            "orchard",
-            "--rows",
-            "5",
-            "--spacing",
-            "3.5",
-            "--length",
-            "90",
-            "--start",
-            "40,116",
-            "--bearing",
-            "nan",
-        ],
     ];
-    for args in cases {
+    // an orchard of sensible rows, spacing and start, with one absurd number each
+    let orchard = ["route", "orchard", "--spacing", "3.5", "--start", "40,116"];
+    let absurd_orchards: [&[&str]; 4] = [
+        &["--rows", "5", "--length", "1e7", "--bearing", "0"],
+        &["--lanes", "0", "--length", "90", "--bearing", "0"],
+        &["--rows", "5", "--length", "90", "--bearing", "0", "--turn-radius", "1e5"],
+        &["--rows", "5", "--length", "90", "--bearing", "nan"],
+    ];
+    let cases: Vec<Vec<&str>> =
+        cases.iter().map(|c| c.to_vec()).chain(absurd_orchards.iter().map(|a| [&orchard[..], a].concat())).collect();
+    for args in &cases {
         let o = run(args);
         assert_exit(&o, 2);
         assert!(!text(&o.stderr).contains("panicked"), "{args:?}: {}", text(&o.stderr));
