@@ -389,9 +389,24 @@ pub struct ExperimentArgs {
     /// Runs at once (1..=64); default: the machine's cores.
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=64))]
     pub jobs: Option<u64>,
+    /// Install errors put into the simulated vehicle (the navigator keeps its configuration),
+    /// comma-separated, each a set of runs of its own: none, install (LiDAR yaw 1°, pitch and roll
+    /// 0.5°, lever arms 3 cm, track gauge 5 %, the receiver's clock 20 ms late), drawN (errors of
+    /// those sizes, signs and directions drawn from seed N).
+    #[arg(long, value_delimiter = ',', default_value = "none", value_parser = calibration)]
+    pub calibration_error: Vec<orchard_nav::sim::calibration::Calibration>,
+    /// Record what each run's navigation core took into RUN/recording/, as `run --record` does
+    /// (`replay RUN/recording --config RUN/recording/config.toml --route RUN/recording/route.geojson`
+    /// makes the same decisions).
+    #[arg(long)]
+    pub record: bool,
     /// Output folder.
     #[arg(long)]
     pub out: PathBuf,
+}
+
+fn calibration(s: &str) -> Result<orchard_nav::sim::calibration::Calibration, String> {
+    s.parse()
 }
 
 fn method(s: &str) -> Result<orchard_nav::fusion::Method, String> {
@@ -893,8 +908,8 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
             cmd::evaluate::run(&a)
         }
         Command::Experiment(a) => {
-            refuse_config(config, "experiment", "the scenario file describes the vehicle and its devices")?;
-            cmd::experiment::run(&a)
+            let navigator = config.map(|p| cmd::load_config(Some(p))).transpose()?;
+            cmd::experiment::run(&a, navigator.as_ref())
         }
         Command::Run(a) => cmd::run::run(&a, cmd::load_config(config)?),
         Command::Replay(a) => cmd::replay::run(&a, cmd::load_config(config)?),

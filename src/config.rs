@@ -17,6 +17,7 @@ pub use crate::control::config::{ControlConfig, PathConfig};
 pub use crate::fusion::LocalizerConfig;
 use crate::geo::{Zone, ZoneChoice};
 use crate::gnss::GnssConfig;
+pub use crate::gnss::imu::ImuConfig;
 use crate::lidar::LidarConfig;
 use crate::motor::MotorConfig;
 use crate::odometry::OdometryConfig;
@@ -32,6 +33,7 @@ pub struct Config {
     pub path: PathConfig,
     pub control: ControlConfig,
     pub gnss: GnssConfig,
+    pub imu: ImuConfig,
     pub lidar: LidarConfig,
     pub motor: MotorConfig,
     pub odometry: OdometryConfig,
@@ -92,6 +94,7 @@ impl Config {
         self.control.validate(&self.vehicle, &mut e);
         self.path.validate(&self.vehicle, &self.control, &mut e);
         self.gnss.validate(&mut e);
+        self.imu.validate(&mut e);
         self.lidar.validate(&mut e);
         self.motor.validate(&mut e);
         self.odometry.validate(&mut e);
@@ -121,7 +124,7 @@ impl Config {
         if let Err(message) = config.lidar.read_angles_file() {
             let found = format!("\"{}\"", config.lidar.angles_file);
             let inv = Invalid {
-                key: "lidar.angles_file",
+                key: "lidar.angles_file".into(),
                 found,
                 expected: format!("a readable angle file ({message})"),
                 related: None,

@@ -6,10 +6,10 @@
 //! ```text
 //!  serial bytes ─► gnss::source ─► GnssDecoder ──── GnssFix ──────┐
 //!  UDP / pcap   ─► lidar::pipeline (ScanPipeline) ─ Scan ─► odometry (Odometer, its worker thread) ─ OdomPose ─┤
-//!  IMU ─────────────────────────────────────────── ImuSample ─────┤                                              │
+//!  ($GTIMU/$GPCHC on the same line) ─────────────── ImuSample ─────┤                                              │
 //!  motor telemetry ─────────────────────────────── track speeds ──┤                                              │
 //!                                                                 ▼                                              ▼
-//!                            nav::Navigator = fusion::Localizer (one pose, its health) ◄──────────────────────────┘
+//!              nav::core::NavCore ⊃ nav::Navigator = fusion::Localizer (one pose, its health) ◄───────────────────┘
 //!                                                 │ NavPose             │ reset the odometer (row ends)
 //!                                                 ▼                     └──────────────► odometry
 //!                        control::tracker (PID, 4 Hz) ─ TrackSpeeds ─► motor::machine / driver ─► CAN (SLCAN, SocketCAN, twin)
@@ -27,12 +27,14 @@
 //! - [`odometry`]: GICP scan registration (eq. 13–19) and the odometer, on its own thread.
 //! - [`fusion`]: the localizer — the frame of eq. 12, the paper's switch, our filter, the GNSS/INS
 //!   comparison; NavPose out.
-//! - [`nav`]: the navigator — the localizer's pose into the tracker at 4 Hz, row ends back.
+//! - [`nav`]: the navigation core every way of running the vehicle drives (`run`, `replay`,
+//!   `experiment`): the decoders, the odometer's schedule, the navigator (the localizer's pose into the
+//!   tracker at 4 Hz, row ends back), what a run records, and the daemon's supervisor.
 //! - [`control`]: kinematics (eq. 20–24), routes with their lanes and turns, the PID tracker (eq. 25–28).
 //! - [`eval`]: the paper's metrics, report files and plots.
 //! - [`config`]: the vehicle's configuration, assembled from each module's section.
 //! - [`daemon`]: `run` (the process on the vehicle: tokio, the device threads, its notifications to
-//!   systemd, its view for Foxglove) and `replay`, both on [`daemon::core::NavCore`].
+//!   systemd, its view for Foxglove) and `replay`, both on [`nav::core::NavCore`].
 //! - [`sim`]: the simulated orchard — world, vehicle, and what the device twins see of them.
 //!
 //! # Layering
@@ -57,7 +59,7 @@
 //! | `control` | time, geo, text, validate, msg, vehicle |
 //! | `fusion` | time, geo, text, validate, msg, vehicle |
 //! | `eval` | time, geo, text, msg, record, control |
-//! | `nav` | time, geo, text, validate, msg, vehicle, control, fusion |
+//! | `nav` | time, geo, text, validate, msg, vehicle, record, gnss, lidar, odometry, control, fusion, config |
 //! | `config` | geo, text, validate, vehicle, gnss, lidar, motor, odometry, control, fusion |
 //! | `sim` | time, geo, text, validate, msg, vehicle, record, gnss, lidar, motor, odometry, control, fusion, nav, eval, config |
 //! | `daemon` | time, geo, text, validate, msg, vehicle, record, gnss, lidar, motor, odometry, control, fusion, nav, eval, config |

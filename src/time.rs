@@ -90,6 +90,16 @@ impl TimeBase {
         unix_ns.checked_sub(self.unix_ns_at_zero).map(Stamp)
     }
 
+    /// The stamp of a measurement received at `received` whose sentence dates it at `time_of_day_ns`
+    /// (UTC, ns since midnight): `received` less the latency the two times give, when that is a
+    /// latency (0 to 1 s; anything else is a clock problem, and `None`).
+    pub fn date_by_time_of_day(&self, received: Stamp, time_of_day_ns: u64) -> Option<Stamp> {
+        const DAY_NS: u64 = 86_400_000_000_000;
+        let received_tod = self.unix_ns(received) % DAY_NS;
+        let latency_ns = (received_tod + DAY_NS - time_of_day_ns % DAY_NS) % DAY_NS;
+        (latency_ns < 1_000_000_000).then(|| Stamp(received.as_nanos().saturating_sub(latency_ns)))
+    }
+
     /// The time base of a live run whose monotonic clock reads `at` now: the real-time clock's
     /// reading, moved back by `at`.
     pub fn live(at: Stamp) -> TimeBase {

@@ -37,18 +37,30 @@ impl fmt::Display for ConfigError {
 /// A value that failed validation: where and why, before it is located in a file.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Invalid {
-    pub key: &'static str,
+    pub key: std::borrow::Cow<'static, str>,
     pub found: String,
     pub expected: String,
     /// The other key of a consistency check: where the error points when `key` is left to its
     /// default and only the other one is set in the file.
-    pub related: Option<&'static str>,
+    pub related: Option<std::borrow::Cow<'static, str>>,
+}
+
+impl Invalid {
+    /// The same error for a section nested under `table` (a scenario's `[navigator]` holds a whole
+    /// configuration).
+    pub fn under(self, table: &str) -> Invalid {
+        Invalid {
+            key: format!("{table}.{}", self.key).into(),
+            related: self.related.map(|r| format!("{table}.{r}").into()),
+            ..self
+        }
+    }
 }
 
 /// Records an error for `key` unless `ok`.
 pub fn check(errors: &mut Vec<Invalid>, ok: bool, key: &'static str, found: impl fmt::Display, expected: String) {
     if !ok {
-        errors.push(Invalid { key, found: found.to_string(), expected, related: None });
+        errors.push(Invalid { key: key.into(), found: found.to_string(), expected, related: None });
     }
 }
 
@@ -61,7 +73,7 @@ pub fn check_with(
     expected: String,
 ) {
     if !ok {
-        errors.push(Invalid { key, found: found.to_string(), expected, related: Some(related) });
+        errors.push(Invalid { key: key.into(), found: found.to_string(), expected, related: Some(related.into()) });
     }
 }
 
@@ -213,13 +225,13 @@ fn key_written_at(text: &str, offset: usize) -> Option<String> {
 /// A validation error, located at its key in `text` (or at the key it conflicts with, when the file
 /// leaves it to its default).
 pub fn locate_error(text: &str, file: &Path, inv: Invalid) -> ConfigError {
-    let span = key_span(text, inv.key).or_else(|| inv.related.and_then(|r| key_span(text, r)));
+    let span = key_span(text, &inv.key).or_else(|| inv.related.as_deref().and_then(|r| key_span(text, r)));
     let (line, column) = span.map_or((0, 0), |s| line_column(text, s.start));
     ConfigError {
         file: file.to_owned(),
         line,
         column,
-        key: Some(inv.key.to_owned()),
+        key: Some(inv.key.into_owned()),
         message: format!("found {}, expected {}", inv.found, inv.expected),
     }
 }

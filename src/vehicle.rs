@@ -132,7 +132,7 @@ mod tests {
             ..Default::default()
         }
         .validate(&mut e);
-        let keys: Vec<_> = e.iter().map(|i| i.key).collect();
+        let keys: Vec<_> = e.iter().map(|i| i.key.as_ref()).collect();
         assert_eq!(keys, ["vehicle.antenna_position_m", "vehicle.lidar_rotation_deg"]);
     }
 }

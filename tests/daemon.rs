@@ -376,12 +376,17 @@ fn with_the_lidar_silent_in_the_open_the_drive_goes_on_on_gnss_alone() {
     assert!(lateral < OFF_ROUTE_BOUND_M, "true lateral deviation {lateral} m");
 }
 
-/// Under the net (RTK lost) with the LiDAR silenced, nothing good is left: the pose's uncertainty
-/// grows on the tracks alone until the navigator refuses it, and the vehicle stands.
+/// Under the net (RTK lost) with the LiDAR silenced and no gyro (`[imu] source = "none"`), nothing
+/// good is left: the pose's uncertainty grows on the tracks alone until the navigator refuses it,
+/// and the vehicle stands. (With the receiver's gyro the same dead reckoning holds the yaw, and the
+/// uncertainty grows with the distance alone: the stop comes some tens of metres later.)
 #[test]
 fn with_the_lidar_silent_under_the_net_the_vehicle_stops() {
     // the net spans 3–15 m of the lane: the vehicle is under it, RTK lost, when the LiDAR goes quiet
     let rig = rig_on(&scenario_file("early-net.toml"), &["lidar-off@24+30"]);
+    let mut config = std::fs::read_to_string(&rig.config).unwrap();
+    config.push_str("[imu]\nsource = \"none\"\n");
+    std::fs::write(&rig.config, config).unwrap();
     let run = start_run(&rig, &["--max-duration", "46"]);
     let (status, log) = finish(run);
     assert!(status.success(), "{log}");

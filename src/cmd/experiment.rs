@@ -4,7 +4,9 @@ use std::path::Path;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
+use orchard_nav::config::Config;
 use orchard_nav::record::atomic::write_atomic;
+use orchard_nav::sim::calibration::Calibration;
 use orchard_nav::sim::closed_loop::LoopSettings;
 use orchard_nav::sim::experiment::{RunMetrics, RunSpec, figures, report_md, run_all, write_run};
 
@@ -26,15 +28,35 @@ fn scenarios(args: &ExperimentArgs) -> Result<Vec<(String, orchard_nav::sim::sce
     Ok(out)
 }
 
-pub fn run(args: &ExperimentArgs) -> Result<(), Failure> {
+/// `navigator`: the `--config` file, which replaces every scenario's `[navigator]` table.
+pub fn run(args: &ExperimentArgs, navigator: Option<&Config>) -> Result<(), Failure> {
     let mut specs = Vec::new();
-    for (label, s) in scenarios(args)? {
+    for (stem, s) in scenarios(args)? {
         let seeds = if args.seed.is_empty() { vec![s.seed] } else { args.seed.clone() };
-        for &seed in &seeds {
-            for &method in &args.methods {
-                let mut scenario = s.clone();
-                scenario.seed = seed;
-                specs.push(RunSpec { label: label.clone(), scenario, method });
+        for &calibration in &args.calibration_error {
+            // the vehicle as built; the navigator keeps what its configuration says
+            let mut built = s.clone();
+            calibration.apply(&mut built);
+            let label = match calibration {
+                Calibration::None => stem.clone(),
+                c => format!("{stem}+{c}"),
+            };
+            for &seed in &seeds {
+                for &method in &args.methods {
+                    let mut scenario = built.clone();
+                    scenario.seed = seed;
+                    let mut spec = RunSpec {
+                        label: label.clone(),
+                        navigator: s.navigator_config(navigator),
+                        scenario,
+                        method,
+                        record: None,
+                    };
+                    if args.record {
+                        spec.record = Some(args.out.join(spec.dir_name()).join("recording"));
+                    }
+                    specs.push(spec);
+                }
             }
         }
     }
@@ -43,9 +65,9 @@ pub fn run(args: &ExperimentArgs) -> Result<(), Failure> {
     let jobs = args.jobs.map_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()), |j| j as usize);
     eprintln!("experiment: {} runs on {} threads into {}", specs.len(), jobs.min(specs.len()), out.display());
     let settings = LoopSettings {
-        method: orchard_nav::fusion::Method::Fused,
         odometer_latency: Duration::from_millis(args.odometer_latency_ms),
         max_duration_s: args.duration,
+        record: None,
     };
     let started = Instant::now();
     let last = Mutex::new(Vec::<Instant>::new());
@@ -72,7 +94,8 @@ pub fn run(args: &ExperimentArgs) -> Result<(), Failure> {
     let mut metrics = Vec::new();
     for (spec, r) in specs.iter().zip(&runs) {
         write_run(&out.join(spec.dir_name()), r, spec.scenario.start_unix_s).status(Exit::Failed)?;
-        let m = RunMetrics::of(&spec.label, r);
+        let install = orchard_nav::sim::calibration::offsets(&spec.scenario, &spec.navigator);
+        let m = RunMetrics::of(&spec.label, r, install);
         let ms = {
             let mut v = r.odometer_ms.clone();
             v.sort_by(f64::total_cmp);
@@ -80,11 +103,12 @@ pub fn run(args: &ExperimentArgs) -> Result<(), Failure> {
             (q(0.5), q(0.99))
         };
         eprintln!(
-            "  {}: {:?} after {:.0} s simulated in {:.0} s{}",
+            "  {}: {:?} after {:.0} s simulated in {:.0} s; {} IMU sentences taken{}",
             spec.dir_name(),
             r.outcome,
             r.simulated_s,
             r.wall_s,
+            r.imu_used,
             match ms {
                 (Some(a), Some(b)) => format!("; odometer {a:.1} ms median, {b:.1} ms p99 per scan"),
                 _ => String::new(),

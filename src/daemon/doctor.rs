@@ -19,6 +19,7 @@ use serde::Serialize;
 
 use crate::config::Config;
 use crate::gnss::GnssDecoder;
+use crate::gnss::imu::ImuSource;
 use crate::gnss::reader::{PortOpener, SerialOpener};
 use crate::lidar::pipeline::ScanPipeline;
 use crate::lidar::receiver::{LidarReceiver, ReceiverStats};
@@ -211,6 +212,7 @@ pub fn check_gnss(config: &Config, listen: Duration) -> DeviceReport {
             r.ok(format!("horizontal σ {:.3} m as the receiver reports it", s));
         }
     }
+    check_imu(&mut r, config, counts.imu_samples, seconds);
     if fixes.iter().any(|f| f.heading_true_deg.is_some() && f.heading_valid) {
         r.ok("INS heading present and valid");
     } else if fixes.iter().any(|f| f.heading_true_deg.is_some()) {
@@ -219,6 +221,28 @@ pub fn check_gnss(config: &Config, listen: Duration) -> DeviceReport {
         r.warn("no heading: `run` sets its frame from the INS heading (HDT, INSPVAX, $GPFPD)");
     }
     r
+}
+
+/// The receiver's IMU sentences against `[imu]`: there and at their rate when the navigator reads
+/// them, a note when it is set to ignore them.
+fn check_imu(r: &mut DeviceReport, config: &Config, samples: u64, seconds: f64) {
+    let imu = &config.imu;
+    let rate = samples as f64 / seconds;
+    match imu.source {
+        ImuSource::None if samples > 0 => r.ok(format!(
+            "{samples} IMU sentences ({rate:.0} per second), ignored: [imu] source = \"none\" (\"receiver\" gives the localizer the gyro)"
+        )),
+        ImuSource::None => {}
+        ImuSource::Receiver if samples == 0 => r.warn(format!(
+            "no IMU sentence ($GTIMU, $GPCHC): [imu] source = \"receiver\" expects {:.0} per second; without them the localizer turns on the tracks alone",
+            imu.rate_hz
+        )),
+        ImuSource::Receiver if rate < 0.8 * imu.rate_hz => r.warn(format!(
+            "{samples} IMU sentences, {rate:.0} per second: [imu] rate_hz = {:.0} (the receiver's output rate, or a line too slow for it)",
+            imu.rate_hz
+        )),
+        ImuSource::Receiver => r.ok(format!("{samples} IMU sentences, {rate:.0} per second (the gyro the localizer uses)")),
+    }
 }
 
 /// Fixes per second: by the receiver's own epoch times where it gives them (a day's wrap aside),

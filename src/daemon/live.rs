@@ -38,7 +38,6 @@ use nalgebra::Isometry3;
 use serde::Serialize;
 use tokio::sync::mpsc;
 
-use super::core::NavCore;
 use super::heap::{self, HeapStats};
 use super::journal::{Input, Item, Recorder};
 use super::notify::Notifier;
@@ -50,23 +49,19 @@ use crate::gnss::reader::{ReaderStats, SerialOpener, SerialSource};
 use crate::gnss::source::{ByteSource, Chunk};
 use crate::lidar::pipeline::Datagram;
 use crate::lidar::receiver::LidarReceiver;
-use crate::msg::{DrivePhase, Health, MotorStatus, TrackSpeeds};
+use crate::msg::{DrivePhase, MotorStatus, TrackSpeeds};
 use crate::nav::NavMode;
+use crate::nav::core::{NavCore, Schedule};
+use crate::nav::supervisor::{End, Supervisor, TickFacts};
 use crate::odometry::odometer::Odometer;
 use crate::odometry::worker::{OdometerOutput, OdometerWorker};
 use crate::time::{Clock, Stamp, SystemClock, TimeBase};
 
-/// The motor thread's heartbeat older than this: it is blocked or dead.
-const MOTOR_THREAD_SILENT_S: f64 = 1.0;
-/// The driver not answering for this long ends the run with an error (it has been stopped by then).
-const MOTOR_LOST_EXIT_S: f64 = 3.0;
 /// The MCAP file in a recording folder.
 pub const MCAP_FILE: &str = "run.mcap";
 /// One scan in this many goes to the view (2 Hz of a 10 Hz LiDAR: what a person watches, at a fifth
 /// of the encoding cost).
 const VIEW_SCAN_EVERY: u64 = 5;
-/// Service status lines this often.
-const STATUS_EVERY: Duration = Duration::from_secs(1);
 /// The allocator's counters read (and logged at debug level) this often.
 const HEAP_EVERY: Duration = Duration::from_secs(60);
 
@@ -147,15 +142,22 @@ struct MotorShared {
     phase: AtomicU8,
 }
 
+const PHASES: [DrivePhase; 6] = [
+    DrivePhase::Enabling,
+    DrivePhase::Running,
+    DrivePhase::Faulted,
+    DrivePhase::CommLost,
+    DrivePhase::Stopping,
+    DrivePhase::Stopped,
+];
+
 fn phase_code(p: DrivePhase) -> u8 {
-    match p {
-        DrivePhase::Enabling => 1,
-        DrivePhase::Running => 2,
-        DrivePhase::Faulted => 3,
-        DrivePhase::CommLost => 4,
-        DrivePhase::Stopping => 5,
-        DrivePhase::Stopped => 6,
-    }
+    PHASES.iter().position(|q| *q == p).map_or(0, |i| i as u8 + 1)
+}
+
+/// The phase a code stands for; 0 (nothing stored yet) is `Enabling`.
+fn phase_of(code: u8) -> DrivePhase {
+    PHASES.get(usize::from(code).saturating_sub(1)).copied().unwrap_or(DrivePhase::Enabling)
 }
 
 /// Milliseconds counted in buckets of [`Millis::BUCKET_MS`] up to [`Millis::TOP_MS`] (larger ones
@@ -256,7 +258,8 @@ async fn run_loop(options: RunOptions) -> Result<RunSummary, RunError> {
     let clock: Arc<SystemClock> = Arc::new(SystemClock::new());
     let started = clock.now();
     let time_base = TimeBase::live(started);
-    let mut core = NavCore::new(&config, route, &route_name, Some(time_base)).map_err(RunError::Setup)?;
+    let mut core =
+        NavCore::new(&config, route, &route_name, Some(time_base), Schedule::Live).map_err(RunError::Setup)?;
     let notifier = Notifier::from_env();
     let period = Duration::from_millis(config.control.period_ms);
 
@@ -426,11 +429,8 @@ async fn run_loop(options: RunOptions) -> Result<RunSummary, RunError> {
     let mut late = Millis::new();
     let mut scan_latency = Millis::new();
     let mut last_tick: Option<tokio::time::Instant> = None;
-    let mut ready = false;
-    let mut last_status: Option<tokio::time::Instant> = None;
+    let mut supervisor = Supervisor::new(exit_at_end);
     let mut last_heap = tokio::time::Instant::now();
-    let mut motor_lost_since: Option<Stamp> = None;
-    let mut final_since: Option<Stamp> = None;
     let mut failure: Option<RunError> = None;
     notifier.status("starting: waiting for GNSS, LiDAR and the motor driver");
     tracing::info!("running; control period {} ms", config.control.period_ms);
@@ -484,14 +484,14 @@ async fn run_loop(options: RunOptions) -> Result<RunSummary, RunError> {
                 let Some((at, out)) = out else { failure = Some(RunError::Failed("the odometer thread ended".into())); break };
                 let t = core.admit(at);
                 match out {
-                    OdometerOutput::Pose(p) => {
+                    OdometerOutput::Pose { pose: p, resets } => {
                         scan_latency.push(t.saturating_since(p.stamp).as_secs_f64() * 1e3);
-                        record(Item::Input(Input::Odom { t_ns: t.as_nanos(), scan_end_ns: p.stamp.as_nanos(), anchor: Some(p.anchor) }));
+                        record(Item::Input(Input::Odom { t_ns: t.as_nanos(), scan_end_ns: p.stamp.as_nanos(), anchor: Some(p.anchor), resets: Some(resets) }));
                         core.odom(&p);
                     }
-                    OdometerOutput::Failed { stamp, error } => {
+                    OdometerOutput::Failed { stamp, error, resets } => {
                         tracing::debug!("odometer: {error}");
-                        record(Item::Input(Input::Odom { t_ns: t.as_nanos(), scan_end_ns: stamp.as_nanos(), anchor: None }));
+                        record(Item::Input(Input::Odom { t_ns: t.as_nanos(), scan_end_ns: stamp.as_nanos(), anchor: None, resets: Some(resets) }));
                         core.odom_failed();
                     }
                 }
@@ -535,39 +535,33 @@ async fn run_loop(options: RunOptions) -> Result<RunSummary, RunError> {
                 record(Item::Decision(out.decision.to_line()));
                 summary.mode = out.decision.mode;
 
-                // supervision: the motor thread alive, the driver answering
-                let motor_age = motor_beat.age_s(clock.now());
-                if threads.motor.as_ref().is_some_and(|m| m.is_finished()) || motor_age.is_some_and(|a| a > MOTOR_THREAD_SILENT_S) {
-                    failure = Some(RunError::Motor("the motor thread stopped turning".into()));
-                    break;
-                }
-                let phase = motor_shared.phase.load(Ordering::Acquire);
-                let answering = phase == phase_code(DrivePhase::Running);
-                if phase == phase_code(DrivePhase::CommLost) {
-                    let since = *motor_lost_since.get_or_insert(now);
-                    if now.saturating_since(since).as_secs_f64() >= MOTOR_LOST_EXIT_S {
-                        failure = Some(RunError::Motor(format!("not answering for {MOTOR_LOST_EXIT_S} s")));
-                        break;
-                    }
-                } else {
-                    motor_lost_since = None;
-                }
-
-                // the service manager
+                // supervision: the motor thread alive, the driver answering, the service manager
+                let phase = phase_of(motor_shared.phase.load(Ordering::Acquire));
                 let counts = core.counts();
-                if !ready && counts.fixes > 0 && counts.scans > 0 && answering && core.navigator().localizer().frame().is_some() {
-                    ready = true;
+                let verdict = supervisor.tick(&TickFacts {
+                    now,
+                    late: lateness,
+                    period,
+                    fixes: counts.fixes,
+                    scans: counts.scans,
+                    frame_set: core.navigator().localizer().frame().is_some(),
+                    health: out.pose.health,
+                    mode: out.decision.mode,
+                    done: out.done,
+                    motor_phase: phase,
+                    motor_thread_finished: threads.motor.as_ref().is_some_and(|m| m.is_finished()),
+                    motor_heartbeat_age_s: motor_beat.age_s(clock.now()),
+                });
+                if verdict.became_ready {
                     notifier.ready();
                     tracing::info!("ready: GNSS, LiDAR and the motor driver answer, the frame is set");
                 }
-                let healthy = lateness < period && out.pose.health != Health::Lost && answering;
-                if ready && healthy { notifier.watchdog(); }
-                if last_status.is_none_or(|t| actual.saturating_duration_since(t) >= STATUS_EVERY) {
-                    last_status = Some(actual);
+                if verdict.watchdog { notifier.watchdog(); }
+                if verdict.status {
                     notifier.status(&format!(
                         "{:?}; fix {}; pose from {:?} ({:?}); motor {}",
                         out.decision.mode, out.decision.fix_quality.as_str(), out.decision.source, out.decision.health,
-                        if answering { "answering" } else { "not answering" }
+                        if phase == DrivePhase::Running { "answering" } else { "not answering" }
                     ));
                 }
                 if actual.saturating_duration_since(last_heap) >= HEAP_EVERY {
@@ -576,13 +570,18 @@ async fn run_loop(options: RunOptions) -> Result<RunSummary, RunError> {
                         tracing::debug!(in_use = h.in_use, free_held = h.free_held, "heap");
                     }
                 }
-                if out.decision.mode.is_final() {
-                    let since = *final_since.get_or_insert(now);
-                    if exit_at_end && now.saturating_since(since) >= Duration::from_secs(1) {
-                        if out.decision.mode == NavMode::OffRoute { failure = Some(RunError::OffRoute); }
-                        summary.reason = EndReason::Arrived;
+                match verdict.end {
+                    None => {}
+                    Some(End::MotorThreadStopped) => {
+                        failure = Some(RunError::Motor("the motor thread stopped turning".into()));
                         break;
                     }
+                    Some(End::MotorNotAnswering { seconds }) => {
+                        failure = Some(RunError::Motor(format!("not answering for {seconds:.1} s")));
+                        break;
+                    }
+                    Some(End::Arrived) => { summary.reason = EndReason::Arrived; break; }
+                    Some(End::OffRoute) => { failure = Some(RunError::OffRoute); summary.reason = EndReason::Arrived; break; }
                 }
             }
         }

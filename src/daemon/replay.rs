@@ -1,44 +1,44 @@
-//! `orchard-nav replay DIR`: a recording through the daemon's wiring ([`NavCore`]) on a manual
+//! `orchard-nav replay DIR`: a recording through the navigation core ([`NavCore`]) on a manual
 //! clock. Deterministic: the streams are merged by stamp and the odometer runs in the loop, so two
 //! replays write the same `decisions.jsonl`.
 //!
-//! - A recording of `run` (it holds `inputs.jsonl`) is replayed as the run saw it: its control ticks
-//!   at their stamps, the odometer on exactly the scans the run's odometer took (live it may skip
-//!   some) with its poses arriving when they arrived, the resets applied before the same scans, the
-//!   measured track speeds, the quiet times that completed GNSS epochs. Its decisions are then the
-//!   run's, line for line, and the replay says how many agree.
-//! - A recording of `simulate` (no `inputs.jsonl`) is replayed the way the experiment runs: ticks
-//!   every control period, each scan's pose a fixed latency after the scan's end, the GNSS decoder
-//!   polled at its deadlines.
+//! - A recording of `run` or of `experiment --record` (it holds `inputs.jsonl`) is replayed as the
+//!   run saw it ([`Schedule::Recorded`]): its control ticks at their stamps, the odometer on exactly
+//!   the scans the run's odometer took (live it may skip some) with its poses arriving when they
+//!   arrived, the resets applied before the same scans, the measured track speeds, the quiet times
+//!   that completed GNSS epochs. Its decisions are then the run's, line for line, and the replay says
+//!   how many agree.
+//! - A recording of `simulate` (no `inputs.jsonl`) is replayed the way the experiment runs
+//!   ([`Schedule::Simulated`]): ticks every control period, each scan's pose a fixed latency after
+//!   the scan's end, the GNSS decoder polled at its deadlines.
+//!
+//! Either way the receiver's IMU sentences in `gnss.raw` reach the navigator through the decoder,
+//! as on the vehicle.
 //!
 //! Memory is bounded by the work: every stream is read record by record, and only the last few
 //! scans are kept (for the odometer to find the one the run took).
 
-use std::collections::VecDeque;
 use std::io::{BufRead, BufReader, Read, Write};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use nalgebra::Isometry3;
 use serde::Serialize;
 
-use super::core::NavCore;
-use super::journal::{DECISIONS, EVENTS, GNSS_RAW, INPUTS, Input, LIDAR_PCAP};
 use crate::config::Config;
 use crate::control::waypoints::GeoRoute;
 use crate::gnss::source::Chunk;
 use crate::lidar::pcap::Packets;
 use crate::lidar::pipeline::{DatagramSource, PcapSource, SourceItem};
-use crate::msg::{Scan, TrackSpeeds};
-use crate::odometry::odometer::Odometer;
+use crate::msg::TrackSpeeds;
+use crate::nav::NavError;
+use crate::nav::core::{NavCore, Schedule};
+use crate::nav::journal::{DECISIONS, EVENTS, GNSS_RAW, INPUTS, Input, LIDAR_PCAP};
 use crate::record::atomic::AtomicFile;
 use crate::record::{RawReader, Recording};
 use crate::time::Stamp;
 
 /// Longest line of `inputs.jsonl` (a line is ~100 bytes).
 const MAX_INPUT_LINE: usize = 4096;
-/// Scans kept for the odometer to find the one the run took.
-const SCANS_KEPT: usize = 32;
 
 /// How fast.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -69,6 +69,8 @@ pub struct ReplaySummary {
     pub fixes: u64,
     pub scans: u64,
     pub odometer_poses: u64,
+    /// IMU samples from the receiver's sentences the navigator took.
+    pub imu_samples: u64,
     /// Poses of the run whose scan was not in the recording (datagrams the recorder dropped).
     pub scans_not_found: u64,
     /// The run's decisions, when the recording holds them, and how many of ours are the same line.
@@ -126,10 +128,8 @@ enum Next {
     Gnss(Stamp, Vec<u8>),
     Datagram(crate::lidar::pipeline::Datagram),
     Input(Input),
-    /// Synthesized (a recording without inputs): a tick, a due odometer pose, a GNSS deadline.
+    /// Synthesized (a recording without inputs): a control tick.
     Tick(Stamp),
-    OdomDue(Stamp),
-    Poll(Stamp),
 }
 
 /// Replays `options.dir`; `progress` gets the simulated seconds now and then.
@@ -178,13 +178,10 @@ pub fn replay(options: &ReplayOptions, progress: &mut dyn FnMut(f64)) -> Result<
     };
 
     let config = &options.config;
-    let mut core = NavCore::new(config, options.route.clone(), &options.route_name, Some(time_base))
+    let schedule =
+        if live { Schedule::Recorded } else { Schedule::Simulated { odometer_latency: options.odometer_latency } };
+    let mut core = NavCore::new(config, options.route.clone(), &options.route_name, Some(time_base), schedule)
         .map_err(ReplayError::Setup)?;
-    let mut odometer = Odometer::new(config.odometry.odometer_params(), Isometry3::identity());
-    let mut scans: VecDeque<Scan> = VecDeque::new();
-    let mut due: VecDeque<Scan> = VecDeque::new();
-    let mut pending_resets: VecDeque<Isometry3<f64>> = VecDeque::new();
-    let mut last_anchor: u32 = 0;
     let period = Duration::from_millis(config.control.period_ms);
 
     let out_err =
@@ -248,21 +245,13 @@ pub fn replay(options: &ReplayOptions, progress: &mut dyn FnMut(f64)) -> Result<
             }
             let tick = *next_tick.get_or_insert(first.unwrap_or(Stamp::ZERO));
             consider(&mut best, tick, 3);
-            if let Some(s) = due.front() {
-                consider(&mut best, s.end.saturating_add(options.odometer_latency), 4);
-            }
-            if let Some(d) = core.gnss_deadline() {
-                consider(&mut best, d, 5);
-            }
         }
         let Some((t, k)) = best else { break };
         let next = match k {
             0 => head_gnss.take().map(|(t, b)| Next::Gnss(t, b)),
             1 => head_lidar.take().map(Next::Datagram),
             2 => head_input.take().map(Next::Input),
-            3 => Some(Next::Tick(t)),
-            4 => Some(Next::OdomDue(t)),
-            _ => Some(Next::Poll(t)),
+            _ => Some(Next::Tick(t)),
         };
         let Some(next) = next else { break };
         if let Speed::Times(x) = options.speed {
@@ -276,94 +265,44 @@ pub fn replay(options: &ReplayOptions, progress: &mut dyn FnMut(f64)) -> Result<
             first = Some(t);
         }
         summary.seconds = t.saturating_since(first.unwrap_or(t)).as_secs_f64();
+        // a recording of `simulate`: what the core does by itself comes first (epochs completed at
+        // their deadlines, scans' poses falling due)
+        core.poll_until(t);
+        let setup = |e: NavError| ReplayError::Setup(e.to_string());
         match next {
             Next::Gnss(t, bytes) => {
                 let t = core.admit(t);
-                core.gnss(&Chunk::Bytes(t, bytes)).map_err(|e| ReplayError::Setup(e.to_string()))?;
-            }
-            Next::Poll(t) => {
-                let t = core.admit(t);
-                core.gnss(&Chunk::Quiet(t)).map_err(|e| ReplayError::Setup(e.to_string()))?;
+                core.gnss(&Chunk::Bytes(t, bytes)).map_err(setup)?;
             }
             Next::Datagram(d) => {
                 let d = crate::lidar::pipeline::Datagram { stamp: core.admit(d.stamp), ..d };
-                if let Some(scan) = core.datagram(&d) {
-                    if live {
-                        scans.push_back(scan);
-                        while scans.len() > SCANS_KEPT {
-                            scans.pop_front();
-                        }
-                    } else {
-                        due.push_back(scan);
-                    }
-                }
-            }
-            Next::OdomDue(t) => {
-                core.admit(t);
-                if let Some(scan) = due.pop_front() {
-                    while let Some(p) = pending_resets.pop_front() {
-                        odometer.reset(p);
-                    }
-                    match odometer.process(&scan) {
-                        Ok(mut pose) => {
-                            pose.stamp = scan.end;
-                            core.odom(&pose);
-                        }
-                        Err(_) => core.odom_failed(),
-                    }
-                }
+                core.datagram(&d);
             }
             Next::Tick(t) => {
                 let t = core.admit(t);
                 next_tick = Some(t.saturating_add(period));
-                tick(&mut core, t, &mut pending_resets, &mut decisions, &mut events, &decisions_path, &mut summary)?;
+                tick(&mut core, t, &mut decisions, &mut events, &decisions_path, &mut summary)?;
             }
             Next::Input(i) => match i {
                 Input::Quiet { t_ns } => {
                     let t = core.admit(Stamp(t_ns));
-                    core.gnss(&Chunk::Quiet(t)).map_err(|e| ReplayError::Setup(e.to_string()))?;
+                    core.gnss(&Chunk::Quiet(t)).map_err(setup)?;
                 }
                 Input::GnssEnd { t_ns } => {
                     let t = core.admit(Stamp(t_ns));
-                    core.gnss(&Chunk::End(t)).map_err(|e| ReplayError::Setup(e.to_string()))?;
+                    core.gnss(&Chunk::End(t)).map_err(setup)?;
                 }
                 Input::Tracks { t_ns, left_mps, right_mps } => {
                     let t = core.admit(Stamp(t_ns));
                     core.tracks(t, TrackSpeeds { left_mps, right_mps });
                 }
-                Input::Odom { t_ns, scan_end_ns, anchor } => {
+                Input::Odom { t_ns, scan_end_ns, anchor, resets } => {
                     core.admit(Stamp(t_ns));
-                    while scans.front().is_some_and(|s| s.end.as_nanos() < scan_end_ns) {
-                        scans.pop_front();
-                    }
-                    let Some(scan) = scans.pop_front().filter(|s| s.end.as_nanos() == scan_end_ns) else {
-                        summary.scans_not_found += 1;
-                        continue;
-                    };
-                    if let Some(a) = anchor {
-                        for _ in last_anchor..a {
-                            if let Some(p) = pending_resets.pop_front() {
-                                odometer.reset(p);
-                            }
-                        }
-                        last_anchor = a;
-                    }
-                    match odometer.process(&scan) {
-                        Ok(pose) if anchor.is_some() => core.odom(&pose),
-                        _ => core.odom_failed(),
-                    }
+                    core.odom_recorded(scan_end_ns, anchor, resets);
                 }
                 Input::Tick { t_ns } => {
                     let t = core.admit(Stamp(t_ns));
-                    let line = tick(
-                        &mut core,
-                        t,
-                        &mut pending_resets,
-                        &mut decisions,
-                        &mut events,
-                        &decisions_path,
-                        &mut summary,
-                    )?;
+                    let line = tick(&mut core, t, &mut decisions, &mut events, &decisions_path, &mut summary)?;
                     if let Some(r) = recorded.as_mut() {
                         recorded_line.clear();
                         if r.by_ref().take(MAX_INPUT_LINE as u64).read_line(&mut recorded_line).unwrap_or(0) > 0 {
@@ -387,6 +326,8 @@ pub fn replay(options: &ReplayOptions, progress: &mut dyn FnMut(f64)) -> Result<
     summary.fixes = counts.fixes;
     summary.scans = counts.scans;
     summary.odometer_poses = counts.odometer_poses;
+    summary.imu_samples = counts.imu_samples;
+    summary.scans_not_found = counts.scans_not_found;
     decisions.commit().map_err(|e| out_err(&decisions_path, &e))?;
     events.commit().map_err(|e| out_err(&events_path, &e))?;
     summary.wall_s = wall.elapsed().as_secs_f64();
@@ -396,7 +337,6 @@ pub fn replay(options: &ReplayOptions, progress: &mut dyn FnMut(f64)) -> Result<
 fn tick(
     core: &mut NavCore,
     t: Stamp,
-    pending_resets: &mut VecDeque<Isometry3<f64>>,
     decisions: &mut AtomicFile,
     events: &mut AtomicFile,
     path: &Path,
@@ -404,7 +344,6 @@ fn tick(
 ) -> Result<String, ReplayError> {
     let out = core.tick(t);
     summary.ticks += 1;
-    pending_resets.extend(out.resets.iter().copied());
     let line = out.decision.to_line();
     let err = |e: std::io::Error| ReplayError::Output { path: path.to_owned(), message: e.to_string() };
     writeln!(decisions, "{line}").map_err(err)?;

@@ -61,6 +61,10 @@ pub struct LocalizerConfig {
     pub max_input_age_s: f64,
     /// Receive time minus measurement time of a fix whose sentences carry no time of day (s).
     pub fix_latency_s: f64,
+    /// Fixes used per second at most (0: every one): a receiver that writes its solution with every
+    /// IMU sample (`$GPCHC` at 50–100 Hz) says the same thing many times over, its errors correlated
+    /// over seconds; the ones in between are counted and left out.
+    pub max_fix_rate_hz: f64,
     /// Horizontal σ of an RTK fixed solution when the receiver reports none (m).
     pub rtk_sigma_m: f64,
     /// Reported σ of RTK fixes is multiplied by this: the receiver's errors are correlated over
@@ -101,6 +105,15 @@ pub struct LocalizerConfig {
     /// Gyro angle random walk (°/√h) and bias instability (°/h) of the IMU.
     pub gyro_arw_deg_per_sqrt_h: f64,
     pub gyro_bias_deg_per_h: f64,
+    /// How well `[vehicle]` is known — the σ of what an installer measures with a tape and a level:
+    /// the LiDAR's yaw on the chassis (°), and each sensor's place across the ground (m, per axis).
+    /// `fused` estimates the yaw and the antenna's and the LiDAR's places from RTK-fixed motion, and
+    /// carries in its covariance what it cannot see of them.
+    pub lidar_yaw_sigma_deg: f64,
+    pub lever_arm_sigma_m: f64,
+    /// σ of the tracks' turn rate against the chassis' (a fraction): skid steering turns less than
+    /// the tracks' difference over the gauge says. `fused` estimates it where no gyro turns it.
+    pub track_turn_scale_sigma: f64,
     /// The output moves towards a correction by at most this per second (m/s, °/s): bumpless.
     pub correction_rate_mps: f64,
     pub correction_rate_deg_per_s: f64,
@@ -125,6 +138,7 @@ impl Default for LocalizerConfig {
             method: Method::Fused,
             max_input_age_s: 0.5,
             fix_latency_s: 0.05,
+            max_fix_rate_hz: 10.0,
             rtk_sigma_m: 0.015,
             rtk_sigma_scale: 2.5,
             heading_sigma_deg: 0.3,
@@ -144,6 +158,9 @@ impl Default for LocalizerConfig {
             side_slip_sigma_mps: 0.02,
             gyro_arw_deg_per_sqrt_h: 1.0,
             gyro_bias_deg_per_h: 20.0,
+            lidar_yaw_sigma_deg: 1.0,
+            lever_arm_sigma_m: 0.02,
+            track_turn_scale_sigma: 0.3,
             correction_rate_mps: 0.04,
             correction_rate_deg_per_s: 2.0,
             reanchor_interval_s: 30.0,
@@ -161,6 +178,7 @@ impl LocalizerConfig {
     pub fn validate(&self, e: &mut Vec<Invalid>) {
         in_range(e, "localizer.max_input_age_s", self.max_input_age_s, 0.05, 10.0);
         in_range(e, "localizer.fix_latency_s", self.fix_latency_s, 0.0, 1.0);
+        in_range(e, "localizer.max_fix_rate_hz", self.max_fix_rate_hz, 0.0, 1000.0);
         in_range(e, "localizer.rtk_sigma_m", self.rtk_sigma_m, 1e-3, 1.0);
         in_range(e, "localizer.rtk_sigma_scale", self.rtk_sigma_scale, 0.5, 20.0);
         in_range(e, "localizer.heading_sigma_deg", self.heading_sigma_deg, 0.01, 10.0);
@@ -180,6 +198,9 @@ impl LocalizerConfig {
         in_range(e, "localizer.side_slip_sigma_mps", self.side_slip_sigma_mps, 0.0, 1.0);
         in_range(e, "localizer.gyro_arw_deg_per_sqrt_h", self.gyro_arw_deg_per_sqrt_h, 1e-3, 100.0);
         in_range(e, "localizer.gyro_bias_deg_per_h", self.gyro_bias_deg_per_h, 1e-3, 1e4);
+        in_range(e, "localizer.lidar_yaw_sigma_deg", self.lidar_yaw_sigma_deg, 1e-3, 10.0);
+        in_range(e, "localizer.lever_arm_sigma_m", self.lever_arm_sigma_m, 1e-4, 0.5);
+        in_range(e, "localizer.track_turn_scale_sigma", self.track_turn_scale_sigma, 1e-3, 1.0);
         in_range(e, "localizer.correction_rate_mps", self.correction_rate_mps, 1e-3, 10.0);
         in_range(e, "localizer.correction_rate_deg_per_s", self.correction_rate_deg_per_s, 1e-2, 180.0);
         in_range(e, "localizer.reanchor_interval_s", self.reanchor_interval_s, 0.0, 3600.0);

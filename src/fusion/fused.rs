@@ -52,12 +52,12 @@ use std::collections::VecDeque;
 use std::time::Duration;
 
 use super::geometry::{FixObs, Mounting, OdomObs, Tilt, compose, interpolate, inverse};
-use super::{Action, Estimate, Estimator, LocEvent, LocalizerConfig, Outbox, ResetReason};
+use super::{Action, Calibration, Estimate, Estimator, LocEvent, LocalizerConfig, Outbox, ResetReason};
 use crate::geo::{Pose2, wrap_pi};
 use crate::msg::{HealthReason, ImuSample, PoseSource};
 use crate::time::Stamp;
 
-const N: usize = 8;
+const N: usize = 15;
 type Vn = SVector<f64, N>;
 type Mn = SMatrix<f64, N, N>;
 const PX: usize = 0;
@@ -68,6 +68,23 @@ const OX: usize = 4;
 const OY: usize = 5;
 const OT: usize = 6;
 const KS: usize = 7;
+/// The LiDAR's yaw on the chassis beyond `[vehicle] lidar_rotation_deg` (rad).
+const LY: usize = 8;
+/// The antenna's place beyond `[vehicle] antenna_position_m`, vehicle frame x and y (m).
+const AX: usize = 9;
+const AY: usize = 10;
+/// The LiDAR's place beyond `[vehicle] lidar_position_m`, x and y (m).
+const LX: usize = 11;
+const LL: usize = 12;
+/// The chassis' turn rate over the tracks' (their difference over the gauge), less 1.
+const KW: usize = 13;
+/// The chassis' speed over the ground over the tracks' mean speed, less 1 (their slip).
+const KV: usize = 14;
+/// How far the tracks' slip wanders from one stretch of ground to the next (per √m).
+const SPEED_SCALE_DRIFT_PER_SQRT_M: f64 = 0.002;
+/// How far the LiDAR's apparent yaw on the chassis wanders with the scene (rad per √m): what
+/// keeps the filter from being surer of it than the odometer's own consistency allows.
+const LIDAR_YAW_DRIFT_PER_SQRT_M: f64 = 0.01 * std::f64::consts::PI / 180.0;
 
 /// Longest step of the propagation (s).
 const MAX_STEP_S: f64 = 0.02;
@@ -174,6 +191,9 @@ struct Params {
     side_slip_mps: f64,
     gyro_arw_rad_per_sqrt_s: f64,
     gyro_bias_radps: f64,
+    lidar_yaw_sigma_rad: f64,
+    lever_sigma_m: f64,
+    turn_scale_sigma: f64,
     correction_mps: f64,
     correction_radps: f64,
     reanchor_interval_s: f64,
@@ -201,6 +221,9 @@ impl Params {
             side_slip_mps: c.side_slip_sigma_mps,
             gyro_arw_rad_per_sqrt_s: c.gyro_arw_deg_per_sqrt_h.to_radians() / 60.0,
             gyro_bias_radps: c.gyro_bias_deg_per_h.to_radians() / 3600.0,
+            lidar_yaw_sigma_rad: c.lidar_yaw_sigma_deg.to_radians(),
+            lever_sigma_m: c.lever_arm_sigma_m,
+            turn_scale_sigma: c.track_turn_scale_sigma,
             correction_mps: c.correction_rate_mps,
             correction_radps: c.correction_rate_deg_per_s.to_radians(),
             reanchor_interval_s: c.reanchor_interval_s,
@@ -236,6 +259,15 @@ struct RtkGate {
     /// Since when the INS headings have failed the heading gate while agreeing, and the first
     /// innovation (rad).
     heading_failing: Option<(Stamp, f64)>,
+}
+
+/// Where the propagation's turn rate comes from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Turn {
+    Gyro,
+    /// The tracks', with their own turn rate.
+    Tracks(f64),
+    None,
 }
 
 #[derive(Debug, Clone, Copy, Default)]
@@ -318,6 +350,12 @@ impl Fused {
         }
         p[(OT, OT)] = 1.0;
         p[(KS, KS)] = p_.scale_sigma.powi(2);
+        p[(LY, LY)] = p_.lidar_yaw_sigma_rad.powi(2);
+        for i in [AX, AY, LX, LL] {
+            p[(i, i)] = p_.lever_sigma_m.powi(2);
+        }
+        p[(KW, KW)] = p_.turn_scale_sigma.powi(2);
+        p[(KV, KV)] = p_.speed_fraction.powi(2);
         let mut history = VecDeque::new();
         history.push_back((t, pose));
         Fused {
@@ -362,31 +400,57 @@ impl Fused {
         (0.5 * (self.p[(PX, PX)] + self.p[(PY, PY)])).max(0.0).sqrt()
     }
 
+    /// The position's σ were the sensors' places known: what is left of it once the calibration
+    /// states are given (the Schur complement) — how well the chassis is placed relative to its
+    /// sensors' view, which is what a reset of the odometer needs.
+    fn relative_position_sigma_m(&self) -> f64 {
+        let idx = [LY, AX, AY, LX, LL];
+        let pos = self.p.fixed_view::<2, 2>(PX, PX).into_owned();
+        let mut cross = SMatrix::<f64, 2, 5>::zeros();
+        let mut cal = SMatrix::<f64, 5, 5>::zeros();
+        for (j, &c) in idx.iter().enumerate() {
+            cross[(0, j)] = self.p[(PX, c)];
+            cross[(1, j)] = self.p[(PY, c)];
+            for (k, &d) in idx.iter().enumerate() {
+                cal[(j, k)] = self.p[(c, d)];
+            }
+        }
+        let conditional = cal.try_inverse().map_or(pos, |ci| pos - cross * ci * cross.transpose());
+        (0.5 * (conditional[(0, 0)] + conditional[(1, 1)])).max(0.0).sqrt()
+    }
+
     // ---- propagation ----
 
-    fn speed(&self, now: Stamp) -> (f64, f64) {
+    /// Forward speed, its σ, and the tracks' own speed when it comes from them (the slip learnt
+    /// applied to it).
+    fn speed(&self, now: Stamp) -> (f64, f64, Option<f64>) {
         let fresh = |t: Stamp| since(now, t) <= INPUT_FRESH_S;
         match (self.inputs.tracks, self.inputs.odometer_speed) {
-            (Some((t, v, _)), _) if fresh(t) => (v, self.p_.speed_fraction * v.abs() + 0.005),
-            (_, Some((t, v))) if fresh(t) => (v, 0.1 * v.abs() + 0.02),
-            _ => (0.0, 0.15),
+            (Some((t, v, _)), _) if fresh(t) => {
+                ((1.0 + self.x[KV]) * v, self.p_.speed_fraction * v.abs() + 0.005, Some(v))
+            }
+            (_, Some((t, v))) if fresh(t) => (v, 0.1 * v.abs() + 0.02, None),
+            _ => (0.0, 0.15, None),
         }
     }
 
-    /// Yaw rate, its σ (per √s for the gyro, a rate error for the others), and whether it is the gyro.
-    fn turn_rate(&self, now: Stamp) -> (f64, f64, bool) {
+    /// Yaw rate, its σ (per √s for the gyro, a rate error for the others), and where it comes from.
+    fn turn_rate(&self, now: Stamp) -> (f64, f64, Turn) {
         let fresh = |t: Stamp| since(now, t) <= INPUT_FRESH_S;
         match (self.inputs.gyro, self.inputs.tracks) {
-            (Some((t, w)), _) if fresh(t) => (w - self.x[BG], self.p_.gyro_arw_rad_per_sqrt_s, true),
-            (_, Some((t, _, w))) if fresh(t) => (w, 0.02 + 0.3 * w.abs(), false),
-            _ => (0.0, 0.05, false),
+            (Some((t, w)), _) if fresh(t) => (w - self.x[BG], self.p_.gyro_arw_rad_per_sqrt_s, Turn::Gyro),
+            // the tracks' turn, scaled by what the filter has learnt of the chassis' response to it;
+            // its σ: slip beyond that
+            (_, Some((t, _, w))) if fresh(t) => ((1.0 + self.x[KW]) * w, 0.02 + 0.1 * w.abs(), Turn::Tracks(w)),
+            _ => (0.0, 0.05, Turn::None),
         }
     }
 
     fn step(&mut self, dt: f64) {
         let now = self.t;
-        let (v, sv) = self.speed(now);
-        let (w, sw, gyro) = self.turn_rate(now);
+        let (v, sv, tracks_v) = self.speed(now);
+        let (w, sw, turn) = self.turn_rate(now);
+        let gyro = turn == Turn::Gyro;
         let th = self.x[TH];
         let (s, c) = (th + 0.5 * w * dt).sin_cos();
         self.x[PX] += v * dt * c;
@@ -400,6 +464,13 @@ impl Fused {
             f[(TH, BG)] = -dt;
             f[(PX, BG)] = 0.5 * v * dt * dt * s;
             f[(PY, BG)] = -0.5 * v * dt * dt * c;
+        }
+        if let Turn::Tracks(w_tracks) = turn {
+            f[(TH, KW)] = w_tracks * dt;
+        }
+        if let Some(vt) = tracks_v {
+            f[(PX, KV)] = vt * dt * c;
+            f[(PY, KV)] = vt * dt * s;
         }
         let mut q = Mn::zeros();
         let along = sv * sv * dt * SPEED_ERROR_CORRELATION_S;
@@ -422,6 +493,9 @@ impl Fused {
             q.fixed_view_mut::<3, 3>(OX, OX).copy_from(&qo);
             q[(KS, KS)] = self.p_.scale_drift_per_sqrt_m.powi(2) * d;
         }
+        let d = v.abs() * dt;
+        q[(KV, KV)] = SPEED_SCALE_DRIFT_PER_SQRT_M.powi(2) * d;
+        q[(LY, LY)] = LIDAR_YAW_DRIFT_PER_SQRT_M.powi(2) * d;
         self.p = f * self.p * f.transpose() + q;
     }
 
@@ -518,7 +592,7 @@ impl Fused {
     /// map of one scan where the net begins (paper seed 2: its error under the net 0.035 m across
     /// the row, from the first two seconds under it).
     fn reanchor_if_due(&mut self, now: Stamp, out: &mut Outbox) {
-        if !self.rtk_good(now) || !self.rtk.newest_used || self.position_sigma_m() > REANCHOR_SIGMA_M {
+        if !self.rtk_good(now) || !self.rtk.newest_used || self.relative_position_sigma_m() > REANCHOR_SIGMA_M {
             return;
         }
         let periodic = self.p_.reanchor_interval_s > 0.0
@@ -533,7 +607,10 @@ impl Fused {
         self.row_end_pending = false;
         self.last_reset = Some(now);
         let (roll, pitch) = (self.tilt.roll_rad, self.tilt.pitch_rad);
-        let pose = self.mounting.lidar_of_base(self.pose_then(now).unwrap_or(self.pose()), self.z_m, roll, pitch);
+        // the LiDAR where the filter has learnt it sits, so that the odometer's frame starts level
+        // with the navigation frame's
+        let mounting = self.mounting.with_lidar_moved(self.x[LY], self.x[LX], self.x[LL]);
+        let pose = mounting.lidar_of_base(self.pose_then(now).unwrap_or(self.pose()), self.z_m, roll, pitch);
         out.actions.push(Action::ResetOdometer { pose, stamp: now, reason });
         out.events.push(LocEvent::OdometerReset { t_s: now.as_secs_f64(), reason });
     }
@@ -547,14 +624,17 @@ impl Fused {
         tilt: (f64, f64),
     ) -> (Vector2<f64>, SMatrix<f64, 2, N>, Vector3<f64>) {
         let lever = self.mounting.antenna_level_m(tilt.0, tilt.1);
+        // the antenna's place as the filter has it: the configured lever arm and what it has learnt
+        let (lx, ly) = (lever.x + self.x[AX], lever.y + self.x[AY]);
         let (s, c) = pose.yaw_rad.sin_cos();
-        let arm = Vector2::new(c * lever.x - s * lever.y, s * lever.x + c * lever.y);
+        let arm = Vector2::new(c * lx - s * ly, s * lx + c * ly);
         let y = f.antenna - (Vector2::new(pose.x_m, pose.y_m) + arm);
         let mut h = SMatrix::<f64, 2, N>::zeros();
         h[(0, PX)] = 1.0;
         h[(1, PY)] = 1.0;
         h[(0, TH)] = -arm.y;
         h[(1, TH)] = arm.x;
+        h.fixed_view_mut::<2, 2>(0, AX).copy_from(&Matrix2::new(c, -s, s, c));
         (y, h, lever)
     }
 
@@ -648,17 +728,46 @@ impl Fused {
         self.counters.other_fixes_used += 1;
     }
 
+    /// The chassis' pose as the odometer reports it when the chassis is at `pose`: the odometer
+    /// reads the LiDAR and the localizer turns that into the chassis through the configured
+    /// mounting, so a LiDAR turned by `LY` and moved by `LX`, `LL` from it shows the chassis at
+    /// `pose ⊕ D`, D = (p + δl − R(δψ)·p, δψ), p the configured place of the LiDAR. With its
+    /// Jacobian (3 × N, pose rows x, y, yaw).
+    fn seen_by_odometer(&self, pose: Pose2) -> (Pose2, SMatrix<f64, 3, N>) {
+        let p = self.mounting.lidar_xy();
+        let (sd, cd) = self.x[LY].sin_cos();
+        let d = Vector2::new(p.x + self.x[LX] - (cd * p.x - sd * p.y), p.y + self.x[LL] - (sd * p.x + cd * p.y));
+        let dd = Vector2::new(sd * p.x + cd * p.y, -cd * p.x + sd * p.y);
+        let (s, c) = pose.yaw_rad.sin_cos();
+        let r = Matrix2::new(c, -s, s, c);
+        let seen =
+            Pose2::new(pose.x_m + c * d.x - s * d.y, pose.y_m + s * d.x + c * d.y, wrap_pi(pose.yaw_rad + self.x[LY]));
+        let mut b = SMatrix::<f64, 3, N>::zeros();
+        b[(0, PX)] = 1.0;
+        b[(1, PY)] = 1.0;
+        b[(0, TH)] = -s * d.x - c * d.y;
+        b[(1, TH)] = c * d.x - s * d.y;
+        b[(2, TH)] = 1.0;
+        let rdd = r * dd;
+        b[(0, LY)] = rdd.x;
+        b[(1, LY)] = rdd.y;
+        b[(2, LY)] = 1.0;
+        b.fixed_view_mut::<2, 2>(0, LX).copy_from(&r);
+        (seen, b)
+    }
+
     fn start_chain(&mut self, o: &OdomObs, pose: Pose2, out: &mut Outbox) {
-        // o = x ⊕ q⁻¹: the odometer frame that puts this pose where the filter has the vehicle
-        let frame = compose(pose, inverse(o.pose));
+        // o = x' ⊕ q⁻¹: the odometer frame that puts this pose where the filter has the vehicle
+        // (as the odometer would see it)
+        let (seen, b) = self.seen_by_odometer(pose);
+        let frame = compose(seen, inverse(o.pose));
         let rq = {
             let (s, c) = frame.yaw_rad.sin_cos();
             Vector2::new(c * o.pose.x_m - s * o.pose.y_m, s * o.pose.x_m + c * o.pose.y_m)
         };
-        // δo = A δx
+        // δo = A δx' = A B δx
         let a = Matrix3::new(1.0, 0.0, rq.y, 0.0, 1.0, -rq.x, 0.0, 0.0, 1.0);
-        let mut j = SMatrix::<f64, 3, N>::zeros();
-        j.fixed_view_mut::<3, 3>(0, PX).copy_from(&a);
+        let j: SMatrix<f64, 3, N> = a * b;
         let cross = j * self.p;
         let mut oo = j * self.p * j.transpose();
         let white = Vector3::new(self.p_.odom_along_m, self.p_.odom_along_m, self.p_.odom_yaw_rad);
@@ -690,26 +799,29 @@ impl Fused {
             Some(c) if c.anchor == o.anchor => c,
             _ => return self.start_chain(o, pose, out),
         };
+        let (seen, b) = self.seen_by_odometer(pose);
         let frame = self.odom_frame();
         let (sf, cf) = frame.yaw_rad.sin_cos();
-        let dp = Vector2::new(pose.x_m - frame.x_m, pose.y_m - frame.y_m);
-        // h = o⁻¹ ⊕ x, its distance from the frame's first position stretched by the scale
+        let dp = Vector2::new(seen.x_m - frame.x_m, seen.y_m - frame.y_m);
+        // h = o⁻¹ ⊕ x', its distance from the frame's first position stretched by the scale
         let hp = Vector2::new(cf * dp.x + sf * dp.y, -sf * dp.x + cf * dp.y);
         let stretch = 1.0 + self.x[KS];
         let from_origin = hp - chain.origin;
         let hs = chain.origin + stretch * from_origin;
-        let hth = wrap_pi(pose.yaw_rad - frame.yaw_rad);
+        let hth = wrap_pi(seen.yaw_rad - frame.yaw_rad);
         let y = Vector3::new(o.pose.x_m - hs.x, o.pose.y_m - hs.y, wrap_pi(o.pose.yaw_rad - hth));
         let rt = Matrix2::new(cf, sf, -sf, cf) * stretch; // (1 + k)·R(−oθ)
-        let mut h = SMatrix::<f64, 3, N>::zeros();
-        h.fixed_view_mut::<2, 2>(0, PX).copy_from(&rt);
+        // ∂h/∂x' (position rows through (1 + k)·R(−oθ), the yaw row 1) and x' through the state
+        let mut hx = Matrix3::zeros();
+        hx.fixed_view_mut::<2, 2>(0, 0).copy_from(&rt);
+        hx[(2, 2)] = 1.0;
+        let mut h: SMatrix<f64, 3, N> = hx * b;
         h.fixed_view_mut::<2, 2>(0, OX).copy_from(&(-rt));
         // ∂((1 + k)·R(−oθ)·dp)/∂oθ = −(1 + k)·J·h_p
         h[(0, OT)] = stretch * hp.y;
         h[(1, OT)] = -stretch * hp.x;
         h[(0, KS)] = from_origin.x;
         h[(1, KS)] = from_origin.y;
-        h[(2, TH)] = 1.0;
         h[(2, OT)] = -1.0;
         let (sq, cq) = o.pose.yaw_rad.sin_cos();
         let rq = Matrix2::new(cq, -sq, sq, cq);
@@ -770,6 +882,18 @@ impl Fused {
 }
 
 impl Estimator for Fused {
+    fn calibration(&self) -> Option<Calibration> {
+        let v = |i: usize| [self.x[i], self.p[(i, i)].max(0.0).sqrt()];
+        let pair = |i: usize, j: usize| [[self.x[i], self.x[j]], [v(i)[1], v(j)[1]]];
+        Some(Calibration {
+            lidar_yaw_deg: v(LY).map(f64::to_degrees),
+            antenna_m: pair(AX, AY),
+            lidar_m: pair(LX, LL),
+            track_turn_scale: [1.0 + self.x[KW], v(KW)[1]],
+            track_speed_scale: [1.0 + self.x[KV], v(KV)[1]],
+        })
+    }
+
     fn fix(&mut self, f: &FixObs, out: &mut Outbox) {
         self.last_fix_time = Some(f.time);
         self.rtk.newest_used = false;
@@ -835,7 +959,7 @@ impl Estimator for Fused {
         let pose = Pose2::new(raw.x_m + self.offset.x, raw.y_m + self.offset.y, wrap_pi(raw.yaw_rad + self.offset.z));
         let mut cov = self.p.fixed_view::<3, 3>(PX, PX).into_owned();
         cov += self.offset * self.offset.transpose();
-        let (v, _) = self.speed(now);
+        let (v, _, _) = self.speed(now);
         let (w, _, _) = self.turn_rate(now);
         let mut reasons = Vec::new();
         let rtk = self.rtk_good(now);

@@ -85,6 +85,20 @@ impl Mounting {
         (pose, z, roll_pitch_of(&base.rotation))
     }
 
+    /// The LiDAR's place in the ground plane (vehicle frame x, y).
+    pub fn lidar_xy(&self) -> Vector2<f64> {
+        self.t_base_lidar.translation.vector.xy()
+    }
+
+    /// The same mounting with the LiDAR turned by `dyaw_rad` more about the vertical and moved by
+    /// `dx_m`, `dy_m`: what the localizer has learnt of its real place.
+    pub fn with_lidar_moved(&self, dyaw_rad: f64, dx_m: f64, dy_m: f64) -> Mounting {
+        let t = self.t_base_lidar;
+        let translation = t.translation.vector + Vector3::new(dx_m, dy_m, 0.0);
+        let rotation = UnitQuaternion::from_euler_angles(0.0, 0.0, dyaw_rad) * t.rotation;
+        Mounting { t_base_lidar: Isometry3::from_parts(translation.into(), rotation), ..*self }
+    }
+
     /// The LiDAR's 3-D pose for a chassis at `pose`, height `z`, roll and pitch.
     pub fn lidar_of_base(&self, pose: Pose2, z_m: f64, roll_rad: f64, pitch_rad: f64) -> Isometry3<f64> {
         let base = Isometry3::from_parts(
@@ -173,13 +187,9 @@ pub struct FixObs {
 /// one and the run has a time base (a second or more before the receive time is taken for a clock
 /// problem), else the receive time less `fallback_latency_s`.
 pub fn fix_time(fix: &GnssFix, base: Option<TimeBase>, fallback_latency_s: f64) -> Stamp {
-    const DAY_MS: u64 = 86_400_000;
     let fallback = Stamp(fix.stamp.as_nanos().saturating_sub((fallback_latency_s * 1e9) as u64));
     let (Some(tod), Some(base)) = (fix.time_of_day_ms, base) else { return fallback };
-    let received_ms = base.unix_ns(fix.stamp) / 1_000_000;
-    let received_tod = received_ms % DAY_MS;
-    let latency_ms = (received_tod + DAY_MS - u64::from(tod) % DAY_MS) % DAY_MS;
-    if latency_ms < 1000 { Stamp(fix.stamp.as_nanos().saturating_sub(latency_ms * 1_000_000)) } else { fallback }
+    base.date_by_time_of_day(fix.stamp, u64::from(tod) * 1_000_000).unwrap_or(fallback)
 }
 
 impl FixObs {

@@ -128,6 +128,20 @@ pub struct Estimate {
     pub lost: bool,
 }
 
+/// What a method has learnt of the vehicle's own calibration: each value with its σ.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct Calibration {
+    /// The LiDAR's yaw on the chassis beyond `[vehicle] lidar_rotation_deg` (°).
+    pub lidar_yaw_deg: [f64; 2],
+    /// The antenna's and the LiDAR's places beyond `[vehicle]`'s, vehicle frame x and y (m), and σ.
+    pub antenna_m: [[f64; 2]; 2],
+    pub lidar_m: [[f64; 2]; 2],
+    /// The chassis' turn over the tracks' (their difference over the gauge), and its speed over
+    /// theirs (their slip).
+    pub track_turn_scale: [f64; 2],
+    pub track_speed_scale: [f64; 2],
+}
+
 /// A localization method; all in the navigation frame.
 pub trait Estimator: Send {
     fn fix(&mut self, f: &FixObs, out: &mut Outbox);
@@ -136,6 +150,10 @@ pub trait Estimator: Send {
     fn tracks(&mut self, t: Stamp, speed_mps: f64, turn_radps: f64);
     fn row_end(&mut self, now: Stamp, out: &mut Outbox);
     fn estimate(&mut self, now: Stamp, out: &mut Outbox) -> Estimate;
+    /// What the method has learnt of the vehicle's calibration, if it learns any.
+    fn calibration(&self) -> Option<Calibration> {
+        None
+    }
 }
 
 /// Everything the localizer counts.
@@ -143,6 +161,8 @@ pub trait Estimator: Send {
 pub struct LocalizerCounts {
     pub fixes: u64,
     pub fixes_without_position: u64,
+    /// Fixes left out beyond `max_fix_rate_hz`.
+    pub fixes_thinned: u64,
     pub scans: u64,
     pub imu_samples: u64,
     pub track_samples: u64,
@@ -162,6 +182,8 @@ pub struct Localizer {
     frame: Option<NavFrame>,
     method: Option<Box<dyn Estimator>>,
     last_fix: Option<(Stamp, FixQuality)>,
+    /// Measurement time of the last fix handed to the method.
+    last_used_fix: Option<Stamp>,
     last_scan: Option<Stamp>,
     last_source: PoseSource,
     last_pose: Option<NavPose>,
@@ -187,6 +209,7 @@ impl Localizer {
             frame: None,
             method: None,
             last_fix: None,
+            last_used_fix: None,
             last_scan: None,
             last_source: PoseSource::None,
             last_pose: None,
@@ -208,6 +231,11 @@ impl Localizer {
         self.counts
     }
 
+    /// What the method has learnt of the vehicle's calibration (`fused`), once it runs.
+    pub fn calibration(&self) -> Option<Calibration> {
+        self.method.as_ref().and_then(|m| m.calibration())
+    }
+
     /// What the localizer wants done, oldest first.
     pub fn take_actions(&mut self) -> Vec<Action> {
         let actions = std::mem::take(&mut self.out.actions);
@@ -222,6 +250,12 @@ impl Localizer {
     fn set_up(&mut self, fix: &GnssFix) {
         let Ok(frame) = NavFrame::set_up(fix, &self.mounting, self.zone) else { return };
         let time = fix_time(fix, self.time_base, self.config.fix_latency_s);
+        // 1 ms of slack: a 10 Hz receiver's epochs are 100 ms apart to the millisecond
+        let min_gap_ns = if self.config.max_fix_rate_hz > 0.0 { 1e9 / self.config.max_fix_rate_hz - 1e6 } else { 0.0 };
+        if self.last_used_fix.is_some_and(|t| (time.as_nanos().saturating_sub(t.as_nanos()) as f64) < min_gap_ns) {
+            self.counts.fixes_thinned += 1;
+            return;
+        }
         let Some(obs) = FixObs::new(fix, &frame, time, self.config.rtk_sigma_m) else { return };
         let (roll, pitch) = receiver_tilt(fix).unwrap_or((0.0, 0.0));
         let lever = self.mounting.antenna_level_m(roll, pitch);
@@ -267,10 +301,17 @@ impl Localizer {
             return;
         };
         let time = fix_time(fix, self.time_base, self.config.fix_latency_s);
+        // 1 ms of slack: a 10 Hz receiver's epochs are 100 ms apart to the millisecond
+        let min_gap_ns = if self.config.max_fix_rate_hz > 0.0 { 1e9 / self.config.max_fix_rate_hz - 1e6 } else { 0.0 };
+        if self.last_used_fix.is_some_and(|t| (time.as_nanos().saturating_sub(t.as_nanos()) as f64) < min_gap_ns) {
+            self.counts.fixes_thinned += 1;
+            return;
+        }
         let Some(obs) = FixObs::new(fix, &frame, time, self.config.rtk_sigma_m) else {
             self.counts.fixes_without_position += 1;
             return;
         };
+        self.last_used_fix = Some(time);
         if let Some(m) = self.method.as_mut() {
             m.fix(&obs, &mut self.out);
         }

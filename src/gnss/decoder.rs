@@ -14,9 +14,38 @@ use std::time::Duration;
 use super::config::GnssConfig;
 use super::fix::EpochAssembler;
 use super::framer::{FrameEvent, Framer};
+use super::imu::ReceiverImu;
+use super::sentence::Message;
 use super::sentence::{Sentence, parse_sentence};
 use crate::msg::GnssFix;
 use crate::time::Stamp;
+
+/// What the decoder gives: a completed fix, or one of the receiver's IMU sentences (which need no
+/// epoch: each is a sample of its own).
+#[derive(Debug, Clone, PartialEq)]
+#[allow(clippy::large_enum_variant)] // a fix ten times a second, one at a time: not worth a box
+pub enum DecoderOutput {
+    Fix(GnssFix),
+    Imu(ReceiverImu),
+}
+
+/// A `$GTIMU` line: an IMU sample and nothing of an epoch.
+fn is_imu_only(text: &str) -> bool {
+    text.get(1..6).is_some_and(|a| a.eq_ignore_ascii_case("GTIMU"))
+}
+
+/// The IMU sample an INS sentence carries, if it carries one.
+fn imu_of(stamp: Stamp, m: &Message) -> Option<ReceiverImu> {
+    match m {
+        Message::Gtimu(g) => {
+            Some(ReceiverImu { stamp, gps_seconds: g.gps_seconds, gyro_dps: g.gyro_dps, accel_g: g.accel_g })
+        }
+        Message::Chc(c) => {
+            Some(ReceiverImu { stamp, gps_seconds: c.gps_seconds, gyro_dps: c.gyro_dps, accel_g: c.accel_g })
+        }
+        _ => None,
+    }
+}
 
 /// Where an error kind was first seen.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
@@ -41,6 +70,8 @@ pub struct DecoderCounts {
     pub noise_bytes: u64,
     pub bytes: u64,
     pub fixes: u64,
+    /// IMU sentences (`$GTIMU`, `$GPCHC`) with a sample in them.
+    pub imu_samples: u64,
 }
 
 impl DecoderCounts {
@@ -72,7 +103,9 @@ pub struct GnssDecoder {
     framer: Framer,
     assembler: EpochAssembler,
     epoch_gap: Duration,
-    /// Receive time of the latest bytes.
+    /// Receive time of the latest bytes that belong to an epoch: a sentence other than an IMU-only
+    /// one (`$GTIMU` comes 50–100 times a second between the epochs and never ends one), or
+    /// anything else on the line.
     last_bytes: Option<Stamp>,
     pub counts: DecoderCounts,
 }
@@ -107,8 +140,9 @@ impl GnssDecoder {
     }
 
     /// Feeds bytes received at `stamp`. Each decoded sentence goes to `on_sentence`, each completed
-    /// fix to `on_fix`. Bytes that arrive after the quiet gap first complete the epoch in progress
-    /// (as [`Self::poll`] at `stamp` would).
+    /// fix to `on_fix` (IMU sentences are counted, not reported: [`Self::feed_all`] gives them). Bytes
+    /// that arrive after the quiet gap first complete the epoch in progress (as [`Self::poll`] at
+    /// `stamp` would).
     pub fn feed(
         &mut self,
         stamp: Stamp,
@@ -116,23 +150,56 @@ impl GnssDecoder {
         on_sentence: &mut impl FnMut(&Located),
         on_fix: &mut impl FnMut(GnssFix),
     ) {
+        self.feed_all(stamp, bytes, on_sentence, &mut |o| {
+            if let DecoderOutput::Fix(f) = o {
+                on_fix(f)
+            }
+        });
+    }
+
+    /// [`Self::feed`], with the fixes and the IMU samples in the order the stream completes them.
+    pub fn feed_all(
+        &mut self,
+        stamp: Stamp,
+        bytes: &[u8],
+        on_sentence: &mut impl FnMut(&Located),
+        on_output: &mut impl FnMut(DecoderOutput),
+    ) {
         if bytes.is_empty() {
             return;
         }
-        self.poll(stamp, on_fix);
-        self.last_bytes = Some(stamp);
+        self.poll(stamp, &mut |f| on_output(DecoderOutput::Fix(f)));
         self.counts.bytes += bytes.len() as u64;
-        let Self { framer, assembler, counts, .. } = self;
-        framer.feed(bytes, &mut |e| handle(e, stamp, assembler, counts, on_sentence, on_fix));
+        let Self { framer, assembler, counts, last_bytes, .. } = self;
+        framer.feed(bytes, &mut |e| {
+            if !matches!(&e, FrameEvent::Sentence { text, .. } if is_imu_only(text)) {
+                *last_bytes = Some(stamp);
+            }
+            handle(e, stamp, assembler, counts, on_sentence, on_output)
+        });
     }
 
     /// Ends the stream: pending bytes and the epoch in progress out.
     pub fn flush(&mut self, stamp: Stamp, on_sentence: &mut impl FnMut(&Located), on_fix: &mut impl FnMut(GnssFix)) {
+        self.flush_all(stamp, on_sentence, &mut |o| {
+            if let DecoderOutput::Fix(f) = o {
+                on_fix(f)
+            }
+        });
+    }
+
+    /// [`Self::flush`], IMU samples included.
+    pub fn flush_all(
+        &mut self,
+        stamp: Stamp,
+        on_sentence: &mut impl FnMut(&Located),
+        on_output: &mut impl FnMut(DecoderOutput),
+    ) {
         let Self { framer, assembler, counts, .. } = self;
-        framer.finish(&mut |e| handle(e, stamp, assembler, counts, on_sentence, on_fix));
+        framer.finish(&mut |e| handle(e, stamp, assembler, counts, on_sentence, on_output));
         let mut counted = |f: GnssFix| {
             counts.fixes += 1;
-            on_fix(f)
+            on_output(DecoderOutput::Fix(f))
         };
         assembler.flush(&mut counted);
     }
@@ -154,7 +221,7 @@ fn handle(
     assembler: &mut EpochAssembler,
     counts: &mut DecoderCounts,
     on_sentence: &mut impl FnMut(&Located),
-    on_fix: &mut impl FnMut(GnssFix),
+    on_output: &mut impl FnMut(DecoderOutput),
 ) {
     match e {
         FrameEvent::Sentence { kind, text, offset, line, .. } => match parse_sentence(kind, text) {
@@ -164,9 +231,13 @@ fn handle(
                 on_sentence(&located);
                 let mut counted = |f: GnssFix| {
                     counts.fixes += 1;
-                    on_fix(f)
+                    on_output(DecoderOutput::Fix(f))
                 };
                 assembler.push(stamp, &located.sentence, &mut counted);
+                if let Some(imu) = imu_of(stamp, &located.sentence.message) {
+                    counts.imu_samples += 1;
+                    on_output(DecoderOutput::Imu(imu));
+                }
             }
             Err(err) => counts.error(err.kind(), line, offset, err.to_string()),
         },
@@ -197,6 +268,30 @@ mod tests {
         assert_eq!(fixes.len(), 1);
         assert_eq!(d.counts.fixes, 1);
         assert_eq!(d.counts.bytes, stream.len() as u64);
+    }
+
+    #[test]
+    fn imu_sentences_between_the_epochs_neither_end_one_nor_hold_it_back() {
+        let ms = |m: u64| Stamp::from_millis(m);
+        let gga = "$GNGGA,092542.00,4846.4008666,N,00854.7249096,E,4,12,0.47,419.166,M,47.535,M,0.0,0000*66\r\n";
+        let imu = |t: f64| {
+            crate::gnss::fpd::Gtimu { gps_week: 2314, gps_seconds: t, accel_g: [0.0, 0.0, 1.0], ..Default::default() }
+                .encode()
+        };
+        let mut d = GnssDecoder::new(&GnssConfig::default());
+        let mut out = Vec::new();
+        d.feed_all(ms(100), gga.as_bytes(), &mut |_| {}, &mut |o| out.push(o));
+        // GTIMU every 20 ms after the epoch's last sentence: the epoch still ends 50 ms after it
+        for k in 1..=4u64 {
+            d.feed_all(ms(100 + 20 * k), imu(k as f64 * 0.02).as_bytes(), &mut |_| {}, &mut |o| out.push(o));
+            if k == 2 {
+                assert_eq!(d.next_deadline(), Some(ms(150)), "the IMU's sentences do not move the epoch's end");
+            }
+        }
+        let fixes = out.iter().filter(|o| matches!(o, DecoderOutput::Fix(_))).count();
+        let samples = out.iter().filter(|o| matches!(o, DecoderOutput::Imu(_))).count();
+        assert_eq!((fixes, samples), (1, 4), "the sentence at 160 ms found the epoch complete");
+        assert_eq!(d.counts.imu_samples, 4);
     }
 
     #[test]

@@ -164,6 +164,47 @@ impl Fpd {
     }
 }
 
+impl Gtimu {
+    /// `$GTIMU,…*cs\r\n` as the receiver writes it (4 decimals of °/s and of g).
+    pub fn encode(&self) -> String {
+        let [gx, gy, gz] = self.gyro_dps;
+        let [ax, ay, az] = self.accel_g;
+        finish_sentence(&format!(
+            "GTIMU,{},{:.3},{gx:.4},{gy:.4},{gz:.4},{ax:.4},{ay:.4},{az:.4},{:.1}",
+            self.gps_week, self.gps_seconds, self.temperature_c
+        ))
+    }
+}
+
+impl Chc {
+    /// `$GPCHC,…*cs\r\n` with the precision CHCNAV receivers write: 2 decimals of time, attitude and
+    /// °/s, 4 of g, 8 of degree (1 mm), 3 of m/s.
+    pub fn encode(&self) -> String {
+        let [gx, gy, gz] = self.gyro_dps;
+        let [ax, ay, az] = self.accel_g;
+        finish_sentence(&format!(
+            "GPCHC,{},{:.2},{:.2},{:.2},{:.2},{gx:.2},{gy:.2},{gz:.2},{ax:.4},{ay:.4},{az:.4},{:.8},{:.8},{:.2},{:.3},{:.3},{:.3},{:.3},{},{},{},{:.0},{:X}",
+            self.gps_week,
+            self.gps_seconds,
+            self.heading_deg,
+            self.pitch_deg,
+            self.roll_deg,
+            self.lat_deg,
+            self.lon_deg,
+            self.altitude_m,
+            self.east_mps,
+            self.north_mps,
+            self.up_mps,
+            self.speed_mps,
+            self.satellites_1,
+            self.satellites_2,
+            self.status,
+            self.diff_age_s,
+            self.warning,
+        ))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -198,6 +239,44 @@ mod tests {
             (c.lat_deg, c.lon_deg, c.status.as_str(), c.diff_age_s, c.warning),
             (40.121_980_55, 116.459_632_68, "42", 2.0, 2)
         );
+    }
+
+    #[test]
+    fn gtimu_and_chc_encode_what_they_parse() {
+        let m = Gtimu {
+            gps_week: 2314,
+            gps_seconds: 207_018.02,
+            gyro_dps: [0.0123, -1.5, 30.25],
+            accel_g: [0.01, -0.0205, 0.9987],
+            temperature_c: 41.5,
+        };
+        let text = m.encode();
+        assert!(text.ends_with("\r\n") && text.len() < 100, "{text}");
+        assert_eq!(parse_gtimu(&fields(text.trim_end())).unwrap(), m);
+        let c = Chc {
+            gps_week: 2314,
+            gps_seconds: 207_018.02,
+            heading_deg: 12.34,
+            pitch_deg: -0.5,
+            roll_deg: 1.25,
+            gyro_dps: [0.01, -0.02, 5.5],
+            accel_g: [0.0012, -0.0033, 1.0001],
+            lat_deg: 40.178_612_34,
+            lon_deg: 116.449_712_34,
+            altitude_m: 30.55,
+            east_mps: 0.061,
+            north_mps: 0.293,
+            up_mps: -0.001,
+            speed_mps: 0.3,
+            satellites_1: 24,
+            satellites_2: 22,
+            status: "42".into(),
+            diff_age_s: 1.0,
+            warning: 0,
+        };
+        let text = c.encode();
+        assert!(text.len() <= 183, "{} bytes: {text}", text.len());
+        assert_eq!(parse_chc(&fields(text.trim_end())).unwrap(), c);
     }
 
     #[test]

@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use super::config::GnssConfig;
 use super::fix::{gga_indicator, quality_from_gga, quality_from_pos_type};
-use super::fpd::Fpd;
+use super::fpd::{Chc, Fpd, Gtimu};
 use super::nmea::{Gga, Gst, Hdt, Rmc, Vtg};
 use super::novatel::{BestPos, Header, InsPvaX, PosType};
 use crate::geo::GeoPoint;
@@ -27,6 +27,16 @@ pub enum GnssFormat {
     Novatel,
     /// `$GPFPD`.
     Fpd,
+    /// `$GPCHC` (CHCNAV): one sentence per IMU sample, the navigation solution and the IMU together.
+    Chc,
+}
+
+impl GnssFormat {
+    /// Whether the format's IMU sentence is the navigation solution itself (`$GPCHC`): its epochs
+    /// are then written with the IMU's samples, not on their own.
+    pub fn solution_with_imu(self) -> bool {
+        self == GnssFormat::Chc
+    }
 }
 
 /// How a receiver writes its epochs.
@@ -89,6 +99,17 @@ impl Solution {
         }
     }
 
+    /// `$GPCHC` status: the GNSS digit (4 RTK fixed, 5 float, 2 DGPS, 1 single, all with a heading)
+    /// and the INS digit (2: integrated).
+    pub fn chc_status(self) -> &'static str {
+        match self {
+            Solution::RtkFixed => "42",
+            Solution::RtkFloat => "52",
+            Solution::Dgps => "22",
+            Solution::Single => "12",
+        }
+    }
+
     /// `$GPFPD` status (XW-GI/StarNeto: 4B fixed, 5B float, 04 single; the format has no DGPS).
     pub fn fpd_status(self) -> &'static str {
         match self {
@@ -117,6 +138,15 @@ pub struct Report {
     pub satellites: u32,
     pub hdop: f64,
     pub diff_age_s: Option<f64>,
+}
+
+/// One IMU sample as the receiver reports it: its time, its axes, the sentences' units.
+#[derive(Debug, Clone, Copy)]
+pub struct ImuReport {
+    pub time: EpochTime,
+    pub gyro_dps: [f64; 3],
+    pub accel_g: [f64; 3],
+    pub temperature_c: f64,
 }
 
 /// Days since 1970-01-01 → (year, month, day) (proleptic Gregorian; H. Hinnant's algorithm).
@@ -163,7 +193,56 @@ impl Encoding {
             GnssFormat::Fpd => {
                 GnssConfig::default().fpd_status.get(solution.fpd_status()).copied().unwrap_or(FixQuality::NoFix)
             }
+            GnssFormat::Chc => GnssConfig::default()
+                .chc_status
+                .get(solution.chc_status().get(0..1).unwrap_or(""))
+                .copied()
+                .unwrap_or(FixQuality::NoFix),
         }
+    }
+
+    /// The IMU sentence of one sample: `$GTIMU`, or for `$GPCHC` the whole solution `r` (the epoch's,
+    /// carried to the sample's time) with it — `None` without one.
+    pub fn encode_imu(&self, r: Option<&Report>, imu: &ImuReport) -> Option<String> {
+        if self.format != GnssFormat::Chc {
+            return Some(
+                Gtimu {
+                    gps_week: imu.time.gps_week,
+                    gps_seconds: imu.time.gps_seconds,
+                    gyro_dps: imu.gyro_dps,
+                    accel_g: imu.accel_g,
+                    temperature_c: imu.temperature_c,
+                }
+                .encode(),
+            );
+        }
+        let r = r?;
+        let [ve, vn, vu] = r.velocity_enu_mps;
+        Some(
+            Chc {
+                gps_week: imu.time.gps_week,
+                gps_seconds: imu.time.gps_seconds,
+                heading_deg: r.heading_deg,
+                pitch_deg: r.pitch_deg,
+                roll_deg: r.roll_deg,
+                gyro_dps: imu.gyro_dps,
+                accel_g: imu.accel_g,
+                lat_deg: r.position.lat_deg,
+                lon_deg: r.position.lon_deg,
+                // the format has no geoid separation: the ellipsoidal height
+                altitude_m: r.height_m,
+                east_mps: ve,
+                north_mps: vn,
+                up_mps: vu,
+                speed_mps: ve.hypot(vn),
+                satellites_1: r.satellites,
+                satellites_2: r.satellites.saturating_sub(2),
+                status: r.solution.chc_status().into(),
+                diff_age_s: r.diff_age_s.unwrap_or(0.0).round(),
+                warning: 0,
+            }
+            .encode(),
+        )
     }
 
     /// The sentences of one epoch, in the order the receiver sends them.
@@ -172,6 +251,8 @@ impl Encoding {
             GnssFormat::Nmea => self.encode_nmea(r),
             GnssFormat::Novatel => self.encode_novatel(r),
             GnssFormat::Fpd => self.encode_fpd(r),
+            // written with each IMU sample (`encode_imu`)
+            GnssFormat::Chc => String::new(),
         }
     }
 

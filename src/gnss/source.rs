@@ -5,7 +5,7 @@
 
 use std::io::Read;
 
-use super::decoder::GnssDecoder;
+use super::decoder::{DecoderOutput, GnssDecoder};
 use crate::msg::GnssFix;
 use crate::record::{RawReader, RecordError};
 use crate::time::Stamp;
@@ -33,6 +33,15 @@ pub fn feed_chunk(decoder: &mut GnssDecoder, chunk: &Chunk, on_fix: &mut impl Fn
         Chunk::Bytes(stamp, bytes) => decoder.feed_fixes(*stamp, bytes, on_fix),
         Chunk::Quiet(now) => decoder.poll(*now, on_fix),
         Chunk::End(now) => decoder.flush(*now, &mut |_| {}, on_fix),
+    }
+}
+
+/// [`feed_chunk`], with the receiver's IMU samples among the fixes, in the stream's order.
+pub fn feed_chunk_all(decoder: &mut GnssDecoder, chunk: &Chunk, on_output: &mut impl FnMut(DecoderOutput)) {
+    match chunk {
+        Chunk::Bytes(stamp, bytes) => decoder.feed_all(*stamp, bytes, &mut |_| {}, on_output),
+        Chunk::Quiet(now) => decoder.poll(*now, &mut |f| on_output(DecoderOutput::Fix(f))),
+        Chunk::End(now) => decoder.flush_all(*now, &mut |_| {}, on_output),
     }
 }
 

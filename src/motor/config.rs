@@ -286,10 +286,10 @@ impl MotorConfig {
 mod tests {
     use super::*;
 
-    fn errors(c: &MotorConfig) -> Vec<&'static str> {
+    fn errors(c: &MotorConfig) -> Vec<String> {
         let mut e = Vec::new();
         c.validate(&mut e);
-        e.into_iter().map(|i| i.key).collect()
+        e.into_iter().map(|i| i.key.into_owned()).collect()
     }
 
     #[test]
@@ -303,7 +303,7 @@ mod tests {
     #[test]
     fn a_send_period_near_the_watchdog_is_refused() {
         let c = MotorConfig { send_period_ms: 600, ..MotorConfig::default() };
-        assert!(errors(&c).contains(&"motor.send_period_ms"));
+        assert!(errors(&c).iter().any(|k| k == "motor.send_period_ms"));
     }
 
     #[test]

@@ -195,16 +195,20 @@ pub struct OdometerWorker {
 struct OdometerStep {
     odometer: super::odometer::Odometer,
     resets: Receiver<nalgebra::Isometry3<f64>>,
+    /// Resets applied so far.
+    applied: u32,
 }
 
 impl Step<crate::msg::Scan, OdometerOutput> for OdometerStep {
     fn step(&mut self, scan: crate::msg::Scan) -> Option<OdometerOutput> {
         while let Ok(pose) = self.resets.try_recv() {
             self.odometer.reset(pose);
+            self.applied += 1;
         }
+        let resets = self.applied;
         Some(match self.odometer.process(&scan) {
-            Ok(p) => OdometerOutput::Pose(Box::new(p)),
-            Err(e) => OdometerOutput::Failed { stamp: scan.end, error: e.to_string() },
+            Ok(p) => OdometerOutput::Pose { pose: Box::new(p), resets },
+            Err(e) => OdometerOutput::Failed { stamp: scan.end, error: e.to_string(), resets },
         })
     }
 
@@ -213,11 +217,12 @@ impl Step<crate::msg::Scan, OdometerOutput> for OdometerStep {
     }
 }
 
-/// What the odometer thread sends: a pose, or why a scan gave none.
+/// What the odometer thread sends: a pose, or why a scan gave none; with either, how many resets it
+/// had applied before the scan.
 #[derive(Debug)]
 pub enum OdometerOutput {
-    Pose(Box<crate::msg::OdomPose>),
-    Failed { stamp: crate::time::Stamp, error: String },
+    Pose { pose: Box<crate::msg::OdomPose>, resets: u32 },
+    Failed { stamp: crate::time::Stamp, error: String, resets: u32 },
 }
 
 impl OdometerWorker {
@@ -227,7 +232,7 @@ impl OdometerWorker {
     /// odometer.
     pub fn spawn(odometer: super::odometer::Odometer, capacity: usize) -> std::io::Result<OdometerWorker> {
         let (resets, reset_rx) = bounded::<nalgebra::Isometry3<f64>>(4);
-        let worker = Worker::spawn("odometry", capacity, OdometerStep { odometer, resets: reset_rx })?;
+        let worker = Worker::spawn("odometry", capacity, OdometerStep { odometer, resets: reset_rx, applied: 0 })?;
         Ok(OdometerWorker { worker, resets })
     }
 

@@ -1,82 +1,85 @@
-//! The closed loop: the simulated vehicle driven by the navigator on its own estimate.
+//! The closed loop: the simulated vehicle driven by the navigation core on its own estimate.
 //!
 //! ```text
-//!  world + vehicle ─► twins ─ bytes ─► GNSS decoder ─ GnssFix ──┐
-//!                           └ datagrams ─► scan pipeline ─ Scan ─► odometer (after a fixed latency) ─ OdomPose ─┤
-//!                           └ IMU samples ───────────────────────────────────────────────────────────────────────┤
-//!                                                                      motor telemetry (track speeds) ──────────┤
-//!                                                                                                               ▼
-//!  vehicle ◄─ motor twin ◄─ KEYA CAN frames ◄─ drive machine ◄─ track speeds ◄─ navigator (localizer + tracker, 4 Hz)
+//!  world + vehicle ─► receiver twin (GNSS + its IMU) ─ serial bytes ─┐
+//!                  └► LiDAR twin ─ datagrams ──────────────────────────┤
+//!                                     motor telemetry (track speeds) ──┤
+//!                                                                      ▼
+//!                 nav::core::NavCore (decoder, scan pipeline, odometer, navigator) — the code `run` runs
+//!                                                                      │ track speeds, 4 Hz
+//!  vehicle ◄─ motor twin ◄─ KEYA CAN frames ◄─ drive machine ◄────────┘
 //! ```
 //!
-//! The devices are the twins of `simulate`, and everything after their bytes is the code the vehicle
-//! runs: the decoders, the scan pipeline, the odometer, the localizer and the tracker of
-//! [`Navigator`], the drive machine speaking KEYA to the motor twin, whose commanded speeds move the
-//! vehicle. The truth is used for nothing but scoring.
+//! The devices are the twins of `simulate`, and everything after their bytes is the core the
+//! vehicle runs ([`NavCore`]): the GNSS decoder (its fixes and its IMU sentences), the scan
+//! pipeline, the odometer, the localizer and the tracker, the drive machine speaking KEYA to the
+//! motor twin, whose commanded speeds move the vehicle. The navigator knows only its configuration
+//! (`Config`, what an installer measured); the scenario's truth is used for nothing but the world
+//! and the scoring.
 //!
-//! Deterministic: one loop at 100 Hz on simulated time; the odometer runs in the loop, and its pose
-//! of a scan becomes available `odometer_latency` after the scan's last point (whatever the CPU
-//! took), so the same scenario, seed and method give the same run. The odometer's reset (an
-//! [`Action`] of the localizer) applies to the first scan processed after it was asked for, as on the
-//! vehicle.
+//! Deterministic: one loop at 100 Hz on simulated time; every input reaches the core at its own
+//! stamp, in stamp order, once the loop's time has reached it (the receiver's bytes come a latency
+//! after their epoch); the odometer runs in the core, and its pose of a scan becomes available
+//! `odometer_latency` after the scan's last point whatever the CPU took ([`Schedule::Simulated`]),
+//! so the same scenario, seed and configuration give the same run. With `record`, the run writes
+//! what the core took as `run --record` does ([`crate::nav::journal`]), and `replay` of it makes
+//! the same decisions.
 //!
 //! A method that does not read the LiDAR (`gnss_ins_akf`) runs without the LiDAR twin: its packets
 //! would change nothing but the run time.
 
-use nalgebra::Isometry3;
 use serde::Serialize;
-use std::collections::VecDeque;
+use std::net::Ipv4Addr;
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use super::gnss::EpochOutput;
-use super::imu::{ImuErrorProfile, ImuOutput, ImuTwin};
-use super::run::{Rig, STEP, SimError, driver_config, sub_seed};
+use super::gnss::ReceiverEvent;
+use super::run::{Rig, STEP, SimError};
 use super::scenario::Scenario;
 use super::truth::TruthBuffer;
 use super::world::Sky;
 use crate::config::Config;
 use crate::control::route::RouteCursor;
-use crate::fusion::{Action, LocEvent, Localizer, LocalizerCounts, Method};
+use crate::fusion::{LocEvent, LocalizerCounts, Method};
 use crate::geo::Pose2;
-use crate::gnss::GnssDecoder;
-use crate::lidar::LidarModel;
-use crate::lidar::pipeline::{Datagram, ScanPipeline};
+use crate::gnss::source::Chunk;
+use crate::lidar::pipeline::Datagram;
 use crate::lidar::sim::LidarPacket;
 use crate::motor::SpeedScale;
 use crate::motor::machine::{DriveMachine, Timing};
 use crate::motor::protocol::KeyaProtocol;
 use crate::motor::sim::KeyaTwin;
-use crate::msg::{GnssFix, NavPose, Scan, TrackSpeeds};
-use crate::nav::{NavCounts, NavMode, Navigator, Refusal};
-use crate::odometry::odometer::Odometer;
+use crate::msg::{NavPose, TrackSpeeds};
+use crate::nav::core::{NavCore, Schedule};
+use crate::nav::journal::{DECISIONS, EVENTS, GNSS_RAW, INPUTS, Input, Item, Journal, LIDAR_PCAP, Writers};
+use crate::nav::{NavCounts, NavMode, Refusal};
+use crate::record::atomic::{AtomicFile, write_atomic};
+use crate::record::{MANIFEST, Manifest};
 use crate::time::{Stamp, TimeBase};
 
 /// How a closed-loop run is set up.
 #[derive(Debug, Clone)]
 pub struct LoopSettings {
-    pub method: Method,
     /// Scan end → odometer pose available.
     pub odometer_latency: Duration,
     /// Simulated time at most (s); 0: the scenario's `duration_s`, or until the route is done.
     pub max_duration_s: f64,
+    /// Record what the core took into this folder, as `run --record` does.
+    pub record: Option<PathBuf>,
 }
 
-/// The vehicle's configuration for a scenario's vehicle and one method: `simulate`'s, with the
-/// localizer's IMU noise from the scenario's IMU (what its datasheet would say). The `paper` method
-/// drives with the paper's PID gains (its §2.3): the paper's system as a whole. Its poses are the
-/// latest fix or scan as they come, 50–150 ms old; our tuned gains, made for a pose carried to the
-/// present, let the chassis weave on them.
-pub fn loop_config(s: &Scenario, method: Method) -> Config {
-    let mut c = driver_config(s);
+/// The navigator's configuration for one method: `navigator` (what the installer measured) with the
+/// method, the route's speed, and for the `paper` method the paper's PID gains (its §2.3: the
+/// paper's system as a whole; its poses are the latest fix or scan as they come, 50–150 ms old, and
+/// our gains, made for a pose carried to the present, let the chassis weave on them).
+pub fn loop_config(navigator: &Config, s: &Scenario, method: Method) -> Config {
+    let mut c = navigator.clone();
     c.localizer.method = method;
+    // the mission: the route and the speed to drive it at
+    c.path.cruise_speed_mps = s.route.speed_mps;
     if method == Method::Paper {
         c.control.preset = crate::control::pid::PidPreset::Paper;
     }
-    let imu = ImuErrorProfile::of(s.imu.profile);
-    c.localizer.gyro_arw_deg_per_sqrt_h = imu.gyro_arw_deg_per_sqrt_h;
-    c.localizer.gyro_bias_deg_per_h = imu.gyro_turn_on_bias_deg_per_h.max(imu.gyro_bias_instability_deg_per_h);
-    c.localizer.akf_accel_vrw_mps_per_sqrt_h = imu.accel_vrw_mps_per_sqrt_h;
-    c.localizer.akf_accel_bias_mps2 = imu.accel_turn_on_bias_mps2.max(imu.accel_bias_instability_mps2);
     c
 }
 
@@ -121,6 +124,12 @@ pub struct LoopRun {
     pub scans_failed: u64,
     pub gnss_epochs: u64,
     pub wrong_fix_epochs: u64,
+    /// Samples of the receiver's IMU (its line carries them at its output rate, a mean of several).
+    pub imu_samples: u64,
+    /// IMU sentences the navigator took from the receiver's line.
+    pub imu_used: u64,
+    /// What the navigator learnt of its vehicle's calibration by the end.
+    pub calibration: Option<crate::fusion::Calibration>,
     /// Time the odometer took per scan (not part of any report: it depends on the machine).
     #[serde(skip)]
     pub odometer_ms: Vec<f64>,
@@ -150,70 +159,86 @@ impl FrameMap {
     }
 }
 
-/// The odometer in the loop: scans wait `latency` after their end, then are processed in order.
-struct SyncOdometer {
-    odometer: Odometer,
-    queue: VecDeque<Scan>,
-    latency: Duration,
-    reset: Option<Isometry3<f64>>,
-    failed: u64,
-    processed: u64,
-    ms: Vec<f64>,
+/// An input from a twin, waiting for the loop's time to reach its stamp.
+enum Arrival {
+    Gnss(Vec<u8>),
+    /// Its payload.
+    Datagram {
+        dst_port: u16,
+        payload: Vec<u8>,
+    },
 }
 
-impl SyncOdometer {
-    fn due(&mut self, now: Stamp, out: &mut Vec<crate::msg::OdomPose>) {
-        while self.queue.front().is_some_and(|s| s.end.saturating_add(self.latency) <= now) {
-            let Some(scan) = self.queue.pop_front() else { break };
-            if let Some(pose) = self.reset.take() {
-                self.odometer.reset(pose);
-            }
-            let started = Instant::now();
-            let result = self.odometer.process(&scan);
-            self.ms.push(started.elapsed().as_secs_f64() * 1e3);
-            self.processed += 1;
-            match result {
-                Ok(mut pose) => {
-                    // the pose is for the scan's end; it is known only now
-                    pose.stamp = scan.end;
-                    if pose.predicted_only {
-                        self.failed += 1;
-                    }
-                    out.push(pose);
-                }
-                Err(e) => {
-                    self.failed += 1;
-                    tracing::debug!("odometer: {e}");
-                }
-            }
+/// A run's recording: the journal into files written beside their place.
+struct Recording {
+    dir: PathBuf,
+    journal: Journal<AtomicFile>,
+}
+
+impl Recording {
+    fn start(dir: &Path, time_base: TimeBase, config: &Config, route_geojson: &str) -> Result<Recording, SimError> {
+        let out = |e: crate::record::atomic::OutputError| SimError::Output(e);
+        std::fs::create_dir_all(dir).map_err(|source| SimError::Io { path: dir.to_owned(), source })?;
+        let file = |name: &str| AtomicFile::create(&dir.join(name)).map_err(out);
+        let writers = Writers {
+            gnss: file(GNSS_RAW)?,
+            lidar: file(LIDAR_PCAP)?,
+            inputs: file(INPUTS)?,
+            decisions: file(DECISIONS)?,
+            events: file(EVENTS)?,
+        };
+        let source = "orchard-nav experiment";
+        let journal = Journal::new(writers, time_base, source, Ipv4Addr::LOCALHOST).map_err(SimError::Config)?;
+        let manifest = Manifest::new(time_base, source, &[("gnss", GNSS_RAW), ("lidar", LIDAR_PCAP)]);
+        write_atomic(&dir.join(MANIFEST), manifest.to_json().as_bytes()).map_err(out)?;
+        write_atomic(&dir.join(RECORDED_CONFIG), toml::to_string(config).unwrap_or_default().as_bytes())
+            .map_err(out)?;
+        write_atomic(&dir.join(RECORDED_ROUTE), route_geojson.as_bytes()).map_err(out)?;
+        Ok(Recording { dir: dir.to_owned(), journal })
+    }
+
+    fn write(&mut self, item: Item) -> Result<(), SimError> {
+        let dir = &self.dir;
+        self.journal.write(item).map_err(|e| SimError::Config(format!("{}: {e}", dir.display())))
+    }
+
+    fn finish(self) -> Result<(), SimError> {
+        let dir = self.dir;
+        let w = self.journal.finish().map_err(|e| SimError::Config(format!("{}: {e}", dir.display())))?;
+        for f in [w.gnss, w.lidar, w.inputs, w.decisions, w.events] {
+            f.commit()?;
         }
+        Ok(())
     }
 }
 
-/// Runs `s` in closed loop with `settings`.
+/// The configuration and the route a recorded run drove, beside its recording (what `replay` is
+/// given: `--config` and `--route`).
+pub const RECORDED_CONFIG: &str = "config.toml";
+pub const RECORDED_ROUTE: &str = "route.geojson";
+
+/// Runs `s` in closed loop with the navigator configured by `config` (see [`loop_config`]).
 pub fn run_closed_loop(
     s: &Scenario,
+    config: &Config,
     settings: &LoopSettings,
     progress: &mut dyn FnMut(&LoopProgress),
 ) -> Result<LoopRun, SimError> {
     let wall = Instant::now();
-    let config = loop_config(s, settings.method);
+    let method = config.localizer.method;
     let Rig { world, route, geo_route, mut vehicle, mut lidar, mut gnss } = Rig::build(s)?;
-    let mut imu = ImuTwin::new(&s.imu, &world, s.vehicle.imu_position(), sub_seed(s.seed, 4))?;
-    let uses_lidar = settings.method.uses_lidar();
-    let time_base = TimeBase::from_unix_s(s.start_unix_s);
-    let localizer = Localizer::new(&config.localizer, &config.vehicle, config.geo.zone.0, time_base);
-    let mut nav = Navigator::new(localizer, geo_route, &s.name, &config.vehicle, &config.path, &config.control);
-    let mut decoder = GnssDecoder::new(&config.gnss);
-    let mut pipeline = ScanPipeline::new(&config.lidar, Some(LidarModel::Rs16)).map_err(SimError::Config)?;
-    let mut odometer = SyncOdometer {
-        odometer: Odometer::new(config.odometry.odometer_params(), Isometry3::identity()),
-        queue: VecDeque::new(),
-        latency: settings.odometer_latency,
-        reset: None,
-        failed: 0,
-        processed: 0,
-        ms: Vec::new(),
+    let uses_lidar = method.uses_lidar();
+    let time_base = TimeBase::from_unix_s(s.start_unix_s).unwrap_or(TimeBase { unix_ns_at_zero: 0 });
+    let route_geojson = geo_route.to_geojson(serde_json::json!({ "name": s.name, "length_m": route.length_m() }));
+    // the navigator drives the route as its file says it (to the file's precision), so that a
+    // replay given the file drives the same one
+    let geo_route = crate::control::waypoints::GeoRoute::from_geojson(&route_geojson, RECORDED_ROUTE)
+        .map_err(|e| SimError::Navigation(e.to_string()))?;
+    let schedule = Schedule::Simulated { odometer_latency: settings.odometer_latency };
+    let mut core = NavCore::new(config, geo_route, &s.name, Some(time_base), schedule).map_err(SimError::Config)?;
+    let mut recording = match &settings.record {
+        Some(dir) => Some(Recording::start(dir, time_base, config, &route_geojson)?),
+        None => None,
     };
     let mut machine = DriveMachine::new(
         KeyaProtocol::from_config(&config.motor),
@@ -238,7 +263,7 @@ pub fn run_closed_loop(
     let mut run = LoopRun {
         scenario: s.name.clone(),
         seed: s.seed,
-        method: settings.method,
+        method,
         outcome: NavMode::WaitingForFrame,
         simulated_s: 0.0,
         route_length_m,
@@ -252,6 +277,9 @@ pub fn run_closed_loop(
         scans_failed: 0,
         gnss_epochs: 0,
         wrong_fix_epochs: 0,
+        imu_samples: 0,
+        imu_used: 0,
+        calibration: None,
         odometer_ms: Vec::new(),
         wall_s: 0.0,
     };
@@ -260,8 +288,25 @@ pub fn run_closed_loop(
     let mut cursor = RouteCursor::default();
     let mut wrong_fix = false;
     let mut command_to_vehicle = TrackSpeeds::ZERO;
-    let mut final_since: Option<u64> = None;
-    let (mut fixes, mut scans, mut poses, mut frames) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut last_answers = 0u64;
+    let mut arrivals: Vec<(Stamp, u64, Arrival)> = Vec::new();
+    let mut seq = 0u64;
+    let mut frames = Vec::new();
+    // what the core did by itself up to a time: recorded, its odometer steps timed
+    let poll = |core: &mut NavCore, t: Stamp, rec: &mut Option<Recording>, ms: &mut Vec<f64>| {
+        let started = Instant::now();
+        let taken = core.poll_until(t);
+        let scans = taken.iter().filter(|i| matches!(i, Input::Odom { .. })).count();
+        if scans > 0 {
+            ms.push(started.elapsed().as_secs_f64() * 1e3 / scans as f64);
+        }
+        if let Some(r) = rec.as_mut() {
+            for i in taken {
+                r.write(Item::Input(i))?;
+            }
+        }
+        Ok::<(), SimError>(())
+    };
     for k in 0u64.. {
         let t = Stamp(k * STEP.as_nanos() as u64);
         if t.as_secs_f64() > max_s + 1e-9 {
@@ -279,31 +324,42 @@ pub fn run_closed_loop(
         // the devices
         if uses_lidar {
             lidar.run_until(t, &pose_at, &mut |p: LidarPacket| {
-                let d = Datagram { stamp: p.stamp, src: None, dst_port: p.dst_port, payload: p.payload.to_vec() };
-                if let Some(scan) = pipeline.push(&d) {
-                    scans.push(scan);
-                }
+                seq += 1;
+                arrivals.push((p.stamp, seq, Arrival::Datagram { dst_port: p.dst_port, payload: p.payload.to_vec() }));
             })?;
-            for scan in scans.drain(..) {
-                run.scans += 1;
-                odometer.queue.push_back(scan);
+        }
+        gnss.run_line_until(&world, t, &pose_at, &mut |event| match event {
+            ReceiverEvent::Epoch(e) => {
+                run.gnss_epochs += 1;
+                wrong_fix = e.wrong_fix;
+                run.wrong_fix_epochs += u64::from(e.wrong_fix);
             }
-        }
-        gnss.run_until(&world, t, &pose_at, &mut |e: &EpochOutput| {
-            run.gnss_epochs += 1;
-            wrong_fix = e.wrong_fix;
-            run.wrong_fix_epochs += u64::from(e.wrong_fix);
-            decoder.feed_fixes(e.stamp, &e.bytes, &mut |f: GnssFix| fixes.push(f));
+            ReceiverEvent::Bytes { stamp, bytes } => {
+                seq += 1;
+                arrivals.push((stamp, seq, Arrival::Gnss(bytes.to_vec())));
+            }
+            ReceiverEvent::Imu(_) => run.imu_samples += 1,
         })?;
-        decoder.poll(t, &mut |f: GnssFix| fixes.push(f));
-        for f in fixes.drain(..) {
-            nav.handle_fix(&f).map_err(|e| SimError::Navigation(e.to_string()))?;
-        }
-        imu.run_until(t, &pose_at, &mut |o: &ImuOutput| nav.handle_imu(&o.sample));
-        if uses_lidar {
-            odometer.due(t, &mut poses);
-            for p in poses.drain(..) {
-                nav.handle_odom(&p);
+        // every input whose time has come, in the order of its stamp
+        arrivals.sort_by_key(|(stamp, seq, _)| (*stamp, *seq));
+        let due = arrivals.partition_point(|(stamp, ..)| *stamp <= t);
+        for (stamp, _, arrival) in arrivals.drain(..due) {
+            poll(&mut core, stamp, &mut recording, &mut run.odometer_ms)?;
+            let at = core.admit(stamp);
+            match arrival {
+                Arrival::Gnss(bytes) => {
+                    core.gnss(&Chunk::Bytes(at, bytes.clone())).map_err(|e| SimError::Navigation(e.to_string()))?;
+                    if let Some(r) = recording.as_mut() {
+                        r.write(Item::Gnss(at, bytes))?;
+                    }
+                }
+                Arrival::Datagram { dst_port, payload } => {
+                    let d = Datagram { stamp: at, src: None, dst_port, payload };
+                    core.datagram(&d);
+                    if let Some(r) = recording.as_mut() {
+                        r.write(Item::Datagram(d))?;
+                    }
+                }
             }
         }
 
@@ -320,21 +376,37 @@ pub fn run_closed_loop(
             machine.handle(t, &heartbeat);
         }
         command_to_vehicle = twin.report().tracks;
-        if let [Some(l), Some(r)] = machine.status().telemetry.track_mps {
-            nav.handle_tracks(t, TrackSpeeds { left_mps: l, right_mps: r });
+        let status = machine.status();
+        let answers = status.counters.replies + status.counters.heartbeats;
+        if answers != last_answers
+            && let [Some(l), Some(r)] = status.telemetry.track_mps
+        {
+            // what the driver measured, as the motor thread hands it over: when an answer brings it
+            last_answers = answers;
+            poll(&mut core, t, &mut recording, &mut run.odometer_ms)?;
+            let at = core.admit(t);
+            core.tracks(at, TrackSpeeds { left_mps: l, right_mps: r });
+            if let Some(rec) = recording.as_mut() {
+                rec.write(Item::Input(Input::Tracks { t_ns: at.as_nanos(), left_mps: l, right_mps: r }))?;
+            }
         }
 
         // the 4 Hz loop
         if k % control_every == 0 {
-            let tick = nav.tick(t);
+            poll(&mut core, t, &mut recording, &mut run.odometer_ms)?;
+            let now = core.admit(t);
+            let tick = core.tick(now);
             machine.set_command(tick.command, t);
-            for action in nav.take_actions() {
-                let Action::ResetOdometer { pose, .. } = action;
-                odometer.reset = Some(pose);
+            if let Some(rec) = recording.as_mut() {
+                rec.write(Item::Input(Input::Tick { t_ns: now.as_nanos() }))?;
+                rec.write(Item::Decision(tick.decision.to_line()))?;
+                for e in &tick.events {
+                    rec.write(Item::Event(serde_json::to_string(e).unwrap_or_default()))?;
+                }
             }
-            run.events.extend(nav.take_events());
+            run.events.extend(tick.events.iter().copied());
             if map.is_none()
-                && let Some(frame) = nav.localizer().frame()
+                && let Some(frame) = core.navigator().localizer().frame()
             {
                 map = Some(FrameMap { world: world.frame, nav: frame.frame });
             }
@@ -354,8 +426,8 @@ pub fn run_closed_loop(
                     t_s: t.as_secs_f64(),
                     truth: truth_nav,
                     estimate: tick.pose.clone(),
-                    mode: tick.mode,
-                    refused: tick.refused,
+                    mode: tick.decision.mode,
+                    refused: tick.decision.refused,
                     command: tick.command,
                     error_m,
                     under_net: world.sky(pose.position.x, pose.position.y) == Sky::UnderNet,
@@ -364,24 +436,29 @@ pub fn run_closed_loop(
                     wrong_fix,
                 });
             }
-            run.outcome = tick.mode;
-            if tick.mode.is_final() {
-                final_since.get_or_insert(k);
+            run.outcome = tick.decision.mode;
+            run.simulated_s = (t.as_secs_f64() * 1e3).round() / 1e3;
+            // the route done (or abandoned) and the stop on the tracks
+            if tick.done {
+                break;
             }
         }
         if k % 1000 == 0 {
             progress(&LoopProgress { simulated_s: t.as_secs_f64(), progress_m: run.progress_m, route_length_m });
         }
         run.simulated_s = (t.as_secs_f64() * 1e3).round() / 1e3;
-        // once the route is done (or abandoned), one more second for the stop to reach the tracks
-        if final_since.is_some_and(|f| k >= f + 100) {
-            break;
-        }
     }
+    if let Some(r) = recording {
+        r.finish()?;
+    }
+    let nav = core.navigator();
     run.nav = nav.counts();
     run.localizer = nav.localizer().counts();
-    run.scans_failed = odometer.failed;
-    run.odometer_ms = odometer.ms;
+    run.calibration = nav.localizer().calibration();
+    let counts = core.counts();
+    run.scans = counts.scans;
+    run.scans_failed = counts.odometer_failures + counts.odometer_predicted;
+    run.imu_used = counts.imu_samples;
     run.wall_s = wall.elapsed().as_secs_f64();
     Ok(run)
 }

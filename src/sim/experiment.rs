@@ -29,9 +29,11 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use super::closed_loop::{LoopProgress, LoopRun, LoopSettings, TickSample, run_closed_loop};
+use super::calibration::InstallErrors;
+use super::closed_loop::{LoopProgress, LoopRun, LoopSettings, TickSample, loop_config, run_closed_loop};
 use super::run::SimError;
 use super::scenario::Scenario;
+use crate::config::Config;
 use crate::eval::metrics::ErrorStats;
 use crate::eval::svg::{Panel, Series, Style, render};
 use crate::eval::tum::{TumPose, line as tum_line};
@@ -56,6 +58,10 @@ pub struct RunSpec {
     pub label: String,
     pub scenario: Scenario,
     pub method: Method,
+    /// What the navigator is told (`--config`, the scenario's `[navigator]`, or the defaults).
+    pub navigator: Config,
+    /// Where to record what the core took, if anywhere.
+    pub record: Option<PathBuf>,
 }
 
 impl RunSpec {
@@ -97,6 +103,10 @@ pub struct RunMetrics {
     pub fixes_rejected: usize,
     pub scans: u64,
     pub scans_failed: u64,
+    /// The vehicle against its configuration (truth − configuration), and what the navigator
+    /// learnt of it.
+    pub install: InstallErrors,
+    pub learnt: Option<crate::fusion::Calibration>,
 }
 
 #[derive(Debug, Clone, Copy, Default, Serialize)]
@@ -126,7 +136,8 @@ fn share(samples: &[&TickSample]) -> Option<f64> {
 }
 
 impl RunMetrics {
-    pub fn of(label: &str, run: &LoopRun) -> RunMetrics {
+    /// The metrics of `run`, made on the vehicle `install` says.
+    pub fn of(label: &str, run: &LoopRun, install: InstallErrors) -> RunMetrics {
         let all: Vec<&TickSample> = run.samples.iter().collect();
         let net: Vec<&TickSample> = all.iter().copied().filter(|s| s.under_net).collect();
         let out: Vec<&TickSample> =
@@ -193,6 +204,8 @@ impl RunMetrics {
             fixes_rejected: count(|e| matches!(e, crate::fusion::LocEvent::FixRejected { .. })),
             scans: run.scans,
             scans_failed: run.scans_failed,
+            install,
+            learnt: run.calibration,
         }
     }
 }
@@ -221,9 +234,10 @@ pub fn run_all(
                 loop {
                     let i = next.fetch_add(1, Ordering::Relaxed);
                     let Some(spec) = specs.get(i) else { break };
-                    let settings = LoopSettings { method: spec.method, ..settings.clone() };
+                    let settings = LoopSettings { record: spec.record.clone(), ..settings.clone() };
                     let name = spec.dir_name();
-                    let result = run_closed_loop(&spec.scenario, &settings, &mut |p| {
+                    let config = loop_config(&spec.navigator, &spec.scenario, spec.method);
+                    let result = run_closed_loop(&spec.scenario, &config, &settings, &mut |p| {
                         progress(&RunProgress { index: i, of: specs.len(), name: name.clone(), progress: *p });
                     });
                     if let Ok(mut r) = results.lock() {
@@ -404,6 +418,51 @@ pub fn report_md(metrics: &[RunMetrics], title: &str) -> String {
             m.scans_failed,
             m.scans,
         );
+    }
+    let learnt: Vec<_> = metrics.iter().filter_map(|m| m.learnt.map(|l| (m, l))).collect();
+    if !learnt.is_empty() {
+        let _ = writeln!(md, "\n## What the navigator learnt of its vehicle\n");
+        let _ = writeln!(
+            md,
+            "The vehicle against its configuration (true − configured) beside what the filter estimated by the end, ± its σ.\n"
+        );
+        let _ = writeln!(
+            md,
+            "| scenario | seed | LiDAR yaw: true / learnt (°) | antenna x, y: true / learnt (cm) | LiDAR x, y: true / learnt (cm) | track gauge (true ÷ configured) / turn over the tracks' learnt | speed over the tracks' learnt |"
+        );
+        let _ = writeln!(md, "|---|---|---|---|---|---|---|");
+        let cm = |v: [[f64; 2]; 2]| {
+            format!(
+                "{:+.1} ± {:.1}, {:+.1} ± {:.1}",
+                100.0 * v[0][0],
+                100.0 * v[1][0],
+                100.0 * v[0][1],
+                100.0 * v[1][1]
+            )
+        };
+        for (m, l) in learnt {
+            let i = &m.install;
+            let _ = writeln!(
+                md,
+                "| {} | {} | {:+.2} / {:+.2} ± {:.2} | {:+.1}, {:+.1} / {} | {:+.1}, {:+.1} / {} | {:.3} / {:.3} ± {:.3} | {:.4} ± {:.4} |",
+                m.label,
+                m.seed,
+                i.lidar_rotation_deg[2],
+                l.lidar_yaw_deg[0],
+                l.lidar_yaw_deg[1],
+                100.0 * i.antenna_position_m[0],
+                100.0 * i.antenna_position_m[1],
+                cm(l.antenna_m),
+                100.0 * i.lidar_position_m[0],
+                100.0 * i.lidar_position_m[1],
+                cm(l.lidar_m),
+                1.0 + i.gauge,
+                l.track_turn_scale[0],
+                l.track_turn_scale[1],
+                l.track_speed_scale[0],
+                l.track_speed_scale[1],
+            );
+        }
     }
     md
 }

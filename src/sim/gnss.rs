@@ -56,11 +56,15 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
+use std::collections::VecDeque;
+
+use super::imu::{ImuOutput, ImuTwin};
 use super::scenario::GnssSimSpec;
 use super::vehicle::Pose3;
 use super::world::{Sky, World};
 use crate::geo::{GeoError, GeoPoint, Pose2};
-use crate::gnss::sim::{ATTITUDE_SIGMA_DEG, Encoding, Report, Solution, epoch_time};
+use crate::gnss::imu::{G_MPS2, SignedAxis};
+use crate::gnss::sim::{ATTITUDE_SIGMA_DEG, Encoding, EpochTime, ImuReport, Report, Solution, epoch_time};
 use crate::msg::FixQuality;
 use crate::time::Stamp;
 
@@ -149,7 +153,76 @@ pub enum GnssSimError {
     Rate(f64),
     #[error("baud rate {0}: too slow for any receiver")]
     Baud(u32),
+    #[error(
+        "the receiver's sentences need {bytes_per_s:.0} bytes/s, {percent:.0} % of a {baud} baud line (at most 90 %): raise [gnss] baud or lower [imu] output_hz or [gnss] rate_hz"
+    )]
+    LineBudget { bytes_per_s: f64, percent: f64, baud: u32 },
+    #[error("[imu] output_hz {output_hz}: not a whole fraction of [imu] rate_hz {rate_hz}")]
+    ImuOutputRate { output_hz: f64, rate_hz: f64 },
 }
+
+/// What the receiver's serial line carries.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ReceiverEvent<'a> {
+    /// An epoch; with a format that writes its own sentences, when they have left the line (its
+    /// `stamp` is then the last byte's receive time), else when it is computed.
+    Epoch(&'a EpochOutput),
+    /// A sample of the receiver's IMU (what the IMU twin measured).
+    Imu(&'a ImuOutput),
+    /// Bytes that left the line, `stamp` the receive time of their last byte.
+    Bytes { stamp: Stamp, bytes: &'a [u8] },
+}
+
+/// A sentence waiting for the line.
+#[derive(Debug, Clone)]
+struct Pending {
+    ready: Stamp,
+    seq: u64,
+    bytes: Vec<u8>,
+    epoch: Option<Box<EpochOutput>>,
+}
+
+/// The receiver's IMU: the twin measuring the truth, and the output it makes of its samples.
+#[derive(Debug, Clone)]
+struct ReceiverImu {
+    twin: ImuTwin,
+    /// Samples averaged into one sentence; `None`: the receiver sends none.
+    every: Option<u32>,
+    sum_gyro: [f64; 3],
+    sum_accel: [f64; 3],
+    count: u32,
+    /// The receiver's axes as the vehicle's (`[imu] axes`).
+    axes: [SignedAxis; 3],
+    latency: ChaCha8Rng,
+}
+
+/// The epoch's errors, held until the next: what `$GPCHC` reports between epochs, the solution of
+/// the latest carried to the sample's time.
+#[derive(Debug, Clone, Copy)]
+struct Held {
+    report: Report,
+    error_m: [f64; 3],
+    heading_error_deg: f64,
+    attitude_noise_deg: [f64; 2],
+    velocity_error_mps: [f64; 3],
+}
+
+/// The truth at the antenna at one time.
+struct AntennaTruth {
+    p: Vector3<f64>,
+    position: GeoPoint,
+    heading_deg: f64,
+    height_m: f64,
+    velocity_enu_mps: [f64; 3],
+}
+
+/// Latency of an IMU sentence (ms): from the sample to the first byte on the line.
+const IMU_LATENCY_MS: f64 = 2.0;
+const IMU_LATENCY_JITTER_MS: f64 = 1.0;
+/// The IMU's temperature in its sentences.
+const IMU_TEMPERATURE_C: f64 = 40.0;
+/// Share of the line's capacity the receiver's output may use.
+const MAX_LINE_LOAD: f64 = 0.9;
 
 /// A first-order Gauss–Markov process: x ← φx + σ√(1 − φ²)·w, φ = e^(−dt/τ); stationary σ.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -311,6 +384,10 @@ pub struct ReceiverTwin {
     heading_bias_deg: f64,
     satellite_offset: f64,
     line_free: Stamp,
+    imu: Option<ReceiverImu>,
+    pending: VecDeque<Pending>,
+    seq: u64,
+    held: Option<Held>,
 }
 
 impl ReceiverTwin {
@@ -324,7 +401,8 @@ impl ReceiverTwin {
     /// at `start_unix_s` (UTC) and the default wiring ([`ReceiverOptions`]). It starts RTK fixed, as
     /// after an initialisation in the open; started under a net it loses the fix after the loss delay.
     pub fn new(spec: &GnssSimSpec, antenna_m: [f64; 3], seed: u64, start_unix_s: f64) -> Result<Self, GnssSimError> {
-        Self::with_options(spec, antenna_m, seed, start_unix_s, ReceiverOptions::default())
+        let options = ReceiverOptions { baud: spec.baud, ..ReceiverOptions::default() };
+        Self::with_options(spec, antenna_m, seed, start_unix_s, options)
     }
 
     pub fn with_options(
@@ -380,7 +458,77 @@ impl ReceiverTwin {
             heading_bias_deg: 0.0,
             satellite_offset: 0.0,
             line_free: Stamp::ZERO,
+            imu: None,
+            pending: VecDeque::new(),
+            seq: 0,
+            held: None,
         })
+    }
+
+    /// Puts the receiver's IMU in the receiver: `twin` measures, and `output_hz` times a second the
+    /// mean of its samples goes out on the line (`$GTIMU`, or `$GPCHC` with the solution), in the
+    /// receiver's `axes` (0: the receiver sends none). Refused when the line cannot carry it with the
+    /// epochs ([`Self::line_load`]).
+    pub fn attach_imu(
+        &mut self,
+        twin: ImuTwin,
+        output_hz: f64,
+        axes: [SignedAxis; 3],
+        seed: u64,
+    ) -> Result<(), GnssSimError> {
+        let rate_hz = 1e9 / twin.period().as_nanos() as f64;
+        let every = rate_hz / output_hz;
+        let whole = every >= 1.0 - 1e-9 && (every - every.round()).abs() < 1e-6;
+        if !(output_hz == 0.0 || (output_hz.is_finite() && output_hz > 0.0 && whole)) {
+            return Err(GnssSimError::ImuOutputRate { output_hz, rate_hz });
+        }
+        self.imu = Some(ReceiverImu {
+            twin,
+            every: (output_hz > 0.0).then(|| every.round() as u32),
+            sum_gyro: [0.0; 3],
+            sum_accel: [0.0; 3],
+            count: 0,
+            axes,
+            latency: stream(seed, 6),
+        });
+        let (bytes_per_s, capacity) = self.line_load(output_hz);
+        if bytes_per_s > MAX_LINE_LOAD * capacity {
+            return Err(GnssSimError::LineBudget {
+                bytes_per_s,
+                percent: 100.0 * bytes_per_s / capacity,
+                baud: self.options.baud,
+            });
+        }
+        Ok(())
+    }
+
+    /// The bytes per second the receiver's sentences need (its epochs at their rate, its IMU
+    /// sentences at `imu_hz`, each as long as a typical one in the orchard) and the line's capacity
+    /// (10 bits a byte).
+    pub fn line_load(&self, imu_hz: f64) -> (f64, f64) {
+        let time = epoch_time(1_715_679_000_000);
+        let report = Report {
+            solution: Solution::RtkFixed,
+            time,
+            position: GeoPoint::new(-40.178_612_345, -116.449_712_345),
+            height_m: -130.512,
+            sigma_m: [0.0085, 0.0091, 0.0203],
+            heading_deg: 359.987,
+            heading_sigma_deg: 0.15,
+            pitch_deg: -10.123,
+            roll_deg: -10.456,
+            velocity_enu_mps: [-0.2931, -0.0612, -0.0012],
+            satellites: 24,
+            hdop: 0.55,
+            diff_age_s: Some(1.3),
+        };
+        let imu =
+            ImuReport { time, gyro_dps: [-10.1234; 3], accel_g: [-0.0123, -0.0045, -0.9987], temperature_c: 40.0 };
+        let epoch = self.encoding.encode(&report).len() as f64 * self.spec.rate_hz;
+        let imu_bytes = self.encoding.encode_imu(Some(&report), &imu).map_or(0, |s| s.len());
+        let sends = self.imu.as_ref().is_some_and(|i| i.every.is_some());
+        let sentences = if sends { imu_bytes as f64 * imu_hz } else { 0.0 };
+        (epoch + sentences, f64::from(self.options.baud) / BITS_PER_BYTE)
     }
 
     /// The period between epochs.
@@ -393,9 +541,10 @@ impl ReceiverTwin {
         Stamp(self.next_epoch.saturating_mul(self.period_ns))
     }
 
-    /// Every epoch at or before `until` not produced yet, in order: the bytes with their receive
-    /// time and what the twin knows about them. `pose_at` is asked only for times at or before each
-    /// epoch. Returns the number of epochs produced.
+    /// Every epoch at or before `until` not produced yet, in order, with its bytes and their receive
+    /// time (the receiver without its IMU: [`Self::run_line_until`] gives everything the line
+    /// carries). `pose_at` is asked only for times at or before each epoch. Returns the number of
+    /// epochs produced.
     pub fn run_until(
         &mut self,
         world: &World,
@@ -404,13 +553,190 @@ impl ReceiverTwin {
         out: &mut dyn FnMut(&EpochOutput),
     ) -> Result<usize, GnssSimError> {
         let mut produced = 0;
-        while self.next_epoch() <= until {
-            let output = self.epoch(world, self.next_epoch(), pose_at)?;
-            self.next_epoch += 1;
-            produced += 1;
-            out(&output);
-        }
+        self.run_line_until(world, until, pose_at, &mut |e| {
+            if let ReceiverEvent::Epoch(e) = e {
+                produced += 1;
+                out(e);
+            }
+        })?;
         Ok(produced)
+    }
+
+    /// Everything the receiver does up to `until`, in time order: its epochs and its IMU's samples
+    /// measured, and the sentences they make put on the serial line, first ready first sent, each
+    /// waiting for the one before it to leave (10 bits a byte at the baud rate). A sentence leaves
+    /// once it is ready at or before `until` (without an IMU: as soon as it is made, as the epochs
+    /// alone never wait for anything made later).
+    pub fn run_line_until(
+        &mut self,
+        world: &World,
+        until: Stamp,
+        pose_at: &dyn Fn(Stamp) -> Pose3,
+        out: &mut dyn FnMut(ReceiverEvent<'_>),
+    ) -> Result<(), GnssSimError> {
+        loop {
+            let epoch_t = self.next_epoch();
+            let imu_t = self.imu.as_ref().map(|i| i.twin.next_sample());
+            match imu_t {
+                // the IMU's samples before the next epoch come first
+                Some(t) if t <= until && t < epoch_t => self.imu_sample(world, t, pose_at, out)?,
+                _ if epoch_t <= until => {
+                    let e = self.epoch(world, epoch_t, pose_at)?;
+                    self.next_epoch += 1;
+                    if e.bytes.is_empty() {
+                        out(ReceiverEvent::Epoch(&e));
+                    } else {
+                        let ready = e.stamp;
+                        let bytes = e.bytes.clone();
+                        self.queue(ready, bytes, Some(Box::new(e)));
+                    }
+                }
+                _ => break,
+            }
+            if self.imu.as_ref().is_none_or(|i| i.every.is_none()) {
+                self.send(Stamp(u64::MAX), out);
+            }
+        }
+        self.send(until, out);
+        Ok(())
+    }
+
+    /// Queues a sentence ready at `ready`, in order of readiness (then of making).
+    fn queue(&mut self, ready: Stamp, bytes: Vec<u8>, epoch: Option<Box<EpochOutput>>) {
+        self.seq += 1;
+        let at = self.pending.partition_point(|p| (p.ready, p.seq) <= (ready, self.seq));
+        self.pending.insert(at, Pending { ready, seq: self.seq, bytes, epoch });
+    }
+
+    /// Sends what is ready at or before `until`.
+    fn send(&mut self, until: Stamp, out: &mut dyn FnMut(ReceiverEvent<'_>)) {
+        while self.pending.front().is_some_and(|p| p.ready <= until) {
+            let Some(p) = self.pending.pop_front() else { break };
+            let start = p.ready.max(self.line_free);
+            let on_line_s = p.bytes.len() as f64 * BITS_PER_BYTE / f64::from(self.options.baud);
+            let stamp = start.saturating_add(std::time::Duration::from_secs_f64(on_line_s));
+            self.line_free = stamp;
+            if let Some(mut e) = p.epoch {
+                e.stamp = stamp;
+                out(ReceiverEvent::Epoch(&e));
+            }
+            out(ReceiverEvent::Bytes { stamp, bytes: &p.bytes });
+        }
+    }
+
+    /// The IMU's sample at `t`: measured, added to the sentence being averaged, and the sentence
+    /// queued when it is complete.
+    fn imu_sample(
+        &mut self,
+        world: &World,
+        t: Stamp,
+        pose_at: &dyn Fn(Stamp) -> Pose3,
+        out: &mut dyn FnMut(ReceiverEvent<'_>),
+    ) -> Result<(), GnssSimError> {
+        let Some(imu) = self.imu.as_mut() else { return Ok(()) };
+        let mut sample = None;
+        imu.twin.run_until(t, pose_at, &mut |o| sample = Some(*o));
+        let Some(o) = sample else { return Ok(()) };
+        out(ReceiverEvent::Imu(&o));
+        let Some(every) = imu.every else { return Ok(()) };
+        for i in 0..3 {
+            imu.sum_gyro[i] += o.sample.gyro_radps[i];
+            imu.sum_accel[i] += o.sample.accel_mps2[i];
+        }
+        imu.count += 1;
+        if imu.count < every {
+            return Ok(());
+        }
+        let n = f64::from(imu.count);
+        // the receiver's axes: vehicle axis i is its axis `axes[i]`, with the sign
+        let mut gyro_dps = [0.0; 3];
+        let mut accel_g = [0.0; 3];
+        for (i, a) in imu.axes.iter().enumerate() {
+            let sign = if a.negative { -1.0 } else { 1.0 };
+            if let (Some(g), Some(f)) = (gyro_dps.get_mut(a.index), accel_g.get_mut(a.index)) {
+                *g = sign * (imu.sum_gyro[i] / n).to_degrees();
+                *f = sign * imu.sum_accel[i] / n / G_MPS2;
+            }
+        }
+        imu.sum_gyro = [0.0; 3];
+        imu.sum_accel = [0.0; 3];
+        imu.count = 0;
+        let latency_ms = IMU_LATENCY_MS + IMU_LATENCY_JITTER_MS * imu.latency.random::<f64>();
+        let time = self.receiver_time(t);
+        let report = ImuReport { time, gyro_dps, accel_g, temperature_c: IMU_TEMPERATURE_C };
+        let carried = match self.held {
+            Some(h) if self.encoding.format.solution_with_imu() => Some(self.carried(world, t, pose_at, &h)?),
+            _ => None,
+        };
+        // before the first epoch a format whose IMU sentence is the solution has nothing to say
+        let Some(text) = self.encoding.encode_imu(carried.as_ref(), &report) else { return Ok(()) };
+        let ready = t.saturating_add(std::time::Duration::from_secs_f64(latency_ms / 1000.0));
+        self.queue(ready, text.into_bytes(), None);
+        Ok(())
+    }
+
+    /// The time the receiver writes for an instant: its clock, `clock_offset_ms` behind.
+    fn receiver_time(&self, t: Stamp) -> EpochTime {
+        let ms = self.start_ms + i64::try_from(t.as_nanos() / 1_000_000).unwrap_or(i64::MAX);
+        epoch_time(ms - self.spec.clock_offset_ms.round() as i64)
+    }
+
+    /// The truth at the antenna at `t`.
+    fn antenna_truth(
+        &self,
+        world: &World,
+        t: Stamp,
+        pose_at: &dyn Fn(Stamp) -> Pose3,
+    ) -> Result<AntennaTruth, GnssSimError> {
+        let pose = pose_at(t);
+        let p = self.antenna_at(&pose);
+        let geo_error = |source| GnssSimError::Geo { x_m: p.x, y_m: p.y, source };
+        let (position, heading_deg) =
+            world.frame.odom_pose_to_geo(Pose2::new(p.x, p.y, pose.yaw_rad)).map_err(geo_error)?;
+        // orchard-frame velocity by a second-order backward difference, turned to east/north by the
+        // true bearing of the orchard x axis at the antenna
+        let h = std::time::Duration::from_secs_f64(VELOCITY_STEP_S);
+        let back = |n: u32| {
+            let s = Stamp(t.as_nanos().saturating_sub(u64::try_from((h * n).as_nanos()).unwrap_or(u64::MAX)));
+            self.antenna_at(&pose_at(s))
+        };
+        let v = (3.0 * p - 4.0 * back(1) + back(2)) / (2.0 * VELOCITY_STEP_S);
+        let bearing = (heading_deg + pose.yaw_rad.to_degrees()).to_radians();
+        let (sb, cb) = bearing.sin_cos();
+        Ok(AntennaTruth {
+            p,
+            position,
+            heading_deg,
+            height_m: self.options.origin_height_m + p.z,
+            velocity_enu_mps: [v.x * sb - v.y * cb, v.x * cb + v.y * sb, v.z],
+        })
+    }
+
+    /// The latest epoch's solution carried to `t`: the truth then, with the epoch's errors.
+    fn carried(
+        &self,
+        world: &World,
+        t: Stamp,
+        pose_at: &dyn Fn(Stamp) -> Pose3,
+        h: &Held,
+    ) -> Result<Report, GnssSimError> {
+        let truth = self.antenna_truth(world, t, pose_at)?;
+        let pose = pose_at(t);
+        let v = truth.velocity_enu_mps;
+        Ok(Report {
+            time: self.receiver_time(t),
+            position: offset_en(truth.position, h.error_m[0], h.error_m[1]),
+            height_m: truth.height_m + h.error_m[2],
+            heading_deg: (truth.heading_deg + h.heading_error_deg).rem_euclid(360.0),
+            pitch_deg: -pose.pitch_rad.to_degrees() + h.attitude_noise_deg[0],
+            roll_deg: pose.roll_rad.to_degrees() + h.attitude_noise_deg[1],
+            velocity_enu_mps: [
+                v[0] + h.velocity_error_mps[0],
+                v[1] + h.velocity_error_mps[1],
+                v[2] + h.velocity_error_mps[2],
+            ],
+            ..h.report
+        })
     }
 
     /// The antenna phase centre in the orchard frame at pose `pose`.
@@ -430,24 +756,12 @@ impl ReceiverTwin {
 
         // 1. truth
         let pose = pose_at(t);
-        let p = self.antenna_at(&pose);
+        let truth = self.antenna_truth(world, t, pose_at)?;
+        let p = truth.p;
         let sky = world.sky(p.x, p.y);
         let beside_rows = world.distance_to_canopy_m(p.x, p.y) < BESIDE_ROWS_M;
-        let geo_error = |source| GnssSimError::Geo { x_m: p.x, y_m: p.y, source };
-        let (true_position, true_heading_deg) =
-            world.frame.odom_pose_to_geo(Pose2::new(p.x, p.y, pose.yaw_rad)).map_err(geo_error)?;
-        let true_height_m = self.options.origin_height_m + p.z;
-        // orchard-frame velocity by a second-order backward difference, turned to east/north by the
-        // true bearing of the orchard x axis at the antenna
-        let h = std::time::Duration::from_secs_f64(VELOCITY_STEP_S);
-        let back = |n: u32| {
-            let s = Stamp(t.as_nanos().saturating_sub(u64::try_from((h * n).as_nanos()).unwrap_or(u64::MAX)));
-            self.antenna_at(&pose_at(s))
-        };
-        let v_orchard = (3.0 * p - 4.0 * back(1) + back(2)) / (2.0 * VELOCITY_STEP_S);
-        let bearing = (true_heading_deg + pose.yaw_rad.to_degrees()).to_radians();
-        let (sb, cb) = bearing.sin_cos();
-        let v_true = [v_orchard.x * sb - v_orchard.y * cb, v_orchard.x * cb + v_orchard.y * sb, v_orchard.z];
+        let (true_position, true_heading_deg, true_height_m) = (truth.position, truth.heading_deg, truth.height_m);
+        let v_true = truth.velocity_enu_mps;
 
         // 2. quality
         let solution = self.advance_state(t, dt_s, sky, beside_rows, &d);
@@ -538,8 +852,8 @@ impl ReceiverTwin {
         };
         let satellites = (base + self.satellite_offset).round().max(4.0) as u32;
         let hdop = 0.55 * (24.0 / f64::from(satellites)).sqrt() * if sky == Sky::UnderNet { 1.6 } else { 1.0 };
+        let time = self.receiver_time(t);
         let utc_ms = self.start_ms + i64::try_from(t.as_nanos() / 1_000_000).unwrap_or(i64::MAX);
-        let time = epoch_time(utc_ms);
         let report = Report {
             solution,
             time,
@@ -558,14 +872,17 @@ impl ReceiverTwin {
             diff_age_s: (solution != Solution::Single).then(|| 0.3 + (utc_ms.rem_euclid(1000) as f64) / 1000.0),
         };
         let bytes = self.encoding.encode(&report).into_bytes();
+        self.held = Some(Held {
+            report,
+            error_m: error,
+            heading_error_deg: reported_heading_deg - true_heading_deg,
+            attitude_noise_deg: [ATTITUDE_SIGMA_DEG * d.ins[2], ATTITUDE_SIGMA_DEG * d.ins[3]],
+            velocity_error_mps: [velocity_enu[0] - v_true[0], velocity_enu[1] - v_true[1], velocity_enu[2] - v_true[2]],
+        });
 
-        // 6. the serial line
+        // 6. ready for the serial line after the output latency (the line itself: `send`)
         let latency_ms = self.options.output_latency_ms + self.options.latency_jitter_ms * d.latency;
-        let ready = t.saturating_add(std::time::Duration::from_secs_f64(latency_ms.max(0.0) / 1000.0));
-        let start = ready.max(self.line_free);
-        let on_line_s = bytes.len() as f64 * BITS_PER_BYTE / f64::from(self.options.baud);
-        let stamp = start.saturating_add(std::time::Duration::from_secs_f64(on_line_s));
-        self.line_free = stamp;
+        let stamp = t.saturating_add(std::time::Duration::from_secs_f64(latency_ms.max(0.0) / 1000.0));
 
         Ok(EpochOutput {
             epoch: t,

@@ -268,6 +268,11 @@ impl ImuTwin {
         std::time::Duration::from_nanos(self.period_ns)
     }
 
+    /// Time of the next sample to be produced.
+    pub fn next_sample(&self) -> Stamp {
+        Stamp(self.next_sample.saturating_mul(self.period_ns))
+    }
+
     /// The gravity the twin's world has (normal gravity at the orchard's latitude, on the ellipsoid).
     pub fn gravity_mps2(&self) -> f64 {
         self.gravity_mps2

@@ -17,7 +17,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
-use super::gnss::EpochOutput;
+use super::gnss::ReceiverEvent;
 use super::run::{Rig, STEP, SimError};
 use super::scenario::Scenario;
 use super::truth::TruthBuffer;
@@ -309,12 +309,17 @@ pub fn run_live(
                 send_error.get_or_insert(e);
             }
         })?;
-        gnss.run_until(&world, t, &pose_at, &mut |e: &EpochOutput| {
+        gnss.run_line_until(&world, t, &pose_at, &mut |event| {
             let Some((master, _, _)) = gnss_port.as_mut() else { return };
-            summary.gnss_epochs += 1;
-            if let Err(err) = master.write_all(&e.bytes) {
-                // the daemon's end closed: the receiver keeps talking into the void
-                tracing::debug!("GNSS pseudo-terminal: {err}");
+            match event {
+                ReceiverEvent::Epoch(_) => summary.gnss_epochs += 1,
+                ReceiverEvent::Bytes { bytes, .. } => {
+                    if let Err(err) = master.write_all(bytes) {
+                        // the daemon's end closed: the receiver keeps talking into the void
+                        tracing::debug!("GNSS pseudo-terminal: {err}");
+                    }
+                }
+                ReceiverEvent::Imu(_) => {}
             }
         })?;
         if let Some(e) = send_error {

@@ -1,6 +1,7 @@
 //! The simulated orchard: a world built from a scenario, a tracked vehicle on its uneven ground, and
 //! the device twins that turn the truth into the exact bytes the real devices send.
 
+pub mod calibration;
 pub mod closed_loop;
 pub mod experiment;
 pub mod gnss;

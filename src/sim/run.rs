@@ -28,7 +28,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use super::gnss::{EpochOutput, GnssSimError, ReceiverTwin};
+use super::gnss::{GnssSimError, ReceiverEvent, ReceiverTwin};
 use super::lidar::LidarTwin;
 use super::map::map_svg;
 use super::route::{SimRouteError, scenario_route};
@@ -47,7 +47,7 @@ use crate::msg::FixQuality;
 use crate::msg::TrackSpeeds;
 use crate::record::atomic::{AtomicFile, OutputError, write_atomic};
 use crate::record::{ImuCsvWriter, MANIFEST, Manifest, RawHeader, RawWriter, RecordError};
-use crate::sim::imu::{ImuOutput, ImuSimError, ImuTwin};
+use crate::sim::imu::{ImuSimError, ImuTwin};
 use crate::time::{Stamp, TimeBase};
 use crate::vehicle::mounting_rotation;
 
@@ -175,8 +175,9 @@ fn tum(
     tum_line(&TumPose { t_s: start_unix_s + pose.stamp.as_secs_f64(), position_m: position, orientation })
 }
 
-/// What both ways of running a scenario (`simulate`, `sim-vehicle`) start from: the world, its route,
-/// and the vehicle at the route's start with the LiDAR and GNSS twins, each on its own sub-seed.
+/// What every way of running a scenario (`simulate`, `sim-vehicle`, `experiment`) starts from: the
+/// world, its route, and the vehicle at the route's start with the LiDAR twin and the GNSS/INS
+/// receiver twin (its IMU inside it, on the same serial line), each on its own sub-seed.
 pub(crate) struct Rig {
     pub world: World,
     pub route: Route,
@@ -193,7 +194,9 @@ impl Rig {
         let start = route.vertices().first().map_or(Pose2::default(), |p| Pose2::new(p.x, p.y, route.start_yaw_rad()));
         let vehicle = SimVehicle::new(&s.vehicle, &world, start, Stamp::ZERO, sub_seed(s.seed, 1));
         let lidar = LidarTwin::new(s, &world, sub_seed(s.seed, 2), Stamp::ZERO)?;
-        let gnss = ReceiverTwin::new(&s.gnss, s.vehicle.antenna_position_m, sub_seed(s.seed, 3), s.start_unix_s)?;
+        let mut gnss = ReceiverTwin::new(&s.gnss, s.vehicle.antenna_position_m, sub_seed(s.seed, 3), s.start_unix_s)?;
+        let imu = ImuTwin::new(&s.imu, &world, s.vehicle.imu_position(), sub_seed(s.seed, 4))?;
+        gnss.attach_imu(imu, s.imu.output_hz, s.imu.axes, sub_seed(s.seed, 3))?;
         Ok(Rig { world, route, geo_route, vehicle, lidar, gnss })
     }
 }
@@ -207,7 +210,6 @@ pub fn simulate(s: &Scenario, out: &Path, progress: &mut dyn FnMut(&Progress)) -
     let route_length_m = route.length_m();
     let mut tracker =
         PathTracker::new(route.clone(), TrackerSettings::new(&config.vehicle, &config.path, &config.control));
-    let mut imu = ImuTwin::new(&s.imu, &world, s.vehicle.imu_position(), sub_seed(s.seed, 4))?;
 
     let record_err = |name: &str| {
         let path = out.join(name);
@@ -216,7 +218,7 @@ pub fn simulate(s: &Scenario, out: &Path, progress: &mut dyn FnMut(&Progress)) -
     let mut pcap = LidarPcapWriter::new(create(out, "lidar.pcap")?, s.start_unix_s)?;
     let mut header = RawHeader::new("gnss");
     header.start_unix_s = Some(s.start_unix_s);
-    header.baud = Some(115_200);
+    header.baud = Some(s.gnss.baud);
     header.source = Some(format!("orchard-nav simulate ({}, seed {})", s.name, s.seed));
     let mut raw = RawWriter::new(create(out, "gnss.raw")?, &header).map_err(record_err("gnss.raw"))?;
     let mut imu_csv = ImuCsvWriter::new(create(out, "imu.csv")?).map_err(record_err("imu.csv"))?;
@@ -288,34 +290,38 @@ pub fn simulate(s: &Scenario, out: &Path, progress: &mut dyn FnMut(&Progress)) -
                 write_error.get_or_insert(SimError::Lidar(e));
             }
         })?;
-        gnss.run_until(&world, t, &pose_at, &mut |e: &EpochOutput| {
-            counts.gnss_epochs += 1;
-            *counts.gnss_quality.entry(e.quality.as_str().to_owned()).or_insert(0) += 1;
-            last_quality = e.quality;
-            if let Err(err) = raw.write(e.stamp, &e.bytes) {
-                write_error.get_or_insert(SimError::Record { path: out.join("gnss.raw"), source: err });
+        gnss.run_line_until(&world, t, &pose_at, &mut |event| match event {
+            ReceiverEvent::Epoch(e) => {
+                counts.gnss_epochs += 1;
+                *counts.gnss_quality.entry(e.quality.as_str().to_owned()).or_insert(0) += 1;
+                last_quality = e.quality;
+                if let Err(err) = writeln!(
+                    gnss_truth,
+                    "{:.3},{},{:?},{},{:.4},{:.4},{:.4},{:.4}",
+                    e.epoch.as_secs_f64(),
+                    e.quality.as_str(),
+                    e.sky,
+                    e.wrong_fix,
+                    e.error_m[0],
+                    e.error_m[1],
+                    e.reported_sigma_m[0],
+                    e.reported_sigma_m[1]
+                ) {
+                    write_error.get_or_insert(SimError::Io { path: out.join("gnss_truth.csv"), source: err });
+                }
             }
-            if let Err(err) = writeln!(
-                gnss_truth,
-                "{:.3},{},{:?},{},{:.4},{:.4},{:.4},{:.4}",
-                e.epoch.as_secs_f64(),
-                e.quality.as_str(),
-                e.sky,
-                e.wrong_fix,
-                e.error_m[0],
-                e.error_m[1],
-                e.reported_sigma_m[0],
-                e.reported_sigma_m[1]
-            ) {
-                write_error.get_or_insert(SimError::Io { path: out.join("gnss_truth.csv"), source: err });
+            ReceiverEvent::Bytes { stamp, bytes } => {
+                if let Err(err) = raw.write(stamp, bytes) {
+                    write_error.get_or_insert(SimError::Record { path: out.join("gnss.raw"), source: err });
+                }
+            }
+            ReceiverEvent::Imu(o) => {
+                counts.imu_samples += 1;
+                if let Err(err) = imu_csv.write(&o.sample) {
+                    write_error.get_or_insert(SimError::Record { path: out.join("imu.csv"), source: err });
+                }
             }
         })?;
-        imu.run_until(t, &pose_at, &mut |o: &ImuOutput| {
-            counts.imu_samples += 1;
-            if let Err(err) = imu_csv.write(&o.sample) {
-                write_error.get_or_insert(SimError::Record { path: out.join("imu.csv"), source: err });
-            }
-        });
         if let Some(e) = write_error.take() {
             return Err(e);
         }

@@ -10,6 +10,7 @@
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+use crate::gnss::imu::SignedAxis;
 pub use crate::gnss::sim::GnssFormat;
 use crate::validate::{ConfigError, Invalid, check, in_range, parse_validated, read_text, shown};
 use crate::vehicle::{check_lever_arm, check_rotation};
@@ -36,6 +37,11 @@ pub struct Scenario {
     pub gnss: GnssSimSpec,
     pub imu: ImuSpec,
     pub lidar: LidarSimSpec,
+    /// What the navigator is told about this vehicle (a whole `config.toml`, every key optional):
+    /// what its installer measured and its parts' datasheets say, not what the vehicle is. Left out:
+    /// `config.toml`'s defaults. `experiment --config FILE` replaces it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub navigator: Option<crate::config::Config>,
 }
 
 /// Where the rows are.
@@ -305,6 +311,10 @@ pub struct GnssSimSpec {
     /// INS heading noise (σ) and drift while RTK is out.
     pub heading_sigma_deg: f64,
     pub heading_drift_deg_per_min: f64,
+    /// Baud rate of the receiver's serial line (8N1): its sentences must fit in 90 % of it.
+    pub baud: u32,
+    /// The receiver's clock is this far behind (ms): every time it writes is this much early.
+    pub clock_offset_ms: f64,
 }
 
 impl Default for GnssSimSpec {
@@ -327,6 +337,8 @@ impl Default for GnssSimSpec {
             wrong_fix_duration_s: 6.0,
             heading_sigma_deg: 0.15,
             heading_drift_deg_per_min: 1.5,
+            baud: 115_200,
+            clock_offset_ms: 0.0,
         }
     }
 }
@@ -342,17 +354,29 @@ pub enum ImuProfile {
     Consumer,
 }
 
-/// The 100 Hz IMU.
+/// The receiver's IMU: the part (its rate and error profile), and what the receiver makes of it on
+/// its serial line.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ImuSpec {
     pub rate_hz: f64,
     pub profile: ImuProfile,
+    /// IMU sentences per second on the receiver's line (`$GTIMU`, or `$GPCHC` with the solution),
+    /// each the mean of the samples since the last; a whole fraction of `rate_hz`; 0: none.
+    pub output_hz: f64,
+    /// How the receiver's IMU axes sit on the vehicle: for each vehicle axis the receiver's axis it
+    /// is, with a sign (`config.toml`'s `[imu] axes`).
+    pub axes: [SignedAxis; 3],
 }
 
 impl Default for ImuSpec {
     fn default() -> Self {
-        ImuSpec { rate_hz: 100.0, profile: ImuProfile::LowGrade }
+        ImuSpec {
+            rate_hz: 100.0,
+            profile: ImuProfile::LowGrade,
+            output_hz: 50.0,
+            axes: [SignedAxis::X, SignedAxis::Y, SignedAxis::Z],
+        }
     }
 }
 
@@ -404,6 +428,7 @@ impl Default for Scenario {
             gnss: GnssSimSpec::default(),
             imu: ImuSpec::default(),
             lidar: LidarSimSpec::default(),
+            navigator: None,
         }
     }
 }
@@ -585,11 +610,42 @@ impl Scenario {
         non_negative(&mut e, "gnss.heading_drift_deg_per_min", s.heading_drift_deg_per_min, 60.0);
         check(
             &mut e,
+            [9600, 19_200, 38_400, 57_600, 115_200, 230_400, 460_800, 921_600].contains(&s.baud),
+            "gnss.baud",
+            s.baud,
+            "a standard baud rate from 9600 to 921600".into(),
+        );
+        in_range(&mut e, "gnss.clock_offset_ms", s.clock_offset_ms, -1000.0, 1000.0);
+        check(
+            &mut e,
             [50.0, 100.0, 200.0].contains(&self.imu.rate_hz),
             "imu.rate_hz",
             self.imu.rate_hz,
             "50, 100 or 200 Hz".into(),
         );
+        let every = self.imu.rate_hz / self.imu.output_hz;
+        check(
+            &mut e,
+            self.imu.output_hz == 0.0 || (every >= 1.0 && (every - every.round()).abs() < 1e-9),
+            "imu.output_hz",
+            self.imu.output_hz,
+            format!("0 or a whole fraction of imu.rate_hz = {}", self.imu.rate_hz),
+        );
+        {
+            let imu = crate::gnss::imu::ImuConfig { axes: self.imu.axes, ..Default::default() };
+            let mut axes = Vec::new();
+            imu.validate(&mut axes);
+            e.extend(axes);
+        }
+        if self.gnss.format == GnssFormat::Chc {
+            check(
+                &mut e,
+                self.imu.output_hz > 0.0,
+                "imu.output_hz",
+                self.imu.output_hz,
+                "above 0 with gnss.format = \"chc\" (its sentence is the IMU's)".into(),
+            );
+        }
         let l = &self.lidar;
         check(&mut e, [300.0, 600.0, 1200.0].contains(&l.rpm), "lidar.rpm", l.rpm, "300, 600 or 1200".into());
         non_negative(&mut e, "lidar.range_sigma_m", l.range_sigma_m, 1.0);
@@ -603,6 +659,9 @@ impl Scenario {
             "0.005 or 0.01".into(),
         );
         in_range(&mut e, "lidar.difop_period_s", l.difop_period_s, 0.0, 60.0);
+        if let Some(n) = &self.navigator {
+            e.extend(n.validate().into_iter().map(|i| i.under("navigator")));
+        }
         e
     }
 
@@ -612,7 +671,25 @@ impl Scenario {
     }
 
     pub fn from_toml(text: &str, file: &Path) -> Result<Scenario, ConfigError> {
-        parse_validated(text, file, Scenario::validate)
+        let mut s: Scenario = parse_validated(text, file, Scenario::validate)?;
+        if let Some(n) = s.navigator.as_mut()
+            && let Err(message) = n.lidar.read_angles_file()
+        {
+            let inv = Invalid {
+                key: "navigator.lidar.angles_file".into(),
+                found: format!("\"{}\"", crate::text::excerpt(&n.lidar.angles_file)),
+                expected: format!("a readable angle file ({message})"),
+                related: None,
+            };
+            return Err(crate::validate::locate_error(text, file, inv));
+        }
+        Ok(s)
+    }
+
+    /// What the navigator is told about this vehicle: `config` (given by `--config`) if there is
+    /// one, else the scenario's `[navigator]` table, else the defaults.
+    pub fn navigator_config(&self, config: Option<&crate::config::Config>) -> crate::config::Config {
+        config.or(self.navigator.as_ref()).cloned().unwrap_or_default()
     }
 }
 
@@ -624,6 +701,23 @@ mod tests {
     fn the_defaults_are_a_valid_scenario() {
         assert!(Scenario::default().validate().is_empty(), "{:?}", Scenario::default().validate());
         assert_eq!(Scenario::from_toml("", Path::new("s.toml")).unwrap(), Scenario::default());
+    }
+
+    #[test]
+    fn a_navigator_table_is_a_configuration_checked_and_located_as_one() {
+        let text = "[vehicle]\nlidar_position_m = [0.4, 0.0, 0.9]\n\n[navigator.vehicle]\nlidar_position_m = [0.4, 0.01, 0.9]\n\n[navigator.localizer]\ngyro_bias_deg_per_h = 200.0\n";
+        let s = Scenario::from_toml(text, Path::new("s.toml")).unwrap();
+        let n = s.navigator_config(None);
+        assert_eq!(n.vehicle.lidar_position_m, [0.4, 0.01, 0.9]);
+        assert_eq!(n.localizer.gyro_bias_deg_per_h, 200.0);
+        let given = crate::config::Config::default();
+        assert_eq!(s.navigator_config(Some(&given)), given, "--config replaces the table");
+        assert_eq!(Scenario::default().navigator_config(None), crate::config::Config::default());
+        let e = Scenario::from_toml("[navigator.vehicle]\ntrack_centre_distance_m = 50.0\n", Path::new("s.toml"))
+            .unwrap_err();
+        assert_eq!((e.line, e.key.as_deref()), (2, Some("navigator.vehicle.track_centre_distance_m")), "{e}");
+        let e = Scenario::from_toml("[navigator.vehicle]\nwheels = 4\n", Path::new("s.toml")).unwrap_err();
+        assert_eq!(e.line, 2, "{e}");
     }
 
     #[test]

@@ -84,3 +84,113 @@ fn the_vehicle_drives_a_lane_under_a_net_on_its_own_estimate() {
     let events = std::fs::read_to_string(out.join("short-net-seed1-fused/events.jsonl")).unwrap();
     assert!(events.contains("\"event\":\"rtk_returned\""), "{events}");
 }
+
+/// The experiment drives the navigation core the daemon runs: what it took, recorded as `run
+/// --record` records it, replays through `replay` to the same decisions, every one of them — the
+/// receiver's IMU sentences among the GNSS bytes.
+#[test]
+fn a_recorded_experiment_replays_to_every_one_of_its_decisions() {
+    let tmp = tempfile::tempdir().unwrap();
+    let short = scenario("short-net.toml");
+    let out = tmp.path().join("x");
+    experiment(&["--scenario", short.to_str().unwrap(), "--methods", "fused", "--duration", "25", "--record"], &out);
+    let rec = out.join("short-net-seed1-fused/recording");
+    for f in ["gnss.raw", "lidar.pcap", "inputs.jsonl", "decisions.jsonl", "events.jsonl", "recording.json"] {
+        assert!(rec.join(f).is_file(), "{f} missing");
+    }
+    let replayed = tmp.path().join("replay");
+    let o = Command::new(env!("CARGO_BIN_EXE_orchard-nav"))
+        .arg("--config")
+        .arg(rec.join("config.toml"))
+        .arg("replay")
+        .arg(&rec)
+        .arg("--route")
+        .arg(rec.join("route.geojson"))
+        .arg("--fast")
+        .arg("--out")
+        .arg(&replayed)
+        .output()
+        .unwrap();
+    let (stdout, stderr) = (String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert!(o.status.success(), "{stderr}");
+    let recorded = std::fs::read_to_string(rec.join("decisions.jsonl")).unwrap();
+    let again = std::fs::read_to_string(replayed.join("decisions.jsonl")).unwrap();
+    let n = recorded.lines().count();
+    assert!(n >= 100, "{n} decisions");
+    assert!(recorded == again, "the replay's decisions differ:\n{stdout}");
+    assert!(stdout.contains(&format!("reproduced: {n} of {n}")), "{stdout}");
+    // the gyro came from the receiver's bytes: its sentences are in the recorded stream
+    let raw = std::fs::read(rec.join("gnss.raw")).unwrap();
+    assert!(raw.windows(6).filter(|w| w == b"$GTIMU").count() > 1000, "GTIMU sentences in gnss.raw");
+}
+
+/// The navigator knows only its configuration: `--config` is what it runs on (a LiDAR said to sit
+/// 30 cm from where the scenario's vehicle has it moves the estimate), and the scenario's truth is
+/// not copied into it.
+#[test]
+fn the_navigator_runs_on_its_configuration_not_on_the_scenarios_truth() {
+    let tmp = tempfile::tempdir().unwrap();
+    let short = scenario("short-net.toml");
+    let run = |config: Option<&str>, out: &str| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_orchard-nav"));
+        if let Some(text) = config {
+            let path = tmp.path().join(format!("{out}.toml"));
+            std::fs::write(&path, text).unwrap();
+            c.arg("--config").arg(path);
+        }
+        let o = c
+            .args(["experiment", "--methods", "fused", "--duration", "40", "--scenario"])
+            .arg(&short)
+            .arg("--record")
+            .arg("--out")
+            .arg(tmp.path().join(out))
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let dir = tmp.path().join(out).join("short-net-seed1-fused");
+        let recorded = std::fs::read_to_string(dir.join("recording/config.toml")).unwrap();
+        let report: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(tmp.path().join(out).join("report.json")).unwrap()).unwrap();
+        (recorded, report[0]["error"]["mean_abs"].as_f64().unwrap())
+    };
+    let (defaults, good) = run(None, "a");
+    assert!(defaults.contains("imu_position_m = [0.35, 0.0, 0.95]"), "{defaults}");
+    let wrong = "[vehicle]\nantenna_position_m = [-0.5, 0.0, 1.3]\n";
+    let (told, bad) = run(Some(wrong), "b");
+    assert!(told.contains("antenna_position_m = [-0.5, 0.0, 1.3]"), "{told}");
+    // an antenna said to be 30 cm behind where it is: the estimate is 30 cm off (the filter's lever
+    // arm state cannot learn 15 of its σ in a straight lane)
+    assert!(good < 0.03 && bad > 0.1, "mean error {good} m with the right lever arm, {bad} m with it 30 cm off");
+}
+
+/// A vehicle whose LiDAR sits turned 1° (and the rest of the install errors): the filter learns the
+/// yaw from RTK-fixed driving and reports it beside the truth.
+#[test]
+fn install_errors_are_in_the_truth_and_the_lidar_yaw_is_learnt() {
+    let tmp = tempfile::tempdir().unwrap();
+    let short = scenario("short-net.toml");
+    let out = tmp.path().join("x");
+    let md = experiment(
+        &[
+            "--scenario",
+            short.to_str().unwrap(),
+            "--methods",
+            "fused",
+            "--duration",
+            "60",
+            "--calibration-error",
+            "install",
+        ],
+        &out,
+    );
+    assert!(md.contains("short-net+install"), "{md}");
+    let report: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+    let run = &report[0];
+    assert_eq!(run["install"]["lidar_rotation_deg"][2].as_f64(), Some(1.0), "{md}");
+    let learnt = run["learnt"]["lidar_yaw_deg"].as_array().unwrap();
+    let (yaw, sigma) = (learnt[0].as_f64().unwrap(), learnt[1].as_f64().unwrap());
+    assert!(
+        (yaw - 1.0).abs() < 0.3 && (yaw - 1.0).abs() < 3.0 * sigma.max(0.05) && sigma < 0.5,
+        "learnt {yaw}° ± {sigma}°\n{md}"
+    );
+}

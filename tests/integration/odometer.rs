@@ -186,7 +186,7 @@ fn the_odometer_thread_takes_scans_and_resets_and_reports_latency() {
     use std::time::Duration;
     let mut w = OdometerWorker::spawn(corridor_odometer(), 8).unwrap();
     let pose_of = |o: OdometerOutput| match o {
-        OdometerOutput::Pose(p) => *p,
+        OdometerOutput::Pose { pose, .. } => *pose,
         OdometerOutput::Failed { error, .. } => panic!("{error}"),
     };
     w.submit(corridor_scan(100_000_000, 1));

@@ -1,6 +1,8 @@
-//! The navigator: the localizer's pose into the path tracker, once per control period, and the
-//! row ends back into the localizer. The one piece of logic between the devices and the motor that
-//! every way of running the vehicle shares (the daemon, a replay, the experiment).
+//! The navigation core that every way of running the vehicle shares (the daemon, a replay, the
+//! experiment): [`core::NavCore`] takes the devices' stamped inputs, [`journal`] is what a run
+//! records of them, [`supervisor`] is what the daemon decides about itself; and, in this file, the
+//! navigator — the localizer's pose into the path tracker, once per control period, and the row
+//! ends back into the localizer.
 //!
 //! Pure: messages in with their stamps, [`Navigator::tick`] at the control period with the time,
 //! track speeds and a report out. Nothing reads a clock.
@@ -16,6 +18,10 @@
 //!   brings it just under the limit.
 //! - Row ends are the two ends of every lane section of the route; when the tracker's progress
 //!   passes one, the localizer hears of it (the paper re-anchors the odometer there).
+
+pub mod core;
+pub mod journal;
+pub mod supervisor;
 
 use serde::Serialize;
 
