@@ -331,10 +331,11 @@ impl Odometer {
         }
     }
 
-    /// Clears the keyframes and the motion model; the next scan is at `pose`.
+    /// Clears the keyframes; the next scan is at `pose`. The motion model's velocity is kept:
+    /// a reset comes while the vehicle moves (a row end, mid-turn), and the next scan, the new
+    /// map's first keyframe, must be deskewed by that motion or the map is bent by it.
     pub fn reset(&mut self, pose: Isometry3<f64>) {
         self.pose = pose;
-        self.velocity = None;
         self.trail.clear();
         self.last_stamp = None;
         self.keyframes.clear();
@@ -348,6 +349,11 @@ impl Odometer {
 
     pub fn pose(&self) -> Isometry3<f64> {
         self.pose
+    }
+
+    /// Whether the constant-velocity motion model has a velocity (to predict and deskew with).
+    pub fn has_motion_model(&self) -> bool {
+        self.velocity.is_some()
     }
 
     pub fn keyframes(&self) -> usize {
@@ -392,7 +398,9 @@ impl Odometer {
         if let Some(last) = self.last_stamp
             && scan.end.saturating_since(last) > MAX_SCAN_GAP
         {
+            // after a gap the old velocity says nothing of the motion now
             self.reset(self.pose);
+            self.velocity = None;
             self.counts.gap_restarts += 1;
         }
         self.counts.scans += 1;

@@ -108,6 +108,7 @@ fn reset_clears_the_keyframes_and_the_next_pose_is_the_one_given() {
     let anchor = Isometry3::new(Vector3::new(105.0, -7.0, 0.3), Vector3::new(0.0, 0.0, 1.2));
     odometer.reset(anchor);
     assert_eq!(odometer.keyframes(), 0);
+    assert!(odometer.has_motion_model(), "the velocity deskews the new map's first scan");
     let next = odometer.process(&corridor_scan(400_000_000, 4)).unwrap();
     assert!(next.keyframe);
     assert!((next.pose.translation.vector - anchor.translation.vector).norm() < 1e-12);
@@ -129,6 +130,7 @@ fn after_a_gap_in_the_scans_the_odometer_restarts_where_it_was_with_a_new_anchor
     assert_eq!((bridged.anchor, odometer.counts().gap_restarts), (before.anchor, 0));
     let after = odometer.process(&corridor_scan(2_700_000_000, 5)).unwrap();
     assert_eq!(after.anchor, before.anchor + 1, "a gap of 1.5 s starts a new anchor");
+    assert!(!odometer.has_motion_model(), "the velocity from before the gap is dropped");
     assert!(after.keyframe && odometer.keyframes() == 1, "the map starts afresh");
     assert!((after.pose.translation.vector - bridged.pose.translation.vector).norm() < 1e-9, "where it was");
     assert_eq!(odometer.counts().gap_restarts, 1);
