@@ -57,7 +57,7 @@ use crate::geo::{Pose2, wrap_pi};
 use crate::msg::{HealthReason, ImuSample, PoseSource};
 use crate::time::Stamp;
 
-const N: usize = 15;
+const N: usize = 16;
 type Vn = SVector<f64, N>;
 type Mn = SMatrix<f64, N, N>;
 const PX: usize = 0;
@@ -80,6 +80,19 @@ const LL: usize = 12;
 const KW: usize = 13;
 /// The chassis' speed over the ground over the tracks' mean speed, less 1 (their slip).
 const KV: usize = 14;
+/// σ of the chassis' roll and pitch where neither the receiver nor an IMU says them (rad): what an
+/// orchard's ground gives a tracked chassis.
+const UNKNOWN_TILT_SIGMA_RAD: f64 = 1.5 * std::f64::consts::PI / 180.0;
+/// The tracks' turn rate when the chassis goes straight (rad/s): one track slipping more than the
+/// other makes a tracker that holds a line command a steady difference.
+const BW: usize = 15;
+/// σ of that turn before the filter has seen any (rad/s): a 4 % difference of slip at 0.3 m/s over
+/// a 0.6 m gauge is 0.02 rad/s.
+const TRACK_TURN_BIAS_SIGMA_RADPS: f64 = 0.03;
+/// How far it wanders with the ground (rad/s per √m).
+const TRACK_TURN_BIAS_DRIFT_PER_SQRT_M: f64 = 0.002;
+/// Track speed (m/s) from which the turn bias applies in full: tracks that stand still turn nothing.
+const TRACK_TURN_BIAS_FULL_MPS: f64 = 0.05;
 /// How far the tracks' slip wanders from one stretch of ground to the next (per √m).
 const SPEED_SCALE_DRIFT_PER_SQRT_M: f64 = 0.002;
 /// How far the LiDAR's apparent yaw on the chassis wanders with the scene (rad per √m): what
@@ -265,8 +278,8 @@ struct RtkGate {
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Turn {
     Gyro,
-    /// The tracks', with their own turn rate.
-    Tracks(f64),
+    /// The tracks', with their own turn rate and the share of the turn bias it carries.
+    Tracks(f64, f64),
     None,
 }
 
@@ -310,6 +323,8 @@ pub struct Fused {
     odom_noise_scale: Vector2<f64>,
     /// The heading's reference for the turn counted ([`TURN_BAND_RAD`]); set on the first step.
     turn_ref: Option<f64>,
+    /// The last fix said no tilt and no IMU gave one: the antenna's lever arm is not learnt.
+    tilt_unknown: bool,
     counters: FusedCounters,
 }
 
@@ -354,8 +369,21 @@ impl Fused {
         for i in [AX, AY, LX, LL] {
             p[(i, i)] = p_.lever_sigma_m.powi(2);
         }
+
         p[(KW, KW)] = p_.turn_scale_sigma.powi(2);
         p[(KV, KV)] = p_.speed_fraction.powi(2);
+        p[(BW, BW)] = TRACK_TURN_BIAS_SIGMA_RADPS.powi(2);
+
+        // the pose comes from the antenna less the configured lever arm: where the antenna really
+        // sits is unknown by the lever arm's σ, and the pose with it (x = antenna − R·(a + δa))
+        let (s, c) = pose.yaw_rad.sin_cos();
+        let r = Matrix2::new(c, -s, s, c);
+        let paa = Matrix2::identity() * p_.lever_sigma_m.powi(2);
+        let pxa = -(r * paa);
+        let pxx = p.fixed_view::<2, 2>(PX, PX).into_owned() + r * paa * r.transpose();
+        p.fixed_view_mut::<2, 2>(PX, PX).copy_from(&pxx);
+        p.fixed_view_mut::<2, 2>(PX, AX).copy_from(&pxa);
+        p.fixed_view_mut::<2, 2>(AX, PX).copy_from(&pxa.transpose());
         let mut history = VecDeque::new();
         history.push_back((t, pose));
         Fused {
@@ -380,6 +408,7 @@ impl Fused {
             last_scan_used: None,
             odom_noise_scale: Vector2::new(1.0, 1.0),
             turn_ref: None,
+            tilt_unknown: false,
             counters: FusedCounters::default(),
         }
     }
@@ -441,7 +470,10 @@ impl Fused {
             (Some((t, w)), _) if fresh(t) => (w - self.x[BG], self.p_.gyro_arw_rad_per_sqrt_s, Turn::Gyro),
             // the tracks' turn, scaled by what the filter has learnt of the chassis' response to it;
             // its σ: slip beyond that
-            (_, Some((t, _, w))) if fresh(t) => ((1.0 + self.x[KW]) * w, 0.02 + 0.1 * w.abs(), Turn::Tracks(w)),
+            (_, Some((t, v, w))) if fresh(t) => {
+                let biased = bias_share(v, w);
+                ((1.0 + self.x[KW]) * w - biased * self.x[BW], 0.02 + 0.3 * w.abs(), Turn::Tracks(w, biased))
+            }
             _ => (0.0, 0.05, Turn::None),
         }
     }
@@ -465,8 +497,9 @@ impl Fused {
             f[(PX, BG)] = 0.5 * v * dt * dt * s;
             f[(PY, BG)] = -0.5 * v * dt * dt * c;
         }
-        if let Turn::Tracks(w_tracks) = turn {
+        if let Turn::Tracks(w_tracks, biased) = turn {
             f[(TH, KW)] = w_tracks * dt;
+            f[(TH, BW)] = -biased * dt;
         }
         if let Some(vt) = tracks_v {
             f[(PX, KV)] = vt * dt * c;
@@ -495,6 +528,8 @@ impl Fused {
         }
         let d = v.abs() * dt;
         q[(KV, KV)] = SPEED_SCALE_DRIFT_PER_SQRT_M.powi(2) * d;
+        q[(BW, BW)] = TRACK_TURN_BIAS_DRIFT_PER_SQRT_M.powi(2) * d;
+
         q[(LY, LY)] = LIDAR_YAW_DRIFT_PER_SQRT_M.powi(2) * d;
         self.p = f * self.p * f.transpose() + q;
     }
@@ -560,10 +595,32 @@ impl Fused {
     }
 
     /// Applies a measurement; the pose's change goes into the output's offset.
+    /// Applies a measurement; the pose's change goes into the output's offset. Without a tilt (no
+    /// IMU, a receiver that says none) the antenna's lever arm is left as it is whatever measures:
+    /// the chassis' roll under a tall antenna looks like a lever arm error, and a lever arm learnt
+    /// from it wanders without end.
     fn correct<const M: usize>(&mut self, y: &SVector<f64, M>, h: &SMatrix<f64, M, N>, r: &SMatrix<f64, M, M>) {
+        let considered: &[usize] = if self.tilt_unknown { &[AX, AY] } else { &[] };
+        self.correct_but(y, h, r, considered);
+    }
+
+    /// [`Self::correct`] leaving the states `considered` as they are (a Schmidt update): their
+    /// uncertainty still widens the innovation and is carried in the covariance, but the
+    /// measurement does not move them — for a measurement whose model is too coarse to learn them
+    /// from.
+    fn correct_but<const M: usize>(
+        &mut self,
+        y: &SVector<f64, M>,
+        h: &SMatrix<f64, M, N>,
+        r: &SMatrix<f64, M, M>,
+        considered: &[usize],
+    ) {
         let s = h * self.p * h.transpose() + r;
         let Some(si) = s.try_inverse() else { return };
-        let k = self.p * h.transpose() * si;
+        let mut k = self.p * h.transpose() * si;
+        for &i in considered {
+            k.row_mut(i).fill(0.0);
+        }
         let dx = k * y;
         let before = self.pose();
         self.x += dx;
@@ -638,9 +695,22 @@ impl Fused {
         (y, h, lever)
     }
 
-    fn use_fix(&mut self, f: &FixObs, pose: Pose2, tilt: (f64, f64), sigma_m: f64) {
+    /// The tilt the antenna's lever arm is levelled with — the receiver's, else the IMU's — and the
+    /// σ of the horizontal error the lever arm leaves when neither knows it (m): an antenna 1.3 m
+    /// up on a chassis rolling 2° moves 4.5 cm sideways.
+    fn fix_tilt(&self, f: &FixObs) -> ((f64, f64), f64) {
+        match f.tilt {
+            Some(t) => (t, 0.0),
+            None if self.tilt.is_set() => ((self.tilt.roll_rad, self.tilt.pitch_rad), 0.0),
+            None => ((0.0, 0.0), self.mounting.antenna_m.z.abs() * UNKNOWN_TILT_SIGMA_RAD),
+        }
+    }
+
+    fn use_fix(&mut self, f: &FixObs, pose: Pose2, sigma_m: f64) {
+        let (tilt, tilt_sigma) = self.fix_tilt(f);
         let (y, h, lever) = self.fix_innovation(f, pose, tilt);
-        let r = Matrix2::identity() * sigma_m * sigma_m;
+        let r = Matrix2::identity() * (sigma_m * sigma_m + tilt_sigma * tilt_sigma);
+        self.tilt_unknown = tilt_sigma > 0.0;
         self.correct(&y, &h, &r);
         if let Some(z) = f.antenna_z_m {
             self.z_m += 0.2 * ((z - lever.z) - self.z_m);
@@ -649,10 +719,11 @@ impl Fused {
 
     fn rtk_fix(&mut self, f: &FixObs, out: &mut Outbox) {
         let Some(pose) = self.pose_for(f.time) else { return };
-        let tilt = f.tilt.unwrap_or((self.tilt.roll_rad, self.tilt.pitch_rad));
+        let (tilt, tilt_sigma) = self.fix_tilt(f);
+        self.tilt_unknown = tilt_sigma > 0.0;
         let (y, h, _) = self.fix_innovation(f, pose, tilt);
         let sigma = f.sigma_m * self.p_.rtk_sigma_scale;
-        let r = Matrix2::identity() * sigma * sigma;
+        let r = Matrix2::identity() * (sigma * sigma + tilt_sigma * tilt_sigma);
         let d2 = self.chi2(&y, &h, &r);
         let t = f.time;
         let in_outage = self.rtk.accepted.is_none_or(|a| since(t, a) > RTK_OUTAGE_S);
@@ -668,7 +739,7 @@ impl Fused {
                 for i in [PX, PY] {
                     self.p[(i, i)] += y.norm_squared();
                 }
-                self.use_fix(f, pose, tilt, sigma);
+                self.use_fix(f, pose, sigma);
                 self.rtk.accepted = Some(t);
                 out.events.push(LocEvent::Rejoined { t_s: t.as_secs_f64(), innovation_m: y.norm() });
             }
@@ -687,7 +758,7 @@ impl Fused {
             out.events.push(LocEvent::RtkReturned { t_s: t.as_secs_f64(), innovation_m: y.norm() });
         }
         self.counters.rtk_fixes_used += 1;
-        self.use_fix(f, pose, tilt, sigma);
+        self.use_fix(f, pose, sigma);
         self.rtk.accepted = Some(t);
         self.rtk.newest_used = true;
         if let Some(yaw) = f.yaw_rad
@@ -722,9 +793,8 @@ impl Fused {
             return;
         }
         let Some(pose) = self.pose_for(f.time) else { return };
-        let tilt = f.tilt.unwrap_or((self.tilt.roll_rad, self.tilt.pitch_rad));
         // correlated errors: weigh as one fix in ten
-        self.use_fix(f, pose, tilt, f.sigma_m * 3.0);
+        self.use_fix(f, pose, f.sigma_m * 3.0);
         self.counters.other_fixes_used += 1;
     }
 
@@ -982,6 +1052,13 @@ impl Estimator for Fused {
         };
         Estimate { pose, z_m: self.z_m, covariance: cov, source, speed_mps: v, yaw_rate_radps: w, reasons, lost: false }
     }
+}
+
+/// The share of the tracks' turn bias in a turn at forward speed `v` and turn rate `w` (rad/s): a
+/// skid-steered chassis pulls to one side as its tracks move (forward or pivoting), not at rest.
+fn bias_share(v: f64, w: f64) -> f64 {
+    // a track's speed: the forward speed and half the turn over a typical 0.6 m gauge
+    ((v.abs() + 0.3 * w.abs()) / TRACK_TURN_BIAS_FULL_MPS).min(1.0)
 }
 
 #[cfg(test)]

@@ -142,6 +142,21 @@ pub struct Calibration {
     pub track_speed_scale: [f64; 2],
 }
 
+impl Calibration {
+    /// Rounded to what a report shows (0.1 mm, 0.001°, 1e-5).
+    pub fn rounded(&self) -> Calibration {
+        let r = |v: f64, q: f64| (v / q).round() * q;
+        let pair = |v: [[f64; 2]; 2]| v.map(|a| a.map(|x| r(x, 1e-4)));
+        Calibration {
+            lidar_yaw_deg: self.lidar_yaw_deg.map(|x| r(x, 1e-3)),
+            antenna_m: pair(self.antenna_m),
+            lidar_m: pair(self.lidar_m),
+            track_turn_scale: self.track_turn_scale.map(|x| r(x, 1e-5)),
+            track_speed_scale: self.track_speed_scale.map(|x| r(x, 1e-5)),
+        }
+    }
+}
+
 /// A localization method; all in the navigation frame.
 pub trait Estimator: Send {
     fn fix(&mut self, f: &FixObs, out: &mut Outbox);
@@ -799,6 +814,41 @@ mod tests {
             }
         }
         assert!(worst.0 < 2.5 && worst.1 < 0.03, "yaw {:.2}°, position {:.3} m", worst.0, worst.1);
+    }
+
+    /// A straight drive shows nothing of where the antenna sits across the chassis: the filter
+    /// must not believe it learnt it (its σ stays the configured one), and the chassis' own σ keeps
+    /// that much (it is the antenna less a lever arm known to that σ). A drive that turns learns it.
+    #[test]
+    fn a_lever_arm_is_not_learnt_on_a_straight_line_and_the_pose_carries_its_sigma() {
+        let sigma_after = |drive: &Drive| {
+            let mut l = localizer(Method::Fused);
+            let mut last = None;
+            for k in 0..3000u64 {
+                let t = k as f64 * 0.01;
+                l.handle_imu(&drive.imu(t));
+                if k % 10 == 0 {
+                    l.handle_fix(&drive.fix(t, FixQuality::RtkFixed, [0.0, 0.0], 0.01));
+                    if t >= 0.15 {
+                        l.handle_odom(&drive.odom(t - 0.15, Pose2::default(), 1));
+                    }
+                }
+                if k % 5 == 0 {
+                    l.handle_tracks(Stamp::from_secs_f64(t), drive.tracks(t));
+                }
+                if k % 25 == 0 {
+                    last = Some(l.pose_at(Stamp::from_secs_f64(t)));
+                }
+            }
+            let c = l.calibration().unwrap();
+            (c.antenna_m[1], last.unwrap().position_sigma95_m())
+        };
+        let prior = LocalizerConfig::default().lever_arm_sigma_m;
+        let (straight, sigma95) = sigma_after(&Drive::new(0.3, 0.0));
+        assert!(straight.iter().all(|s| *s > 0.99 * prior), "learnt on a straight line: {straight:?}");
+        assert!(sigma95 > 2.0 * prior, "the pose's σ95 {sigma95} m leaves out the lever arm's σ {prior} m");
+        let (turning, _) = sigma_after(&Drive::new(0.3, 0.1));
+        assert!(turning.iter().all(|s| *s < 0.9 * prior), "30 s of turning: {turning:?}");
     }
 
     #[test]
