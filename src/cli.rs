@@ -908,8 +908,16 @@ fn dispatch(cli: Cli) -> Result<(), Failure> {
             cmd::evaluate::run(&a)
         }
         Command::Experiment(a) => {
-            let navigator = config.map(|p| cmd::load_config(Some(p))).transpose()?;
-            cmd::experiment::run(&a, navigator.as_ref())
+            // the file checked as a configuration of its own, then its keys laid over each scenario's
+            let overlay = match config {
+                Some(p) => {
+                    cmd::load_config(Some(p))?;
+                    let text = std::fs::read_to_string(p).status(Exit::Usage)?;
+                    Some(toml::from_str::<toml::Table>(&text).status(Exit::Usage)?)
+                }
+                None => None,
+            };
+            cmd::experiment::run(&a, overlay.as_ref())
         }
         Command::Run(a) => cmd::run::run(&a, cmd::load_config(config)?),
         Command::Replay(a) => cmd::replay::run(&a, cmd::load_config(config)?),

@@ -4,7 +4,6 @@ use std::path::Path;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-use orchard_nav::config::Config;
 use orchard_nav::record::atomic::write_atomic;
 use orchard_nav::sim::calibration::Calibration;
 use orchard_nav::sim::closed_loop::LoopSettings;
@@ -28,11 +27,15 @@ fn scenarios(args: &ExperimentArgs) -> Result<Vec<(String, orchard_nav::sim::sce
     Ok(out)
 }
 
-/// `navigator`: the `--config` file, which replaces every scenario's `[navigator]` table.
-pub fn run(args: &ExperimentArgs, navigator: Option<&Config>) -> Result<(), Failure> {
+/// `overlay`: the `--config` file's keys, laid over every scenario's `[navigator]` table.
+pub fn run(args: &ExperimentArgs, overlay: Option<&toml::Table>) -> Result<(), Failure> {
     let mut specs = Vec::new();
     for (stem, s) in scenarios(args)? {
         let seeds = if args.seed.is_empty() { vec![s.seed] } else { args.seed.clone() };
+        let navigator = s
+            .navigator_config(overlay)
+            .map_err(|e| anyhow::anyhow!("{stem}: the navigator's configuration: {e}"))
+            .status(Exit::Usage)?;
         for &calibration in &args.calibration_error {
             // the vehicle as built; the navigator keeps what its configuration says
             let mut built = s.clone();
@@ -45,13 +48,8 @@ pub fn run(args: &ExperimentArgs, navigator: Option<&Config>) -> Result<(), Fail
                 for &method in &args.methods {
                     let mut scenario = built.clone();
                     scenario.seed = seed;
-                    let mut spec = RunSpec {
-                        label: label.clone(),
-                        navigator: s.navigator_config(navigator),
-                        scenario,
-                        method,
-                        record: None,
-                    };
+                    let mut spec =
+                        RunSpec { label: label.clone(), navigator: navigator.clone(), scenario, method, record: None };
                     if args.record {
                         spec.record = Some(args.out.join(spec.dir_name()).join("recording"));
                     }

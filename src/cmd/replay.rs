@@ -34,12 +34,13 @@ pub fn run(args: &ReplayArgs, config: Config) -> Result<(), Failure> {
         Failure { status, error: e.into() }
     })?;
     outln!(
-        "replay: {:.1} s of recording in {:.1} s ({:.1}× real time): {} ticks, {} fixes, {} scans, {} odometer poses",
+        "replay: {:.1} s of recording in {:.1} s ({:.1}× real time): {} ticks, {} fixes, {} IMU samples, {} scans, {} odometer poses",
         summary.seconds,
         summary.wall_s,
         summary.seconds / summary.wall_s.max(1e-9),
         summary.ticks,
         summary.fixes,
+        summary.imu_samples,
         summary.scans,
         summary.odometer_poses
     );

@@ -103,6 +103,8 @@ pub struct TickSample {
     pub section: &'static str,
     /// The receiver is sending a wrong "fixed" solution.
     pub wrong_fix: bool,
+    /// What the navigator has learnt of its vehicle by now (once a second).
+    pub calibration: Option<crate::fusion::Calibration>,
 }
 
 /// What a run did.
@@ -434,6 +436,7 @@ pub fn run_closed_loop(
                     lateral_m: p.cross_track_m,
                     section: route.section(p.cursor.segment).kind(),
                     wrong_fix,
+                    calibration: if k % 100 == 0 { core.navigator().localizer().calibration() } else { None },
                 });
             }
             run.outcome = tick.decision.mode;

@@ -272,6 +272,8 @@ struct TimelineLine<'a> {
     lateral_m: f64,
     under_net: bool,
     wrong_fix: bool,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    calibration: Option<crate::fusion::Calibration>,
 }
 
 fn round(v: f64, digits: i32) -> f64 {
@@ -301,6 +303,7 @@ pub fn write_run(dir: &Path, run: &LoopRun, start_unix_s: f64) -> Result<Vec<Pat
             lateral_m: round(s.lateral_m, 4),
             under_net: s.under_net,
             wrong_fix: s.wrong_fix,
+            calibration: s.calibration.map(|c| c.rounded()),
         };
         timeline.push_str(&serde_json::to_string(&line).unwrap_or_default());
         timeline.push('\n');

@@ -39,9 +39,12 @@ pub struct Scenario {
     pub lidar: LidarSimSpec,
     /// What the navigator is told about this vehicle (a whole `config.toml`, every key optional):
     /// what its installer measured and its parts' datasheets say, not what the vehicle is. Left out:
-    /// `config.toml`'s defaults. `experiment --config FILE` replaces it.
+    /// `config.toml`'s defaults. `experiment --config FILE` lays that file's keys over it.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub navigator: Option<crate::config::Config>,
+    /// The `[navigator]` table as written (only its keys), for a `--config` file to be laid over.
+    #[serde(skip)]
+    pub navigator_table: Option<toml::Table>,
 }
 
 /// Where the rows are.
@@ -429,6 +432,19 @@ impl Default for Scenario {
             imu: ImuSpec::default(),
             lidar: LidarSimSpec::default(),
             navigator: None,
+            navigator_table: None,
+        }
+    }
+}
+
+/// `over`'s keys laid over `base`'s, tables merged key by key.
+fn lay_over(base: &mut toml::Table, over: &toml::Table) {
+    for (k, v) in over {
+        match (base.get_mut(k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => lay_over(b, o),
+            _ => {
+                base.insert(k.clone(), v.clone());
+            }
         }
     }
 }
@@ -683,13 +699,23 @@ impl Scenario {
             };
             return Err(crate::validate::locate_error(text, file, inv));
         }
+        if s.navigator.is_some() {
+            let whole: toml::Table = toml::from_str(text).unwrap_or_default();
+            s.navigator_table = whole.get("navigator").and_then(|v| v.as_table()).cloned();
+        }
         Ok(s)
     }
 
-    /// What the navigator is told about this vehicle: `config` (given by `--config`) if there is
-    /// one, else the scenario's `[navigator]` table, else the defaults.
-    pub fn navigator_config(&self, config: Option<&crate::config::Config>) -> crate::config::Config {
-        config.or(self.navigator.as_ref()).cloned().unwrap_or_default()
+    /// What the navigator is told about this vehicle: the defaults, the scenario's `[navigator]`
+    /// keys over them, and the keys of `overlay` (a `--config` file's) over those. An error says
+    /// what the two together make wrong (each alone is valid).
+    pub fn navigator_config(&self, overlay: Option<&toml::Table>) -> Result<crate::config::Config, String> {
+        let Some(overlay) = overlay else { return Ok(self.navigator.clone().unwrap_or_default()) };
+        let mut merged = self.navigator_table.clone().unwrap_or_default();
+        lay_over(&mut merged, overlay);
+        let text = toml::to_string(&merged).map_err(|e| e.to_string())?;
+        crate::config::Config::from_toml(&text, Path::new("[navigator] with --config over it"))
+            .map_err(|e| e.to_string())
     }
 }
 
@@ -707,12 +733,20 @@ mod tests {
     fn a_navigator_table_is_a_configuration_checked_and_located_as_one() {
         let text = "[vehicle]\nlidar_position_m = [0.4, 0.0, 0.9]\n\n[navigator.vehicle]\nlidar_position_m = [0.4, 0.01, 0.9]\n\n[navigator.localizer]\ngyro_bias_deg_per_h = 200.0\n";
         let s = Scenario::from_toml(text, Path::new("s.toml")).unwrap();
-        let n = s.navigator_config(None);
+        let n = s.navigator_config(None).unwrap();
         assert_eq!(n.vehicle.lidar_position_m, [0.4, 0.01, 0.9]);
         assert_eq!(n.localizer.gyro_bias_deg_per_h, 200.0);
-        let given = crate::config::Config::default();
-        assert_eq!(s.navigator_config(Some(&given)), given, "--config replaces the table");
-        assert_eq!(Scenario::default().navigator_config(None), crate::config::Config::default());
+        // a --config file's keys over the table: the rest of the table stays
+        let over: toml::Table =
+            toml::from_str("[localizer]\nlever_arm_sigma_m = 0.003\n[imu]\nsource = \"none\"\n").unwrap();
+        let n = s.navigator_config(Some(&over)).unwrap();
+        assert_eq!((n.localizer.lever_arm_sigma_m, n.localizer.gyro_bias_deg_per_h), (0.003, 200.0));
+        assert_eq!((n.vehicle.lidar_position_m, n.imu.source), ([0.4, 0.01, 0.9], crate::gnss::imu::ImuSource::None));
+        assert_eq!(Scenario::default().navigator_config(None).unwrap(), crate::config::Config::default());
+        // what the two make wrong together is said
+        let over: toml::Table = toml::from_str("[vehicle]\nmax_track_speed_mps = 0.1\n").unwrap();
+        let s = Scenario::from_toml("[navigator.path]\ncruise_speed_mps = 0.3\n", Path::new("s.toml")).unwrap();
+        assert!(s.navigator_config(Some(&over)).is_err());
         let e = Scenario::from_toml("[navigator.vehicle]\ntrack_centre_distance_m = 50.0\n", Path::new("s.toml"))
             .unwrap_err();
         assert_eq!((e.line, e.key.as_deref()), (2, Some("navigator.vehicle.track_centre_distance_m")), "{e}");

@@ -194,3 +194,39 @@ fn install_errors_are_in_the_truth_and_the_lidar_yaw_is_learnt() {
         "learnt {yaw}° ± {sigma}°\n{md}"
     );
 }
+
+/// `replay` of a `simulate` recording feeds the gyro of the receiver's `$GTIMU` sentences in
+/// `gnss.raw` to the navigator, through the same decoder as `run`.
+#[test]
+fn a_simulate_recording_replays_with_the_receivers_gyro() {
+    let tmp = tempfile::tempdir().unwrap();
+    let rec = tmp.path().join("rec");
+    let bin = env!("CARGO_BIN_EXE_orchard-nav");
+    let short = scenario("short-net.toml");
+    let o = Command::new(bin)
+        .args(["simulate", "--duration", "6", "--scenario", short.to_str().unwrap(), "--out"])
+        .arg(&rec)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let replayed = tmp.path().join("replay");
+    let o = Command::new(bin)
+        .arg("replay")
+        .arg(&rec)
+        .arg("--route")
+        .arg(rec.join("route.geojson"))
+        .args(["--fast", "--out"])
+        .arg(&replayed)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // 6 s at the receiver's 50 Hz, less the first moments before the first epoch dates them
+    let imu: u64 = stdout
+        .split(" IMU samples")
+        .next()
+        .and_then(|s| s.rsplit(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no IMU count in {stdout}"));
+    assert!((250..=301).contains(&imu), "{imu} IMU samples in 6 s: {stdout}");
+}

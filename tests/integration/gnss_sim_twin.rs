@@ -433,3 +433,46 @@ fn a_receiver_that_cannot_exist_is_refused() {
     let slow = ReceiverOptions { baud: 300, ..ReceiverOptions::default() };
     assert!(ReceiverTwin::with_options(&GnssSimSpec::default(), ANTENNA_M, 1, 1.7e9, slow).is_err());
 }
+
+/// The receiver's IMU on its own serial line: at 115200 baud every format carries its epochs and
+/// the IMU at 50 Hz within 90 % of the line, and the line keeps up (the last byte leaves within a
+/// tenth of a second of the time it is asked for); at 9600 baud the same load is refused.
+#[test]
+fn the_line_carries_the_receivers_imu_at_115200_baud_and_refuses_it_at_9600() {
+    use orchard_nav::sim::gnss::ReceiverEvent;
+    use orchard_nav::sim::imu::ImuTwin;
+    let world = World::build(&Scenario::default()).unwrap();
+    let pose_at = drive(&world, 1, 10.0, 0.3);
+    for format in [GnssFormat::Nmea, GnssFormat::Novatel, GnssFormat::Fpd, GnssFormat::Chc] {
+        let mut s = Scenario::default();
+        s.gnss.format = format;
+        let imu = || ImuTwin::new(&s.imu, &world, s.vehicle.imu_position(), 4).unwrap();
+        let mut twin = ReceiverTwin::new(&s.gnss, ANTENNA_M, 3, s.start_unix_s).unwrap();
+        twin.attach_imu(imu(), s.imu.output_hz, s.imu.axes, 3).unwrap();
+        let (bytes_per_s, capacity) = twin.line_load(s.imu.output_hz);
+        println!(
+            "{format:?}: {:.0} B/s of {capacity:.0} ({:.0} %) with the IMU at {} Hz",
+            bytes_per_s,
+            100.0 * bytes_per_s / capacity,
+            s.imu.output_hz
+        );
+        assert!(bytes_per_s < 0.9 * capacity, "{format:?}");
+        let (mut sent, mut last, mut imu_lines) = (0usize, Stamp::ZERO, 0usize);
+        twin.run_line_until(&world, Stamp::from_secs_f64(10.0), &pose_at, &mut |e| {
+            if let ReceiverEvent::Bytes { stamp, bytes } = e {
+                sent += bytes.len();
+                last = last.max(stamp);
+                imu_lines += bytes.windows(6).filter(|w| *w == b"$GTIMU" || *w == b"$GPCHC").count();
+            }
+        })
+        .unwrap();
+        assert!((sent as f64) < 10.0 * 0.9 * capacity, "{format:?}: {sent} bytes in 10 s");
+        assert!(last.as_secs_f64() < 10.1, "{format:?}: the line fell behind, last byte at {last:?}");
+        assert!((480..=501).contains(&imu_lines), "{format:?}: {imu_lines} IMU sentences in 10 s");
+        let mut slow = s.gnss.clone();
+        slow.baud = 9600;
+        let mut twin = ReceiverTwin::new(&slow, ANTENNA_M, 3, s.start_unix_s).unwrap();
+        let refused = twin.attach_imu(imu(), s.imu.output_hz, s.imu.axes, 3).unwrap_err().to_string();
+        assert!(refused.contains("9600"), "{format:?}: {refused}");
+    }
+}
