@@ -50,6 +50,10 @@ pub fn run(args: &ExperimentArgs, overlay: Option<&toml::Table>) -> Result<(), F
                     scenario.seed = seed;
                     let mut spec =
                         RunSpec { label: label.clone(), navigator: navigator.clone(), scenario, method, record: None };
+                    // a seed, method or error set named twice is one run (its folder is one)
+                    if specs.iter().any(|p: &RunSpec| p.dir_name() == spec.dir_name()) {
+                        continue;
+                    }
                     if args.record {
                         spec.record = Some(args.out.join(spec.dir_name()).join("recording"));
                     }
@@ -61,7 +65,9 @@ pub fn run(args: &ExperimentArgs, overlay: Option<&toml::Table>) -> Result<(), F
     // no report is a scenario: checked with every command's paths (`cli::Paths`)
     let out = &args.out;
     let jobs = args.jobs.map_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()), |j| j as usize);
-    eprintln!("experiment: {} runs on {} threads into {}", specs.len(), jobs.min(specs.len()), out.display());
+    let (n, threads) = (specs.len(), jobs.min(specs.len()));
+    let plural = |k: usize| if k == 1 { "" } else { "s" };
+    eprintln!("experiment: {n} run{} on {threads} thread{} into {}", plural(n), plural(threads), out.display());
     let settings = LoopSettings {
         odometer_latency: Duration::from_millis(args.odometer_latency_ms),
         max_duration_s: args.duration,

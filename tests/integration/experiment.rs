@@ -230,3 +230,21 @@ fn a_simulate_recording_replays_with_the_receivers_gyro() {
         .unwrap_or_else(|| panic!("no IMU count in {stdout}"));
     assert!((250..=301).contains(&imu), "{imu} IMU samples in 6 s: {stdout}");
 }
+
+/// A seed, a method or a set of install errors named twice is one run, not two writing one folder.
+#[test]
+fn a_run_named_twice_runs_once() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("x");
+    let o = Command::new(env!("CARGO_BIN_EXE_orchard-nav"))
+        .args(["experiment", "--seed", "1,1", "--methods", "fused,fused", "--calibration-error", "install,install"])
+        .args(["--duration", "1", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    assert!(stderr.contains("experiment: 1 run on 1 thread into"), "{stderr}");
+    let runs = std::fs::read_dir(&out).unwrap().filter(|e| e.as_ref().unwrap().path().is_dir()).count();
+    assert_eq!(runs, 1);
+}
