@@ -652,7 +652,13 @@ impl Fused {
         if !self.rtk_good(now) || !self.rtk.newest_used || self.relative_position_sigma_m() > REANCHOR_SIGMA_M {
             return;
         }
-        let periodic = self.p_.reanchor_interval_s > 0.0
+        // without a gyro the pose's yaw between fixes is known less well than that of an odometer
+        // frame RTK has pinned for a while: a periodic reset would trade the one for the other, and
+        // one just before an outage (a net's edge) left the frame 0.5° loose under the net (paper,
+        // install errors, seed 3: σ95 0.30 m after 44 s, the vehicle held with the estimate 2 cm off)
+        let gyro = self.turn_rate(now).2 == Turn::Gyro;
+        let periodic = gyro
+            && self.p_.reanchor_interval_s > 0.0
             && self.last_reset.is_none_or(|t| since(now, t) >= self.p_.reanchor_interval_s);
         let reason = if self.row_end_pending {
             ResetReason::RowEnd

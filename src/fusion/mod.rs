@@ -522,15 +522,7 @@ mod tests {
             let t = k as f64 * 0.01;
             l.handle_imu(&feed.drive.imu(t));
             if k % 10 == 0 {
-                if let Some(f) = (feed.fix)(t) {
-                    l.handle_fix(&f);
-                }
-                // the odometer's pose of a scan ending at t arrives 150 ms later
-                if t >= 0.15
-                    && let Some(o) = (feed.odom)(t - 0.15)
-                {
-                    l.handle_odom(&o);
-                }
+                l_feed(l, feed.fix, feed.odom, t);
             }
             if k % 5 == 0 {
                 l.handle_tracks(Stamp::from_secs_f64(t), feed.drive.tracks(t));
@@ -784,6 +776,52 @@ mod tests {
             panic!("{after:?}")
         };
         assert!(stamp.as_secs_f64() >= 41.0, "{stamp:?}");
+    }
+
+    /// Without a gyro the pose's yaw between fixes is looser than that of an odometer frame RTK has
+    /// pinned: the frame is not traded for a fresh one every `reanchor_interval_s` (only at row ends);
+    /// with a gyro it is.
+    #[test]
+    fn without_a_gyro_the_odometer_is_not_re_anchored_periodically() {
+        let drive = Drive::new(0.3, 0.0);
+        let fix = |t: f64| float_during(&drive, 0.0..0.0, t);
+        let odom = |t: f64| Some(drive.odom(t, Pose2::default(), 1));
+        let reasons = |actions: Vec<Action>| -> Vec<ResetReason> {
+            actions
+                .into_iter()
+                .filter_map(|a| match a {
+                    Action::ResetOdometer { reason, .. } => Some(reason),
+                    _ => None,
+                })
+                .collect()
+        };
+        let mut with_gyro = localizer(Method::Fused);
+        run(&mut with_gyro, &Feed { drive: &drive, fix: &fix, odom: &odom }, 0.0, 65.0);
+        let periodic = ResetReason::Periodic;
+        assert_eq!(reasons(with_gyro.take_actions()), [ResetReason::Setup, periodic, periodic]);
+        let mut tracks_only = localizer(Method::Fused);
+        for k in 0..6500u64 {
+            let t = k as f64 * 0.01;
+            if k % 10 == 0 {
+                l_feed(&mut tracks_only, &fix, &odom, t);
+            }
+            if k % 5 == 0 {
+                tracks_only.handle_tracks(Stamp::from_secs_f64(t), drive.tracks(t));
+            }
+        }
+        assert_eq!(reasons(tracks_only.take_actions()), [ResetReason::Setup]);
+    }
+
+    /// A fix and the odometer's pose of the scan that ended 150 ms before `t`.
+    fn l_feed(l: &mut Localizer, fix: &dyn Fn(f64) -> Option<GnssFix>, odom: &dyn Fn(f64) -> Option<OdomPose>, t: f64) {
+        if let Some(f) = fix(t) {
+            l.handle_fix(&f);
+        }
+        if t >= 0.15
+            && let Some(o) = odom(t - 0.15)
+        {
+            l.handle_odom(&o);
+        }
     }
 
     /// Without a gyro the yaw is carried by the tracks, whose difference overstates a skid-steered
