@@ -787,13 +787,7 @@ mod tests {
         let fix = |t: f64| float_during(&drive, 0.0..0.0, t);
         let odom = |t: f64| Some(drive.odom(t, Pose2::default(), 1));
         let reasons = |actions: Vec<Action>| -> Vec<ResetReason> {
-            actions
-                .into_iter()
-                .filter_map(|a| match a {
-                    Action::ResetOdometer { reason, .. } => Some(reason),
-                    _ => None,
-                })
-                .collect()
+            actions.into_iter().map(|Action::ResetOdometer { reason, .. }| reason).collect()
         };
         let mut with_gyro = localizer(Method::Fused);
         run(&mut with_gyro, &Feed { drive: &drive, fix: &fix, odom: &odom }, 0.0, 65.0);
