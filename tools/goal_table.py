@@ -47,7 +47,7 @@ def main():
             net_cov = pct(cov.get("under_net"))
             if net and cov.get("under_net") is not None and net["count"] < 400:
                 lo, hi = wilson(cov["under_net"], net["count"])
-                net_cov += f" (n {net['count']}: {100 * lo:.0f}–{100 * hi:.0f} %)"
+                net_cov += f" (n {net['count']}: {100 * lo:.1f}–{100 * hi:.1f} %)"
             yaw = r["install"]["lidar_rotation_deg"][2]
             learnt = r.get("learnt")
             yl = f"{yaw:+.2f} / {learnt['lidar_yaw_deg'][0]:+.2f} ± {learnt['lidar_yaw_deg'][1]:.2f}" if learnt else f"{yaw:+.2f} / —"
