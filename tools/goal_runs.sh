@@ -41,11 +41,12 @@ run paper-install experiment "${paper[@]}" --methods fused --calibration-error i
 run paper-install-no-imu --config "$cfg/no-imu.toml" experiment "${paper[@]}" --methods fused --calibration-error install
 # perfect knowledge, told so by a surveyed configuration
 run paper-surveyed --config "$cfg/surveyed.toml" experiment "${paper[@]}" --methods fused
-# every other scenario on its own seed, with the install errors, then with perfect knowledge
+# every other scenario on its own seed, with the install errors
 run scenarios-install experiment "${others[@]}" --methods fused --calibration-error install
-# the README's main command (the paper's orchard, seed 1, every method: docs/experiment/), and the
-# paper's method on the other two seeds
+# the paper's method (its odometer resets keep their deskew)
+run paper-method experiment "${paper[@]}" --methods paper
+# the README's main command (the paper's orchard, seed 1, every method: docs/experiment/)
 run default experiment
-run paper-method experiment --scenario "$scen/paper.toml" --seed 2,3 --methods paper
+# every other scenario with perfect knowledge, and the paper's without the gyro
 run scenarios-surveyed --config "$cfg/surveyed.toml" experiment "${others[@]}" --methods fused
 run paper-surveyed-no-imu --config "$cfg/surveyed-no-imu.toml" experiment "${paper[@]}" --methods fused
