@@ -855,25 +855,11 @@ mod tests {
     fn a_lever_arm_is_not_learnt_on_a_straight_line_and_the_pose_carries_its_sigma() {
         let sigma_after = |drive: &Drive| {
             let mut l = localizer(Method::Fused);
-            let mut last = None;
-            for k in 0..3000u64 {
-                let t = k as f64 * 0.01;
-                l.handle_imu(&drive.imu(t));
-                if k % 10 == 0 {
-                    l.handle_fix(&drive.fix(t, FixQuality::RtkFixed, [0.0, 0.0], 0.01));
-                    if t >= 0.15 {
-                        l.handle_odom(&drive.odom(t - 0.15, Pose2::default(), 1));
-                    }
-                }
-                if k % 5 == 0 {
-                    l.handle_tracks(Stamp::from_secs_f64(t), drive.tracks(t));
-                }
-                if k % 25 == 0 {
-                    last = Some(l.pose_at(Stamp::from_secs_f64(t)));
-                }
-            }
+            let fix = |t: f64| Some(drive.fix(t, FixQuality::RtkFixed, [0.0, 0.0], 0.01));
+            let odom = |t: f64| Some(drive.odom(t, Pose2::default(), 1));
+            let poses = run(&mut l, &Feed { drive, fix: &fix, odom: &odom }, 0.0, 30.0);
             let c = l.calibration().unwrap();
-            (c.antenna_m[1], last.unwrap().position_sigma95_m())
+            (c.antenna_m[1], poses.last().unwrap().1.position_sigma95_m())
         };
         let prior = LocalizerConfig::default().lever_arm_sigma_m;
         let (straight, sigma95) = sigma_after(&Drive::new(0.3, 0.0));
