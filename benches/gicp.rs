@@ -3,7 +3,8 @@
 //! and one registration ("align" on preprocessed clouds, "full" with the preprocessing of both) at
 //! 1 and 2 threads; and on the simulated paper orchard (scans of the RS-LiDAR-16 twin in a lane,
 //! decoded by the vehicle's decoder): one scan-to-scan registration and one whole odometer step
-//! (deskew, ground split, two registrations against the local map), at 1 and 2 threads. The
+//! (deskew, ground split, row perception, two registrations against the local map), at 1 and 2
+//! threads, and the row perception of one of those scans alone (`orchard_rows_perceive`). The
 //! 2-thread cases run on a `ThreadPool` created once, outside the timed loop, as its owners (the
 //! odometer, the `align` command) do. `cargo bench --bench gicp`. The side-by-side comparison with
 //! small_gicp is `tools/compare_gicp.sh`.
@@ -16,8 +17,10 @@ use orchard_nav::lidar::pipeline::{Datagram, ScanPipeline};
 use orchard_nav::msg::Scan;
 use orchard_nav::odometry::cloud_io::read_cloud;
 use orchard_nav::odometry::covariance::estimate_covariances_with;
+use orchard_nav::odometry::ground::{GroundParams, segment_ground};
 use orchard_nav::odometry::kdtree::KdTree;
 use orchard_nav::odometry::odometer::{Odometer, OdometerParams};
+use orchard_nav::odometry::rows::{RowParams, RowScratch, perceive};
 use orchard_nav::odometry::voxel::{voxel_downsample, voxel_downsample_with};
 use orchard_nav::odometry::{GicpParams, Parallel, PreprocessParams, PreprocessedCloud, ThreadPool, align_with};
 use orchard_nav::sim::lidar::LidarTwin;
@@ -144,6 +147,15 @@ fn orchard(c: &mut Criterion) {
             })
         });
     }
+    // row perception on one scan, as the odometer runs it: the ground split, then the rows
+    let points: Vec<[f32; 3]> = scans[0].points.iter().map(|p| p.xyz_m).collect();
+    let mut is_ground = Vec::new();
+    let plane = segment_ground(&points, &GroundParams::default(), &mut is_ground);
+    assert!(perceive(&points, plane.as_ref(), &RowParams::default(), &mut RowScratch::default()).is_some());
+    c.bench_function("orchard_rows_perceive", |b| {
+        let mut scratch = RowScratch::default();
+        b.iter(|| perceive(black_box(&points), plane.as_ref(), &RowParams::default(), &mut scratch))
+    });
     // the odometer warmed up on the first ten scans, then one step on the next (the map not rebuilt);
     // a clone shares the original's pool
     for threads in [1, 2] {

@@ -157,6 +157,58 @@ pub struct Scan {
 
 // ---- odometer ----
 
+/// The rows' end is taken as seen when both rows' last trees are nearer than this (m): trunks are
+/// found reliably to 6–7 m (the beams that reach the trunks' band thin out beyond), so a row that
+/// goes on shows trees beyond this in at least one of the two rows.
+pub const END_WITHIN_M: f64 = 4.5;
+
+/// One row as seen.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Row {
+    /// Perpendicular distance from the sensor to the row's line, positive to the left (m).
+    pub offset_m: f64,
+    /// Trees fitted.
+    pub trees: u32,
+    /// The first and last tree along the row, from the sensor (m; negative behind).
+    pub first_m: f64,
+    pub last_m: f64,
+}
+
+/// What one scan says of the rows, in the sensor frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Rows {
+    /// Direction of the rows from the sensor's x axis (rad), within ±25°.
+    pub heading_rad: f64,
+    pub left: Option<Row>,
+    pub right: Option<Row>,
+    /// Perpendicular distance from the sensor to the lane's centre line (midway between the two
+    /// rows), positive to the left; only with both rows (m).
+    pub centre_m: Option<f64>,
+    /// Covariance of (centre, heading); without a centre only the heading's entry is meaningful.
+    pub covariance: [[f64; 2]; 2],
+    /// σ of the trees about their lines (m).
+    pub residual_m: f64,
+    /// The reach the rows were looked for within (m).
+    pub reach_m: f64,
+}
+
+impl Rows {
+    /// Distance ahead of the sensor to where the trees stop, when both rows' ends are in view
+    /// (the farther of the two: a missing last tree in one row is not the row's end).
+    pub fn end_ahead_m(&self) -> Option<f64> {
+        let (l, r) = (self.left?, self.right?);
+        let last = l.last_m.max(r.last_m);
+        (last > 0.0 && last < END_WITHIN_M.min(self.reach_m)).then_some(last)
+    }
+
+    /// Distance behind the sensor to where the trees start (positive).
+    pub fn end_behind_m(&self) -> Option<f64> {
+        let (l, r) = (self.left?, self.right?);
+        let first = l.first_m.min(r.first_m);
+        (first < 0.0 && -first < END_WITHIN_M.min(self.reach_m)).then_some(-first)
+    }
+}
+
 /// One pose of the odometer.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct OdomPose {
@@ -186,6 +238,8 @@ pub struct OdomPose {
     /// Resets before this pose: the poses of one anchor share a frame, a new anchor starts a new
     /// one (its first pose is the pose the reset gave).
     pub anchor: u32,
+    /// The tree rows seen in the scan (`odometry::rows`), sensor frame.
+    pub rows: Option<Rows>,
 }
 
 // ---- the localizer ----

@@ -93,8 +93,12 @@ pub struct ControlConfig {
     pub pivot_exit_heading_deg: f64,
     /// Stop (zero speeds, route abandoned) when the cross-track error exceeds this.
     pub off_route_limit_m: f64,
-    /// The tracker stands still (zero speeds) on a pose whose 95 % position radius exceeds this.
+    /// The tracker stands still (zero speeds) on a pose whose 95 % position radius exceeds this;
+    /// in a lane of the route, whose 95 % bound across the lane does (m) ...
     pub max_pose_sigma95_m: f64,
+    /// ... or whose 95 % bound along the lane exceeds this (m): in a lane the rows hold the
+    /// vehicle across, and along it an error of this much shifts only where the turn begins.
+    pub max_along_sigma95_m: f64,
     /// ... and on a pose that no fix and no scan younger than this went into (s).
     pub max_pose_age_s: f64,
 }
@@ -118,6 +122,7 @@ impl Default for ControlConfig {
             pivot_exit_heading_deg: 10.0,
             off_route_limit_m: 1.5,
             max_pose_sigma95_m: 0.30,
+            max_along_sigma95_m: 1.0,
             max_pose_age_s: 0.5,
         }
     }
@@ -187,6 +192,7 @@ impl ControlConfig {
         );
         in_range(e, "control.off_route_limit_m", self.off_route_limit_m, 0.0, 100.0);
         in_range(e, "control.max_pose_sigma95_m", self.max_pose_sigma95_m, 0.001, 100.0);
+        in_range(e, "control.max_along_sigma95_m", self.max_along_sigma95_m, 0.001, 100.0);
         in_range(e, "control.max_pose_age_s", self.max_pose_age_s, 0.05, 60.0);
     }
 }

@@ -222,6 +222,11 @@ impl Route {
         i.saturating_sub(1).min(self.segments() - 1)
     }
 
+    /// The section at distance `s_m` along the route (clamped to the ends).
+    pub fn section_at(&self, s_m: f64) -> Section {
+        self.section(self.segment_at(s_m))
+    }
+
     /// Route direction at distance `s_m` along it (clamped to the ends).
     pub fn yaw_at(&self, s_m: f64) -> f64 {
         self.yaw_rad[self.segment_at(s_m)]

@@ -130,6 +130,18 @@ pub struct LocalizerConfig {
     pub akf_accel_bias_mps2: f64,
     /// `gnss_ins_akf`: σ of the non-holonomic constraint (no sideways or vertical velocity, m/s).
     pub akf_nhc_sigma_mps: f64,
+    /// `fused`: the tree rows either side of a lane of the route, as each scan sees them, are a
+    /// measurement of the vehicle's place across the lane and its heading along it.
+    pub rows: bool,
+    /// σ of a lane's centre line (midway between its rows) off the route's lane, before RTK has
+    /// measured it (m): how straight the rows were planted and how well the route was drawn.
+    pub row_offset_sigma_m: f64,
+    /// Scans share most of their trees: the rows' errors (the trees' places) are correlated over
+    /// this distance driven (m) ...
+    pub row_correlation_m: f64,
+    /// ... and a scan's rows are used every this much of it (m), each weighed as one of the
+    /// correlation length's share.
+    pub row_update_m: f64,
 }
 
 impl Default for LocalizerConfig {
@@ -170,6 +182,10 @@ impl Default for LocalizerConfig {
             akf_accel_vrw_mps_per_sqrt_h: 0.1,
             akf_accel_bias_mps2: 5e-3,
             akf_nhc_sigma_mps: 0.05,
+            rows: true,
+            row_offset_sigma_m: 0.05,
+            row_correlation_m: 8.0,
+            row_update_m: 0.5,
         }
     }
 }
@@ -216,5 +232,14 @@ impl LocalizerConfig {
         in_range(e, "localizer.akf_accel_vrw_mps_per_sqrt_h", self.akf_accel_vrw_mps_per_sqrt_h, 1e-4, 100.0);
         in_range(e, "localizer.akf_accel_bias_mps2", self.akf_accel_bias_mps2, 0.0, 10.0);
         in_range(e, "localizer.akf_nhc_sigma_mps", self.akf_nhc_sigma_mps, 1e-3, 10.0);
+        in_range(e, "localizer.row_offset_sigma_m", self.row_offset_sigma_m, 1e-3, 5.0);
+        in_range(e, "localizer.row_correlation_m", self.row_correlation_m, 0.01, 1000.0);
+        check(
+            e,
+            self.row_update_m.is_finite() && self.row_update_m > 0.0 && self.row_update_m <= self.row_correlation_m,
+            "localizer.row_update_m",
+            self.row_update_m,
+            format!("a number above 0 and at most localizer.row_correlation_m = {}", self.row_correlation_m),
+        );
     }
 }

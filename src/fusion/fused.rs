@@ -57,7 +57,7 @@ use crate::geo::{Pose2, wrap_pi};
 use crate::msg::{HealthReason, ImuSample, PoseSource};
 use crate::time::Stamp;
 
-const N: usize = 16;
+const N: usize = 17;
 type Vn = SVector<f64, N>;
 type Mn = SMatrix<f64, N, N>;
 const PX: usize = 0;
@@ -86,6 +86,14 @@ const UNKNOWN_TILT_SIGMA_RAD: f64 = 1.5 * std::f64::consts::PI / 180.0;
 /// The tracks' turn rate when the chassis goes straight (rad/s): one track slipping more than the
 /// other makes a tracker that holds a line command a steady difference.
 const BW: usize = 15;
+/// The centre line of the lane the vehicle is in, to the left of the route's lane (m): how the rows
+/// were planted against how the route was drawn. Taken afresh in every lane.
+const RO: usize = 16;
+/// χ² gate of the rows' measurement: 99.9 % of 2 degrees of freedom.
+const GATE_ROWS: f64 = 13.8;
+/// The rows' measurement is at least this uncertain: across (m) and in heading (rad).
+const ROWS_MIN_SIGMA_M: f64 = 0.01;
+const ROWS_MIN_SIGMA_RAD: f64 = 0.1 * std::f64::consts::PI / 180.0;
 /// σ of that turn before the filter has seen any (rad/s): a 4 % difference of slip at 0.3 m/s over
 /// a 0.6 m gauge is 0.02 rad/s.
 const TRACK_TURN_BIAS_SIGMA_RADPS: f64 = 0.03;
@@ -210,6 +218,12 @@ struct Params {
     correction_mps: f64,
     correction_radps: f64,
     reanchor_interval_s: f64,
+    rows: bool,
+    row_offset_sigma_m: f64,
+    /// How many updates of the rows one correlation length holds: the factor their covariance
+    /// is weighed by.
+    row_weight: f64,
+    row_update_m: f64,
 }
 
 impl Params {
@@ -240,6 +254,10 @@ impl Params {
             correction_mps: c.correction_rate_mps,
             correction_radps: c.correction_rate_deg_per_s.to_radians(),
             reanchor_interval_s: c.reanchor_interval_s,
+            rows: c.rows,
+            row_offset_sigma_m: c.row_offset_sigma_m,
+            row_weight: (c.row_correlation_m / c.row_update_m).max(1.0),
+            row_update_m: c.row_update_m,
         }
     }
 }
@@ -325,6 +343,11 @@ pub struct Fused {
     turn_ref: Option<f64>,
     /// The last fix said no tilt and no IMU gave one: the antenna's lever arm is not learnt.
     tilt_unknown: bool,
+    /// The route's lanes; the one the rows were last measured in, and where the last rows' update
+    /// was made.
+    lanes: Vec<super::geometry::Lane>,
+    row_lane: Option<usize>,
+    last_rows_at: Option<Vector2<f64>>,
     counters: FusedCounters,
 }
 
@@ -345,6 +368,11 @@ pub struct FusedCounters {
     pub odometer_frames: u64,
     /// Measurements older than the pose history.
     pub too_late: u64,
+    /// Scans whose rows were used: the lane's centre and heading, the heading alone (one row);
+    /// refused by the gate.
+    pub rows_used: u64,
+    pub rows_heading_only: u64,
+    pub rows_rejected: u64,
 }
 
 impl Fused {
@@ -373,6 +401,7 @@ impl Fused {
         p[(KW, KW)] = p_.turn_scale_sigma.powi(2);
         p[(KV, KV)] = p_.speed_fraction.powi(2);
         p[(BW, BW)] = TRACK_TURN_BIAS_SIGMA_RADPS.powi(2);
+        p[(RO, RO)] = p_.row_offset_sigma_m.powi(2);
 
         // the pose comes from the antenna less the configured lever arm: where the antenna really
         // sits is unknown by the lever arm's σ, and the pose with it (x = antenna − R·(a + δa))
@@ -409,6 +438,9 @@ impl Fused {
             odom_noise_scale: Vector2::new(1.0, 1.0),
             turn_ref: None,
             tilt_unknown: false,
+            lanes: Vec::new(),
+            row_lane: None,
+            last_rows_at: None,
             counters: FusedCounters::default(),
         }
     }
@@ -957,6 +989,84 @@ impl Fused {
     }
 }
 
+impl Fused {
+    /// The rows a scan ending at `t` saw: the perpendicular distance from the LiDAR to the lane's
+    /// centre line and the rows' direction, both in the LiDAR's frame, against the lane of the
+    /// route the LiDAR is in (and the offset of its centre line, [`RO`]). Used every
+    /// `row_update_m` driven, each weighed as its share of the correlation length; gated.
+    fn rows(&mut self, t: Stamp, rows: &crate::msg::Rows) {
+        let Some(pose) = self.pose_for(t) else { return };
+        let l = self.mounting.lidar_xy() + Vector2::new(self.x[LX], self.x[LL]);
+        let (s, c) = pose.yaw_rad.sin_cos();
+        let at = Vector2::new(pose.x_m + c * l.x - s * l.y, pose.y_m + s * l.x + c * l.y);
+        let lidar_yaw = pose.yaw_rad + super::geometry::yaw_of(&self.mounting.t_base_lidar.rotation) + self.x[LY];
+        let Some(in_lane) = super::geometry::lane_at(&self.lanes, at, lidar_yaw) else { return };
+        let (lane, a, u) = (in_lane.index, in_lane.from, in_lane.dir);
+        if self.last_rows_at.is_some_and(|p| (at - p).norm() < self.p_.row_update_m) && self.row_lane == Some(lane) {
+            return;
+        }
+        if self.row_lane != Some(lane) {
+            // a new lane: its centre line's offset is its own
+            self.row_lane = Some(lane);
+            self.x[RO] = 0.0;
+            for i in 0..N {
+                self.p[(RO, i)] = 0.0;
+                self.p[(i, RO)] = 0.0;
+            }
+            self.p[(RO, RO)] = self.p_.row_offset_sigma_m.powi(2);
+        }
+        // the centre line to the LiDAR's left: n·(a − p_l) + offset, n = u turned left
+        let n = Vector2::new(-u.y, u.x);
+        let predicted_centre = n.dot(&(a - at)) + self.x[RO];
+        let predicted_heading = wrap_pi(u.y.atan2(u.x) - lidar_yaw);
+        // ∂p_l/∂θ = R'(θ)·l; ∂p_l/∂(lx, ll) = R(θ)
+        let dtheta = Vector2::new(-s * l.x - c * l.y, c * l.x - s * l.y);
+        let mut h = SMatrix::<f64, 2, N>::zeros();
+        h[(0, PX)] = -n.x;
+        h[(0, PY)] = -n.y;
+        h[(0, TH)] = -n.dot(&dtheta);
+        h[(0, LX)] = -n.dot(&Vector2::new(c, s));
+        h[(0, LL)] = -n.dot(&Vector2::new(-s, c));
+        h[(0, RO)] = 1.0;
+        h[(1, TH)] = -1.0;
+        h[(1, LY)] = -1.0;
+        let w = self.p_.row_weight;
+        let cv = rows.covariance;
+        let var_heading = (cv[1][1] * w).max(ROWS_MIN_SIGMA_RAD.powi(2));
+        let used = match rows.centre_m {
+            Some(centre) => {
+                let y = Vector2::new(centre - predicted_centre, wrap_pi(rows.heading_rad - predicted_heading));
+                let r =
+                    Matrix2::new((cv[0][0] * w).max(ROWS_MIN_SIGMA_M.powi(2)), cv[0][1] * w, cv[1][0] * w, var_heading);
+                if self.chi2(&y, &h, &r) > GATE_ROWS {
+                    false
+                } else {
+                    self.correct(&y, &h, &r);
+                    self.counters.rows_used += 1;
+                    true
+                }
+            }
+            None => {
+                let y = SVector::<f64, 1>::new(wrap_pi(rows.heading_rad - predicted_heading));
+                let h1 = h.fixed_rows::<1>(1).into_owned();
+                let r = SMatrix::<f64, 1, 1>::new(var_heading);
+                if self.chi2(&y, &h1, &r) > GATE_HEADING {
+                    false
+                } else {
+                    self.correct(&y, &h1, &r);
+                    self.counters.rows_heading_only += 1;
+                    true
+                }
+            }
+        };
+        if used {
+            self.last_rows_at = Some(at);
+        } else {
+            self.counters.rows_rejected += 1;
+        }
+    }
+}
+
 impl Estimator for Fused {
     fn calibration(&self) -> Option<Calibration> {
         let v = |i: usize| [self.x[i], self.p[(i, i)].max(0.0).sqrt()];
@@ -987,6 +1097,16 @@ impl Estimator for Fused {
 
     fn odom(&mut self, o: &OdomObs, out: &mut Outbox) {
         self.odometer(o, out);
+        if let Some(rows) = &o.rows
+            && self.p_.rows
+        {
+            self.rows(o.time, rows);
+        }
+    }
+
+    fn lanes(&mut self, lanes: &[super::geometry::Lane]) {
+        self.lanes = lanes.to_vec();
+        self.row_lane = None;
     }
 
     fn imu(&mut self, s: &ImuSample) {

@@ -260,6 +260,8 @@ pub struct OdomObs {
     /// No registration: the odometer's own motion model.
     pub predicted_only: bool,
     pub keyframe: bool,
+    /// The rows the scan saw (sensor frame).
+    pub rows: Option<crate::msg::Rows>,
 }
 
 impl OdomObs {
@@ -282,8 +284,68 @@ impl OdomObs {
             weak,
             predicted_only: o.predicted_only,
             keyframe: o.keyframe,
+            rows: o.rows,
         }
     }
+}
+
+/// A lane of the route in the navigation frame: the line between its two ends, along which the
+/// rows either side of it run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Lane {
+    pub start: Vector2<f64>,
+    pub end: Vector2<f64>,
+}
+
+/// A point is in a lane when it is within this of its line across (m) and between its ends, with
+/// this much beyond them (m) ...
+const LANE_REACH_ACROSS_M: f64 = 1.5;
+const LANE_REACH_BEYOND_M: f64 = 1.0;
+/// ... and heading within this of it (rad).
+const LANE_HEADING_RAD: f64 = 20.0 * std::f64::consts::PI / 180.0;
+
+/// Where a point is in a lane: which lane, the end it is driven from, its direction as driven,
+/// its length.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InLane {
+    pub index: usize,
+    pub from: Vector2<f64>,
+    pub dir: Vector2<f64>,
+    pub length_m: f64,
+    /// Distance of the point from the lane's line (m).
+    pub across_m: f64,
+}
+
+/// The lane of `lanes` a point `at` heading `yaw` is in (the nearest across, if several).
+pub fn lane_at(lanes: &[Lane], at: Vector2<f64>, yaw: f64) -> Option<InLane> {
+    let mut best: Option<InLane> = None;
+    for (index, lane) in lanes.iter().enumerate() {
+        let d = lane.end - lane.start;
+        let length_m = d.norm();
+        if length_m.is_nan() || length_m < 1.0 {
+            continue;
+        }
+        let (mut dir, mut from) = (d / length_m, lane.start);
+        if dir.dot(&Vector2::new(yaw.cos(), yaw.sin())) < 0.0 {
+            dir = -dir;
+            from = lane.end;
+        }
+        let q = at - from;
+        let along = dir.dot(&q);
+        let across_m = dir.perp(&q);
+        let turned = crate::geo::wrap_pi(yaw - dir.y.atan2(dir.x)).abs();
+        if along < -LANE_REACH_BEYOND_M
+            || along > length_m + LANE_REACH_BEYOND_M
+            || across_m.abs() > LANE_REACH_ACROSS_M
+            || turned > LANE_HEADING_RAD
+        {
+            continue;
+        }
+        if best.is_none_or(|b| across_m.abs() < b.across_m.abs()) {
+            best = Some(InLane { index, from, dir, length_m, across_m });
+        }
+    }
+    best
 }
 
 // ---- tilt ----

@@ -33,7 +33,9 @@ pub use config::{LocalizerConfig, Method};
 use nalgebra::{Isometry3, Matrix3};
 use serde::Serialize;
 
-use self::geometry::{FixObs, Mounting, NavFrame, OdomObs, base_from_antenna, can_set_up, fix_time, receiver_tilt};
+use self::geometry::{
+    FixObs, Lane, Mounting, NavFrame, OdomObs, base_from_antenna, can_set_up, fix_time, receiver_tilt,
+};
 use crate::geo::{Pose2, ZoneChoice};
 use crate::msg::{FixQuality, GnssFix, Health, HealthReason, ImuSample, NavPose, OdomPose, PoseSource, TrackSpeeds};
 use crate::time::{Stamp, TimeBase};
@@ -169,6 +171,8 @@ pub trait Estimator: Send {
     fn calibration(&self) -> Option<Calibration> {
         None
     }
+    /// The route's lanes, for a method that measures the vehicle against their rows.
+    fn lanes(&mut self, _lanes: &[Lane]) {}
 }
 
 /// Everything the localizer counts.
@@ -204,6 +208,7 @@ pub struct Localizer {
     last_pose: Option<NavPose>,
     out: Outbox,
     counts: LocalizerCounts,
+    lanes: Vec<Lane>,
 }
 
 impl Localizer {
@@ -230,6 +235,7 @@ impl Localizer {
             last_pose: None,
             out: Outbox::default(),
             counts: LocalizerCounts::default(),
+            lanes: Vec::new(),
         }
     }
 
@@ -278,11 +284,12 @@ impl Localizer {
         let base = base_from_antenna(obs.antenna, yaw, &lever);
         let z = obs.antenna_z_m.unwrap_or(lever.z) - lever.z;
         let c = &self.config;
-        let method: Box<dyn Estimator> = match c.method {
+        let mut method: Box<dyn Estimator> = match c.method {
             Method::Fused => Box::new(fused::Fused::new(c, self.mounting, time, base, obs.sigma_m, z)),
             Method::Paper => Box::new(paper::Paper::new(c, self.mounting, &obs, base, z)),
             Method::GnssInsAkf => Box::new(akf::Akf::new(c, self.mounting, time, base, obs.sigma_m)),
         };
+        method.lanes(&self.lanes);
         self.frame = Some(frame);
         self.method = Some(method);
         self.out.events.push(LocEvent::FrameSet { t_s: time.as_secs_f64() });
@@ -369,6 +376,14 @@ impl Localizer {
         }
     }
 
+    /// The route's lanes in the navigation frame (once the frame is set up and the route put in it).
+    pub fn set_lanes(&mut self, lanes: Vec<Lane>) {
+        if let Some(m) = self.method.as_mut() {
+            m.lanes(&lanes);
+        }
+        self.lanes = lanes;
+    }
+
     /// The vehicle is at a row end (the end of a lane or the start of the next): the moment to
     /// re-anchor the odometer.
     pub fn row_end(&mut self, now: Stamp) {
@@ -425,7 +440,22 @@ impl Localizer {
             health: Health::Ok,
             reasons: Vec::new(),
         };
-        let sigma95 = pose.position_sigma95_m();
+        // in a lane of the route, with the rows measured, the health is the uncertainty across it
+        // (along it, at most four times the limit): the rows hold the vehicle across, and along it
+        // an error only shifts where the turn begins
+        let radius = pose.position_sigma95_m();
+        let lane = (self.config.rows && self.config.method == Method::Fused)
+            .then(|| geometry::lane_at(&self.lanes, nalgebra::Vector2::new(pose.x_m, pose.y_m), pose.yaw_rad))
+            .flatten();
+        let sigma95 = match lane {
+            Some(in_lane) => {
+                let u = in_lane.dir;
+                let [[xx, xy, _], [_, yy, _], _] = pose.covariance;
+                let across = (u.y * u.y * xx - 2.0 * u.x * u.y * xy + u.x * u.x * yy).max(0.0).sqrt();
+                (1.96 * across).max(0.25 * radius)
+            }
+            None => radius,
+        };
         let finite = [pose.x_m, pose.y_m, pose.yaw_rad].iter().all(|v| v.is_finite()) && sigma95.is_finite();
         if sigma95 > self.config.degraded_sigma95_m || !finite {
             reasons.push(HealthReason::Uncertain);
@@ -562,6 +592,67 @@ mod tests {
     fn drifting(t: f64) -> Pose2 {
         let d = (t - 20.0).max(0.0);
         Pose2::new(0.0, 0.003 * d, (0.01 * d).to_radians())
+    }
+
+    /// What a scan sees of the rows of a lane along the x axis with the chassis at `pose`: the
+    /// lane's centre line (y = 0) from the LiDAR, and its direction.
+    fn rows_of_lane_along_x(drive: &Drive, pose: Pose2, noise_m: f64) -> crate::msg::Rows {
+        let l = drive.mounting.lidar_xy();
+        let (s, c) = pose.yaw_rad.sin_cos();
+        let y = pose.y_m + s * l.x + c * l.y;
+        let row = |offset_m: f64| crate::msg::Row { offset_m, trees: 10, first_m: -8.0, last_m: 8.0 };
+        crate::msg::Rows {
+            heading_rad: -pose.yaw_rad,
+            left: Some(row(1.75 - y)),
+            right: Some(row(-1.75 - y)),
+            centre_m: Some(-y + noise_m),
+            covariance: [[0.015_f64.powi(2), 0.0], [0.0, 0.3_f64.to_radians().powi(2)]],
+            residual_m: 0.05,
+            reach_m: 10.0,
+        }
+    }
+
+    /// RTK for 20 s, then 100 s of float fixes a metre off (ignored) while the odometer's frame
+    /// drifts sideways and turns: without the rows the estimate goes with the odometer, more than
+    /// 0.1 m off across the lane by the end; with them it stays within 7 cm (a quarter of that), its
+    /// covariance across the lane holds the error, and the pose is never lost.
+    #[test]
+    fn the_rows_hold_the_vehicle_across_its_lane_where_rtk_is_out_and_the_odometer_drifts() {
+        let drive = Drive::new(0.3, 0.0);
+        let fix = |t: f64| {
+            let rtk = t < 20.0;
+            let (q, e) = if rtk { (FixQuality::RtkFixed, 0.01) } else { (FixQuality::RtkFloat, 1.0) };
+            Some(drive.fix(t, q, [e * noise(t), e * noise(t + 0.5)], if rtk { 0.01 } else { 0.5 }))
+        };
+        let odom = |t: f64| {
+            // sideways 0.5 mm/s and turning 0.004°/s: within a few times the configured drift
+            let d = (t - 20.0).max(0.0);
+            let mut o = drive.odom(t, Pose2::new(0.0, 0.0005 * d, (0.004 * d).to_radians()), 1);
+            o.rows = Some(rows_of_lane_along_x(&drive, drive.pose(t), 0.01 * noise(t + 0.25)));
+            Some(o)
+        };
+        let mut worst = [0.0_f64; 2];
+        for rows in [false, true] {
+            let c = LocalizerConfig { method: Method::Fused, rows, ..LocalizerConfig::default() };
+            let mut l = Localizer::new(&c, &VehicleConfig::default(), ZoneChoice::Auto, None);
+            l.set_lanes(vec![geometry::Lane {
+                start: nalgebra::Vector2::new(-5.0, 0.0),
+                end: nalgebra::Vector2::new(300.0, 0.0),
+            }]);
+            let out = run(&mut l, &Feed { drive: &drive, fix: &fix, odom: &odom }, 0.0, 120.0);
+            let after: Vec<_> = out.iter().filter(|(t, ..)| *t >= 20.0).collect();
+            worst[usize::from(rows)] = after.iter().map(|(_, p, tr)| (p.y_m - tr.y_m).abs()).fold(0.0, f64::max);
+            if rows {
+                for (t, p, tr) in &after {
+                    let e = (p.y_m - tr.y_m).abs();
+                    let sd = p.covariance[1][1].sqrt();
+                    assert!(e <= 2.5 * sd + 0.005, "t {t}: {e} m across, σ {sd}");
+                    assert_ne!(p.health, Health::Lost, "t {t}");
+                }
+            }
+        }
+        assert!(worst[0] > 0.1, "without the rows: {} m across", worst[0]);
+        assert!(worst[1] < 0.07 && worst[1] < 0.25 * worst[0], "with the rows: {} m across", worst[1]);
     }
 
     #[test]

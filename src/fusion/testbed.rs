@@ -141,6 +141,7 @@ impl Drive {
             keyframe: false,
             predicted_only: false,
             anchor,
+            rows: None,
         }
     }
 }

@@ -35,7 +35,7 @@ use crate::gnss::decoder::DecoderOutput;
 use crate::gnss::imu::{ImuConfig, ImuSource};
 use crate::gnss::source::{Chunk, feed_chunk_all};
 use crate::lidar::pipeline::{Datagram, PipelineCounts, ScanPipeline};
-use crate::msg::{FixQuality, GnssFix, Health, HealthReason, NavPose, OdomPose, PoseSource, Scan, TrackSpeeds};
+use crate::msg::{FixQuality, GnssFix, Health, HealthReason, NavPose, OdomPose, PoseSource, Rows, Scan, TrackSpeeds};
 use crate::odometry::odometer::Odometer;
 use crate::time::{Stamp, TimeBase};
 
@@ -173,6 +173,8 @@ pub struct NavCore {
     counts: CoreCounts,
     last_fix: Option<GnssFix>,
     final_since: Option<Stamp>,
+    /// The rows the odometer's scans saw, kept for [`NavCore::take_rows`] once asked for.
+    rows_seen: Option<Vec<(Stamp, Option<Rows>)>>,
 }
 
 impl NavCore {
@@ -207,6 +209,7 @@ impl NavCore {
             counts: CoreCounts::default(),
             last_fix: None,
             final_since: None,
+            rows_seen: None,
         })
     }
 
@@ -282,6 +285,9 @@ impl NavCore {
     /// An odometer pose from the odometer's thread ([`Schedule::Live`]), taken at the stamp it was
     /// admitted with.
     pub fn odom(&mut self, pose: &OdomPose) {
+        if let Some(seen) = self.rows_seen.as_mut() {
+            seen.push((pose.stamp, pose.rows));
+        }
         self.counts.odometer_poses += 1;
         self.counts.odometer_predicted += u64::from(pose.predicted_only);
         self.nav.handle_odom(pose);
@@ -402,6 +408,17 @@ impl NavCore {
             events,
             done,
         }
+    }
+
+    /// Keeps the rows each scan saw from now on, for [`NavCore::take_rows`] (an evaluation's: the
+    /// daemon does not ask, and keeps nothing).
+    pub fn keep_rows(&mut self) {
+        self.rows_seen.get_or_insert_with(Vec::new);
+    }
+
+    /// What the scans since the last call saw of the rows (scan end, rows).
+    pub fn take_rows(&mut self) -> Vec<(Stamp, Option<Rows>)> {
+        self.rows_seen.as_mut().map(std::mem::take).unwrap_or_default()
     }
 
     pub fn navigator(&self) -> &Navigator {

@@ -29,6 +29,7 @@ use crate::control::config::{ControlConfig, PathConfig};
 use crate::control::route::{Route, Section};
 use crate::control::tracker::{PathTracker, TrackerMode, TrackerOutput, TrackerSettings};
 use crate::control::waypoints::{GeoRoute, WaypointError};
+use crate::fusion::geometry::Lane;
 use crate::fusion::{Action, LocEvent, Localizer};
 use crate::msg::{GnssFix, Health, ImuSample, NavPose, OdomPose, TrackSpeeds};
 use crate::time::Stamp;
@@ -103,6 +104,8 @@ pub struct Navigator {
     next_row_end: usize,
     counts: NavCounts,
     mode: NavMode,
+    /// The tracker's progress along the route at its last step (m).
+    last_progress_m: Option<f64>,
 }
 
 /// The two ends of every lane section, in order along the route.
@@ -118,6 +121,19 @@ fn row_ends(route: &Route) -> Vec<f64> {
     ends
 }
 
+/// Every lane section of the route, as a line from its start to its end.
+fn lanes(route: &Route) -> Vec<Lane> {
+    route
+        .sections()
+        .into_iter()
+        .filter(|(section, s0, s1)| matches!(section, Section::Lane(_)) && s1 > s0)
+        .map(|(_, s0, s1)| {
+            let (a, b) = (route.point_at(s0), route.point_at(s1));
+            Lane { start: a.coords, end: b.coords }
+        })
+        .collect()
+}
+
 /// Once the tracker has stopped for an uncertain pose, it drives on below this share of
 /// `[control] max_pose_sigma95_m`.
 pub const RESUME_SIGMA_FRACTION: f64 = 0.8;
@@ -126,6 +142,7 @@ pub const RESUME_SIGMA_FRACTION: f64 = 0.8;
 #[derive(Debug)]
 struct PoseGate {
     max_sigma95_m: f64,
+    max_along_sigma95_m: f64,
     max_age_s: f64,
     /// Holding because the pose was too uncertain (the limit is lower until it clears).
     holding_uncertain: bool,
@@ -135,20 +152,31 @@ impl PoseGate {
     fn new(control: &ControlConfig) -> PoseGate {
         PoseGate {
             max_sigma95_m: control.max_pose_sigma95_m,
+            max_along_sigma95_m: control.max_along_sigma95_m,
             max_age_s: control.max_pose_age_s,
             holding_uncertain: false,
         }
     }
 
-    /// Why the tracker must not drive on `pose`, if it must not.
-    fn refusal(&mut self, pose: &NavPose) -> Option<Refusal> {
+    /// Why the tracker must not drive on `pose`, if it must not; `lane_yaw`: the direction of the
+    /// lane of the route the vehicle is in, if it is in one.
+    fn refusal(&mut self, pose: &NavPose, lane_yaw: Option<f64>) -> Option<Refusal> {
         let stale = |age: Option<f64>| age.is_none_or(|a| a > self.max_age_s);
-        let limit =
-            if self.holding_uncertain { RESUME_SIGMA_FRACTION * self.max_sigma95_m } else { self.max_sigma95_m };
+        let share = if self.holding_uncertain { RESUME_SIGMA_FRACTION } else { 1.0 };
         if pose.health == Health::Lost {
             return Some(Refusal::Lost);
         }
-        self.holding_uncertain = pose.position_sigma95_m() > limit;
+        self.holding_uncertain = match lane_yaw {
+            Some(yaw) => {
+                // the position's variance across and along the lane
+                let (s, c) = yaw.sin_cos();
+                let [[xx, xy, _], [_, yy, _], _] = pose.covariance;
+                let across = (s * s * xx - 2.0 * s * c * xy + c * c * yy).max(0.0).sqrt();
+                let along = (c * c * xx + 2.0 * s * c * xy + s * s * yy).max(0.0).sqrt();
+                1.96 * across > share * self.max_sigma95_m || 1.96 * along > share * self.max_along_sigma95_m
+            }
+            None => pose.position_sigma95_m() > share * self.max_sigma95_m,
+        };
         if self.holding_uncertain {
             Some(Refusal::Uncertain)
         } else if stale(pose.fix_age_s) && stale(pose.scan_age_s) {
@@ -180,6 +208,7 @@ impl Navigator {
             next_row_end: 0,
             counts: NavCounts::default(),
             mode: NavMode::WaitingForFrame,
+            last_progress_m: None,
         }
     }
 
@@ -208,6 +237,7 @@ impl Navigator {
             let route = self.geo_route.to_route(&frame.frame, &self.route_name, self.path.max_gap_m)?;
             let tracker = PathTracker::new(route, self.settings);
             self.row_ends_m = row_ends(tracker.route());
+            self.localizer.set_lanes(lanes(tracker.route()));
             self.tracker = Some(tracker);
             self.mode = NavMode::Tracking;
         }
@@ -250,7 +280,11 @@ impl Navigator {
         if self.mode.is_final() {
             return Tick { pose, command: TrackSpeeds::ZERO, mode: self.mode, refused: None, tracker: None };
         }
-        let refused = self.gate.refusal(&pose);
+        let lane_yaw = self.last_progress_m.and_then(|s| {
+            let route = tracker.route();
+            matches!(route.section_at(s), Section::Lane(_)).then(|| route.yaw_at(s))
+        });
+        let refused = self.gate.refusal(&pose, lane_yaw);
         match refused {
             Some(Refusal::Lost) => self.counts.refused_lost += 1,
             Some(Refusal::Uncertain) => self.counts.refused_uncertain += 1,
@@ -262,6 +296,7 @@ impl Navigator {
             return Tick { pose, command: TrackSpeeds::ZERO, mode: NavMode::Holding, refused, tracker: None };
         }
         let out = tracker.step(pose.planar());
+        self.last_progress_m = Some(out.progress_m);
         self.mode = match out.mode {
             TrackerMode::Tracking => NavMode::Tracking,
             TrackerMode::Pivoting => NavMode::Pivoting,
@@ -299,13 +334,40 @@ mod tests {
     fn stopped_for_an_uncertain_pose_it_drives_on_only_well_below_the_limit() {
         let mut n = PoseGate::new(&ControlConfig::default());
         let limit = n.max_sigma95_m;
-        assert_eq!(n.refusal(&pose(0.9 * limit)), None);
-        assert_eq!(n.refusal(&pose(1.01 * limit)), Some(Refusal::Uncertain));
-        assert_eq!(n.refusal(&pose(0.99 * limit)), Some(Refusal::Uncertain), "just under the limit: still holding");
-        assert_eq!(n.refusal(&pose(0.85 * limit)), Some(Refusal::Uncertain));
-        assert_eq!(n.refusal(&pose(0.79 * limit)), None, "below {RESUME_SIGMA_FRACTION} of it: on again");
-        assert_eq!(n.refusal(&pose(0.99 * limit)), None, "and the full limit applies again");
+        assert_eq!(n.refusal(&pose(0.9 * limit), None), None);
+        assert_eq!(n.refusal(&pose(1.01 * limit), None), Some(Refusal::Uncertain));
+        assert_eq!(
+            n.refusal(&pose(0.99 * limit), None),
+            Some(Refusal::Uncertain),
+            "just under the limit: still holding"
+        );
+        assert_eq!(n.refusal(&pose(0.85 * limit), None), Some(Refusal::Uncertain));
+        assert_eq!(n.refusal(&pose(0.79 * limit), None), None, "below {RESUME_SIGMA_FRACTION} of it: on again");
+        assert_eq!(n.refusal(&pose(0.99 * limit), None), None, "and the full limit applies again");
         let lost = NavPose { health: Health::Lost, ..pose(0.1 * limit) };
-        assert_eq!(n.refusal(&lost), Some(Refusal::Lost));
+        assert_eq!(n.refusal(&lost, None), Some(Refusal::Lost));
+    }
+
+    /// In a lane the rows hold the vehicle across it: a pose known to 2 cm across and 30 cm along
+    /// is driven on there, and refused off the lanes (a headland turn) and when the lane runs the
+    /// other way (the 30 cm are then across it).
+    #[test]
+    fn in_a_lane_the_gate_limits_the_uncertainty_across_it_and_along_it_apart() {
+        let mut n = PoseGate::new(&ControlConfig::default());
+        let (along, across) = (0.30_f64, 0.02_f64);
+        let p = NavPose {
+            covariance: [[along * along, 0.0, 0.0], [0.0, across * across, 0.0], [0.0, 0.0, 1e-4]],
+            ..pose(0.0)
+        };
+        assert!(p.position_sigma95_m() > n.max_sigma95_m);
+        assert_eq!(n.refusal(&p, Some(0.0)), None, "along the x axis: 2 cm across");
+        assert_eq!(n.refusal(&p, Some(std::f64::consts::PI)), None, "driven the other way: the same");
+        let mut m = PoseGate::new(&ControlConfig::default());
+        assert_eq!(m.refusal(&p, None), Some(Refusal::Uncertain), "off the lanes: the radius");
+        let mut m = PoseGate::new(&ControlConfig::default());
+        assert_eq!(m.refusal(&p, Some(std::f64::consts::FRAC_PI_2)), Some(Refusal::Uncertain), "30 cm across");
+        let lost_along =
+            NavPose { covariance: [[0.6 * 0.6, 0.0, 0.0], [0.0, 1e-4, 0.0], [0.0, 0.0, 1e-4]], ..pose(0.0) };
+        assert_eq!(n.refusal(&lost_along, Some(0.0)), Some(Refusal::Uncertain), "1.2 m along: beyond the limit");
     }
 }

@@ -6,6 +6,7 @@ use super::cloud::PreprocessParams;
 use super::gicp::{GicpParams, RobustKernel};
 use super::ground::GroundParams;
 use super::odometer::{GroundHandling, OdometerParams};
+use super::rows::RowParams;
 use crate::validate::{Invalid, check, in_range};
 
 /// The robust kernel of the registration.
@@ -63,6 +64,13 @@ pub struct OdometryConfig {
     pub degeneracy_ratio: f64,
     /// When degenerate, keep the prediction along the weak direction.
     pub degeneracy_hold: bool,
+    /// Row perception: the heights above the ground whose returns are the rows' trunks (m), from
+    /// above the weeds to below where the canopy spreads ...
+    pub rows_band_m: [f64; 2],
+    /// ... looked for this far ahead and behind (m) ...
+    pub rows_reach_m: f64,
+    /// ... and this far to either side (m; more than half the row spacing).
+    pub rows_half_width_m: f64,
 }
 
 impl Default for OdometryConfig {
@@ -89,6 +97,9 @@ impl Default for OdometryConfig {
             local_map_keyframes: 10,
             degeneracy_ratio: 0.01,
             degeneracy_hold: false,
+            rows_band_m: [0.3, 0.6],
+            rows_reach_m: 10.0,
+            rows_half_width_m: 3.0,
         }
     }
 }
@@ -136,6 +147,16 @@ impl OdometryConfig {
             "an integer in 1..=100".into(),
         );
         in_range(e, "odometry.degeneracy_ratio", self.degeneracy_ratio, 0.0, 1.0);
+        let [lo, hi] = self.rows_band_m;
+        check(
+            e,
+            lo.is_finite() && hi.is_finite() && (0.0..hi).contains(&lo) && hi <= 10.0,
+            "odometry.rows_band_m",
+            format!("[{lo}, {hi}]"),
+            "two heights, 0 ≤ low < high ≤ 10".into(),
+        );
+        in_range(e, "odometry.rows_reach_m", self.rows_reach_m, 0.0, 100.0);
+        in_range(e, "odometry.rows_half_width_m", self.rows_half_width_m, 0.0, 20.0);
     }
 
     /// The odometer's parameters.
@@ -155,6 +176,12 @@ impl OdometryConfig {
             local_map_keyframes: self.local_map_keyframes,
             degeneracy_ratio: self.degeneracy_ratio,
             degeneracy_hold: self.degeneracy_hold,
+            rows: RowParams {
+                band_m: self.rows_band_m,
+                reach_m: self.rows_reach_m,
+                half_width_m: self.rows_half_width_m,
+                ..RowParams::default()
+            },
         }
     }
 
@@ -189,5 +216,6 @@ mod tests {
         assert_eq!(p.preprocess, PreprocessParams::default());
         assert_eq!(p.gicp, GicpParams::default());
         assert_eq!(p.ground_params, GroundParams::default());
+        assert_eq!(p.rows, RowParams::default());
     }
 }

@@ -20,6 +20,7 @@ pub mod kdtree;
 pub mod odometer;
 pub mod parallel;
 pub mod pool;
+pub mod rows;
 pub mod voxel;
 pub mod worker;
 

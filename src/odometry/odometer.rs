@@ -45,10 +45,11 @@ use std::sync::Arc;
 use super::covariance::{Cov3, covariances_at, regularize_plane};
 use super::deskew::deskew_to_end;
 use super::gicp::{Dofs, align_dofs_with};
-use super::ground::{GroundParams, segment_ground};
+use super::ground::{GroundParams, GroundPlane, segment_ground};
 use super::kdtree::KdTree;
 use super::parallel::Parallel;
 use super::pool::ThreadPool;
+use super::rows::{RowParams, RowScratch, Rows, perceive};
 use super::voxel::{voxel_downsample_with, voxel_key};
 use super::{GicpParams, PreprocessParams, PreprocessedCloud, RegistrationError, align_with};
 use crate::msg::{OdomPose, Scan, ScanPoint};
@@ -117,6 +118,8 @@ pub struct OdometerParams {
     pub local_map_keyframes: usize,
     pub degeneracy_ratio: f64,
     pub degeneracy_hold: bool,
+    /// The tree rows seen in each scan ([`super::rows`]).
+    pub rows: RowParams,
 }
 
 /// The defaults are `[odometry]`'s: one list of default values, in `OdometryConfig`.
@@ -300,6 +303,9 @@ pub struct Odometer {
     points: Vec<ScanPoint>,
     xyz: Vec<[f32; 3]>,
     is_ground: Vec<bool>,
+    ground_plane: Option<GroundPlane>,
+    rows: Option<Rows>,
+    rows_scratch: RowScratch,
 }
 
 impl Odometer {
@@ -328,6 +334,9 @@ impl Odometer {
             points: Vec::new(),
             xyz: Vec::new(),
             is_ground: Vec::new(),
+            ground_plane: None,
+            rows: None,
+            rows_scratch: RowScratch::default(),
         }
     }
 
@@ -412,6 +421,7 @@ impl Odometer {
         let motion = self.predicted(scan.end);
         let duration_ns = scan.end.as_nanos().saturating_sub(scan.start.as_nanos());
         let (source_points, ground_points) = self.select(scan, duration_ns);
+        self.rows = perceive(&self.xyz, self.ground_plane.as_ref(), &self.params.rows, &mut self.rows_scratch);
         let needed = self.params.preprocess.neighbors.max(10);
         if source_points.len() < needed {
             return Err(OdometryError::TooFewPoints { found: source_points.len(), needed });
@@ -519,6 +529,7 @@ impl Odometer {
             keyframe,
             predicted_only,
             anchor: self.counts.resets as u32,
+            rows: self.rows,
         }
     }
 
@@ -609,9 +620,12 @@ impl Odometer {
         self.xyz.extend(self.points.iter().map(|q| q.xyz_m));
         let to64 = |q: &[f32; 3]| [f64::from(q[0]), f64::from(q[1]), f64::from(q[2])];
         let (kept, ground): (Vec<[f64; 3]>, Vec<[f64; 3]>) = match p.ground {
-            GroundHandling::Keep => (self.xyz.iter().map(to64).collect(), Vec::new()),
+            GroundHandling::Keep => {
+                self.ground_plane = None;
+                (self.xyz.iter().map(to64).collect(), Vec::new())
+            }
             _ => {
-                segment_ground(&self.xyz, &p.ground_params, &mut self.is_ground);
+                self.ground_plane = segment_ground(&self.xyz, &p.ground_params, &mut self.is_ground);
                 let mut kept = Vec::with_capacity(self.xyz.len());
                 let mut ground = Vec::new();
                 for (q, g) in self.xyz.iter().zip(&self.is_ground) {

@@ -34,6 +34,7 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use super::gnss::ReceiverEvent;
+use super::rows_truth::{LaneTruth, RowScore};
 use super::run::{Rig, STEP, SimError};
 use super::scenario::Scenario;
 use super::truth::TruthBuffer;
@@ -135,6 +136,8 @@ pub struct LoopRun {
     /// Time the odometer took per scan (not part of any report: it depends on the machine).
     #[serde(skip)]
     pub odometer_ms: Vec<f64>,
+    /// The row perception scored against the world.
+    pub rows: RowScore,
     #[serde(skip)]
     pub wall_s: f64,
 }
@@ -238,6 +241,8 @@ pub fn run_closed_loop(
         .map_err(|e| SimError::Navigation(e.to_string()))?;
     let schedule = Schedule::Simulated { odometer_latency: settings.odometer_latency };
     let mut core = NavCore::new(config, geo_route, &s.name, Some(time_base), schedule).map_err(SimError::Config)?;
+    core.keep_rows();
+    let lanes = LaneTruth::new(&world, s);
     let mut recording = match &settings.record {
         Some(dir) => Some(Recording::start(dir, time_base, config, &route_geojson)?),
         None => None,
@@ -283,6 +288,7 @@ pub fn run_closed_loop(
         imu_used: 0,
         calibration: None,
         odometer_ms: Vec::new(),
+        rows: RowScore::default(),
         wall_s: 0.0,
     };
     let control_every = (config.control.period_ms / 10).max(1);
@@ -444,6 +450,11 @@ pub fn run_closed_loop(
             // the route done (or abandoned) and the stop on the tracks
             if tick.done {
                 break;
+            }
+        }
+        for (end, rows) in core.take_rows() {
+            if let Some(at) = truth.pose_at(end) {
+                lanes.score(&at, rows.as_ref(), &mut run.rows);
             }
         }
         if k % 1000 == 0 {

@@ -107,6 +107,8 @@ pub struct RunMetrics {
     /// learnt of it.
     pub install: InstallErrors,
     pub learnt: Option<crate::fusion::Calibration>,
+    /// The row perception against the world, every scan of the run.
+    pub rows: super::rows_truth::RowScore,
 }
 
 #[derive(Debug, Clone, Copy, Default, Serialize)]
@@ -206,6 +208,7 @@ impl RunMetrics {
             scans_failed: run.scans_failed,
             install,
             learnt: run.calibration,
+            rows: run.rows,
         }
     }
 }
@@ -421,6 +424,43 @@ pub fn report_md(metrics: &[RunMetrics], title: &str) -> String {
             m.scans_failed,
             m.scans,
         );
+    }
+    if metrics.iter().any(|m| m.rows.scans_in_lane > 0) {
+        let _ = writeln!(md, "\n## Row perception against the world\n");
+        let _ = writeln!(
+            md,
+            "Each scan taken in a lane (the LiDAR within a quarter of the row spacing of the lane's centre, heading \
+             within 20° of it): the lane's centre and the rows' direction as the scan saw them against the truth, and \
+             the end of the rows where a scan saw it against the lane's last tree.\n"
+        );
+        let _ = writeln!(
+            md,
+            "| scenario | seed | method | scans in a lane | with the centre | centre error mean / max (m) | within its 95 % | heading error mean / max (°) | row ends seen | end error mean / max (m) | ends > 0.3 m off |"
+        );
+        let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|");
+        for m in metrics.iter().filter(|m| m.rows.scans_in_lane > 0) {
+            let r = &m.rows;
+            let share =
+                |n: u64, of: u64| if of > 0 { format!("{:.1} %", 100.0 * n as f64 / of as f64) } else { "—".into() };
+            let _ = writeln!(
+                md,
+                "| {} | {} | {} | {} | {} | {} / {:.3} | {} | {} / {:.2} | {} | {} / {:.2} | {} |",
+                m.label,
+                m.seed,
+                m.method,
+                r.scans_in_lane,
+                share(r.with_centre, r.scans_in_lane),
+                fmt_opt(r.lateral_mean_m(), 3),
+                r.lateral_max_m,
+                share(r.within_95, r.with_centre),
+                fmt_opt(r.heading_mean_deg(), 2),
+                r.heading_max_rad.to_degrees(),
+                r.ends_seen,
+                fmt_opt(r.end_mean_m(), 2),
+                r.end_max_m,
+                r.ends_off,
+            );
+        }
     }
     let learnt: Vec<_> = metrics.iter().filter_map(|m| m.learnt.map(|l| (m, l))).collect();
     if !learnt.is_empty() {

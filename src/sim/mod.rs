@@ -12,6 +12,7 @@ pub mod live;
 pub mod map;
 pub mod raycast;
 pub mod route;
+pub mod rows_truth;
 pub mod run;
 pub mod scenario;
 pub mod truth;
