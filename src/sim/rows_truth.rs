@@ -101,18 +101,6 @@ impl LaneTruth {
         let Some(centre) = rows.centre_m else { return };
         let truth = if forward { lane_y - at.y } else { at.y - lane_y };
         let e = (centre - truth).abs();
-        if std::env::var_os("ROWS_DEBUG").is_some() && e > 0.1 {
-            eprintln!(
-                "LAT x={:.2} y={:.2} fwd={forward} c={centre:.3} truth={truth:.3} h={:.2} th={:.2} res={:.3} {:?} {:?}",
-                at.x,
-                at.y,
-                rows.heading_rad.to_degrees(),
-                heading.to_degrees(),
-                rows.residual_m,
-                rows.left,
-                rows.right
-            );
-        }
         score.with_centre += 1;
         score.lateral_sum_m += e;
         score.lateral_max_m = score.lateral_max_m.max(e);
@@ -129,12 +117,6 @@ impl LaneTruth {
             score.end_sum_m += e;
             score.end_max_m = score.end_max_m.max(e);
             score.ends_off += u64::from(e > 0.3);
-            if std::env::var_os("ROWS_DEBUG").is_some() {
-                eprintln!(
-                    "END x={:.2} y={:.2} fwd={forward} end={end:.2} truth={truth:.2} {:?} {:?}",
-                    at.x, at.y, rows.left, rows.right
-                );
-            }
         }
     }
 }
