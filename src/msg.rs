@@ -161,6 +161,8 @@ pub struct Scan {
 /// found reliably to 6–7 m (the beams that reach the trunks' band thin out beyond), so a row that
 /// goes on shows trees beyond this in at least one of the two rows.
 pub const END_WITHIN_M: f64 = 4.5;
+/// The two rows' last trees within this of each other (m): one tree's spacing and a little.
+pub const END_AGREE_M: f64 = 2.0;
 
 /// One row as seen.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -193,19 +195,23 @@ pub struct Rows {
 }
 
 impl Rows {
-    /// Distance ahead of the sensor to where the trees stop, when both rows' ends are in view
-    /// (the farther of the two: a missing last tree in one row is not the row's end).
+    /// Distance ahead of the sensor to where the trees stop, when both rows' ends are in view and
+    /// agree (within [`END_AGREE_M`]: rows are planted to one headland line, and a gap in one row
+    /// leaves the other going on); the farther of the two, so that a missing last tree in one row
+    /// is not taken for the end.
     pub fn end_ahead_m(&self) -> Option<f64> {
         let (l, r) = (self.left?, self.right?);
         let last = l.last_m.max(r.last_m);
-        (last > 0.0 && last < END_WITHIN_M.min(self.reach_m)).then_some(last)
+        let agree = (l.last_m - r.last_m).abs() <= END_AGREE_M;
+        (agree && last > 0.0 && last < END_WITHIN_M.min(self.reach_m)).then_some(last)
     }
 
     /// Distance behind the sensor to where the trees start (positive).
     pub fn end_behind_m(&self) -> Option<f64> {
         let (l, r) = (self.left?, self.right?);
         let first = l.first_m.min(r.first_m);
-        (first < 0.0 && -first < END_WITHIN_M.min(self.reach_m)).then_some(-first)
+        let agree = (l.first_m - r.first_m).abs() <= END_AGREE_M;
+        (agree && first < 0.0 && -first < END_WITHIN_M.min(self.reach_m)).then_some(-first)
     }
 }
 

@@ -350,6 +350,17 @@ mod tests {
         assert!((end - 3.0).abs() < 0.1, "{end}");
     }
 
+    /// A gap in one row (its trees stop 1 m ahead) while the other goes on: not the rows' end.
+    #[test]
+    fn a_gap_in_one_row_is_not_the_end_of_the_rows() {
+        let pts: Vec<[f32; 3]> =
+            orchard(0.0, 0.0, 3.5, 3.0, 5).into_iter().filter(|p| !(p[1] < -1.0 && p[0] > 1.0)).collect();
+        let rows = perceive_default(&pts).unwrap();
+        assert!(rows.centre_m.is_some() && rows.end_ahead_m().is_none(), "{rows:?}");
+        let full = perceive_default(&orchard(0.0, 0.0, 3.5, 3.0, 5)).unwrap();
+        assert!(full.end_ahead_m().is_some());
+    }
+
     #[test]
     fn one_row_gives_its_direction_and_no_centre() {
         let pts: Vec<[f32; 3]> = orchard(0.0, 0.05, 3.5, 30.0, 3).into_iter().filter(|p| p[1] > -0.5).collect();
