@@ -57,7 +57,7 @@ use crate::geo::{Pose2, wrap_pi};
 use crate::msg::{HealthReason, ImuSample, PoseSource};
 use crate::time::Stamp;
 
-const N: usize = 17;
+const N: usize = 18;
 type Vn = SVector<f64, N>;
 type Mn = SMatrix<f64, N, N>;
 const PX: usize = 0;
@@ -89,6 +89,17 @@ const BW: usize = 15;
 /// The centre line of the lane the vehicle is in, to the left of the route's lane (m): how the rows
 /// were planted against how the route was drawn. Taken afresh in every lane.
 const RO: usize = 16;
+/// How far the route's lanes reach beyond the rows' ends, along them (m): where the route runs out
+/// onto the headland before it turns. One for every lane; learnt where the rows' ends are seen with
+/// the vehicle's place known.
+const RE: usize = 17;
+/// The rows' heading is trusted over INS headings that disagree with it for this long after it
+/// was last measured (s): a headland turn.
+const ROWS_HEADING_TRUSTED_S: f64 = 60.0;
+/// σ of that before any row end was seen (m).
+const LANE_OVERRUN_SIGMA_M: f64 = 3.0;
+/// σ of a row end seen (m): the last trees' places along the row, and a missing one.
+const ROW_END_SIGMA_M: f64 = 0.3;
 /// χ² gate of the rows' measurement: 99.9 % of 2 degrees of freedom.
 const GATE_ROWS: f64 = 13.8;
 /// The rows' measurement is at least this uncertain: across (m) and in heading (rad).
@@ -348,6 +359,8 @@ pub struct Fused {
     lanes: Vec<super::geometry::Lane>,
     row_lane: Option<usize>,
     last_rows_at: Option<Vector2<f64>>,
+    /// When the rows last measured the heading.
+    rows_heading_at: Option<Stamp>,
     counters: FusedCounters,
 }
 
@@ -373,6 +386,9 @@ pub struct FusedCounters {
     pub rows_used: u64,
     pub rows_heading_only: u64,
     pub rows_rejected: u64,
+    /// Row ends seen (ahead or behind) and used, and refused by their gate.
+    pub row_ends_used: u64,
+    pub row_ends_rejected: u64,
 }
 
 impl Fused {
@@ -402,6 +418,7 @@ impl Fused {
         p[(KV, KV)] = p_.speed_fraction.powi(2);
         p[(BW, BW)] = TRACK_TURN_BIAS_SIGMA_RADPS.powi(2);
         p[(RO, RO)] = p_.row_offset_sigma_m.powi(2);
+        p[(RE, RE)] = LANE_OVERRUN_SIGMA_M.powi(2);
 
         // the pose comes from the antenna less the configured lever arm: where the antenna really
         // sits is unknown by the lever arm's σ, and the pose with it (x = antenna − R·(a + δa))
@@ -441,6 +458,7 @@ impl Fused {
             lanes: Vec::new(),
             row_lane: None,
             last_rows_at: None,
+            rows_heading_at: None,
             counters: FusedCounters::default(),
         }
     }
@@ -812,7 +830,12 @@ impl Fused {
             } else {
                 self.counters.headings_rejected += 1;
                 let agree = |a: f64, b: f64| wrap_pi(a - b).abs() < HEADING_REJOIN_AGREEMENT_RAD;
-                if rejected_in_agreement(&mut self.rtk.heading_failing, t, y[0], agree, HEADING_REJOIN_S) {
+                // the rows measured the heading lately: an INS heading that disagrees with them is
+                // the receiver's drift (it carries it a while after RTK returns), not the filter's
+                let rows_lately = self.rows_heading_at.is_some_and(|r| since(t, r) <= ROWS_HEADING_TRUSTED_S);
+                if !rows_lately
+                    && rejected_in_agreement(&mut self.rtk.heading_failing, t, y[0], agree, HEADING_REJOIN_S)
+                {
                     self.counters.heading_rejoins += 1;
                     self.p[(TH, TH)] += y[0] * y[0];
                     self.correct(&y, &h, &r);
@@ -1041,7 +1064,7 @@ impl Fused {
                 if self.chi2(&y, &h, &r) > GATE_ROWS {
                     false
                 } else {
-                    self.correct(&y, &h, &r);
+                    self.correct_but(&y, &h, &r, CALIBRATION);
                     self.counters.rows_used += 1;
                     true
                 }
@@ -1053,7 +1076,7 @@ impl Fused {
                 if self.chi2(&y, &h1, &r) > GATE_HEADING {
                     false
                 } else {
-                    self.correct(&y, &h1, &r);
+                    self.correct_but(&y, &h1, &r, CALIBRATION);
                     self.counters.rows_heading_only += 1;
                     true
                 }
@@ -1061,11 +1084,44 @@ impl Fused {
         };
         if used {
             self.last_rows_at = Some(at);
+            self.rows_heading_at = Some(t);
         } else {
             self.counters.rows_rejected += 1;
         }
+        // the rows' ends, along the lane: the lane's end less how far it reaches beyond the trees
+        let ends = [
+            rows.end_ahead_m().map(|e| (e, in_lane.from + u * in_lane.length_m, 1.0)),
+            rows.end_behind_m().map(|e| (e, a, -1.0)),
+        ];
+        for (seen, lane_end, sign) in ends.into_iter().flatten() {
+            let Some(pose) = self.pose_then(t) else { return };
+            let (s, c) = pose.yaw_rad.sin_cos();
+            let at = Vector2::new(pose.x_m + c * l.x - s * l.y, pose.y_m + s * l.x + c * l.y);
+            let dir = u * sign;
+            let predicted = dir.dot(&(lane_end - at)) - self.x[RE];
+            let dtheta = Vector2::new(-s * l.x - c * l.y, c * l.x - s * l.y);
+            let mut h = SMatrix::<f64, 1, N>::zeros();
+            h[(0, PX)] = -dir.x;
+            h[(0, PY)] = -dir.y;
+            h[(0, TH)] = -dir.dot(&dtheta);
+            h[(0, LX)] = -dir.dot(&Vector2::new(c, s));
+            h[(0, LL)] = -dir.dot(&Vector2::new(-s, c));
+            h[(0, RE)] = -1.0;
+            let y = SVector::<f64, 1>::new(seen - predicted);
+            let r = SMatrix::<f64, 1, 1>::new(ROW_END_SIGMA_M.powi(2) * w);
+            if self.chi2(&y, &h, &r) > GATE_HEADING {
+                self.counters.row_ends_rejected += 1;
+            } else {
+                self.correct_but(&y, &h, &r, CALIBRATION);
+                self.counters.row_ends_used += 1;
+            }
+        }
     }
 }
+
+/// The calibration's states: what the rows, a measurement of the vehicle against the orchard, do
+/// not move.
+const CALIBRATION: &[usize] = &[LY, AX, AY, LX, LL];
 
 impl Estimator for Fused {
     fn calibration(&self) -> Option<Calibration> {
