@@ -100,6 +100,9 @@ const ROWS_HEADING_TRUSTED_S: f64 = 60.0;
 const LANE_OVERRUN_SIGMA_M: f64 = 3.0;
 /// σ of a row end seen (m): the last trees' places along the row, and a missing one.
 const ROW_END_SIGMA_M: f64 = 0.3;
+/// A row end is in view for its last 4.5 m, a few updates of the rows: each is weighed as at most
+/// this many (not the correlation length's share, which would leave the end's information unused).
+const ROW_END_WEIGHT_MAX: f64 = 4.0;
 /// χ² gate of the rows' measurement: 99.9 % of 2 degrees of freedom.
 const GATE_ROWS: f64 = 13.8;
 /// The rows' measurement is at least this uncertain: across (m) and in heading (rad).
@@ -1108,7 +1111,7 @@ impl Fused {
             h[(0, LL)] = -dir.dot(&Vector2::new(-s, c));
             h[(0, RE)] = -1.0;
             let y = SVector::<f64, 1>::new(seen - predicted);
-            let r = SMatrix::<f64, 1, 1>::new(ROW_END_SIGMA_M.powi(2) * w);
+            let r = SMatrix::<f64, 1, 1>::new(ROW_END_SIGMA_M.powi(2) * w.min(ROW_END_WEIGHT_MAX));
             if self.chi2(&y, &h, &r) > GATE_HEADING {
                 self.counters.row_ends_rejected += 1;
             } else {
