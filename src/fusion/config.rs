@@ -142,6 +142,11 @@ pub struct LocalizerConfig {
     /// ... and a scan's rows are used every this much of it (m), each weighed as one of the
     /// correlation length's share.
     pub row_update_m: f64,
+    /// How far the route's lanes run on beyond the rows' ends, along them (m; 0: the lanes end where
+    /// the trees do, as `route orchard` draws them), and its σ: where the rows' end is seen, it is an
+    /// along-track measurement of the vehicle against the lane's end.
+    pub lane_overrun_m: f64,
+    pub lane_overrun_sigma_m: f64,
 }
 
 impl Default for LocalizerConfig {
@@ -186,6 +191,8 @@ impl Default for LocalizerConfig {
             row_offset_sigma_m: 0.05,
             row_correlation_m: 8.0,
             row_update_m: 0.5,
+            lane_overrun_m: 0.0,
+            lane_overrun_sigma_m: 0.5,
         }
     }
 }
@@ -233,6 +240,14 @@ impl LocalizerConfig {
         in_range(e, "localizer.akf_accel_bias_mps2", self.akf_accel_bias_mps2, 0.0, 10.0);
         in_range(e, "localizer.akf_nhc_sigma_mps", self.akf_nhc_sigma_mps, 1e-3, 10.0);
         in_range(e, "localizer.row_offset_sigma_m", self.row_offset_sigma_m, 1e-3, 5.0);
+        check(
+            e,
+            self.lane_overrun_m.is_finite() && self.lane_overrun_m.abs() <= 100.0,
+            "localizer.lane_overrun_m",
+            self.lane_overrun_m,
+            "a number of metres in [-100, 100]".into(),
+        );
+        in_range(e, "localizer.lane_overrun_sigma_m", self.lane_overrun_sigma_m, 1e-3, 100.0);
         in_range(e, "localizer.row_correlation_m", self.row_correlation_m, 0.01, 1000.0);
         check(
             e,

@@ -96,8 +96,6 @@ const RE: usize = 17;
 /// The rows' heading is trusted over INS headings that disagree with it for this long after it
 /// was last measured (s): a headland turn.
 const ROWS_HEADING_TRUSTED_S: f64 = 60.0;
-/// σ of that before any row end was seen (m).
-const LANE_OVERRUN_SIGMA_M: f64 = 3.0;
 /// σ of a row end seen (m): the last trees' places along the row, and a missing one.
 const ROW_END_SIGMA_M: f64 = 0.3;
 /// A row end is in view for its last 4.5 m, a few updates of the rows: each is weighed as at most
@@ -421,7 +419,8 @@ impl Fused {
         p[(KV, KV)] = p_.speed_fraction.powi(2);
         p[(BW, BW)] = TRACK_TURN_BIAS_SIGMA_RADPS.powi(2);
         p[(RO, RO)] = p_.row_offset_sigma_m.powi(2);
-        p[(RE, RE)] = LANE_OVERRUN_SIGMA_M.powi(2);
+        p[(RE, RE)] = config.lane_overrun_sigma_m.powi(2);
+        x[RE] = config.lane_overrun_m;
 
         // the pose comes from the antenna less the configured lever arm: where the antenna really
         // sits is unknown by the lever arm's σ, and the pose with it (x = antenna − R·(a + δa))
