@@ -99,8 +99,10 @@ const ROWS_HEADING_TRUSTED_S: f64 = 60.0;
 /// σ of a row end seen (m): the last trees' places along the row, and a missing one.
 const ROW_END_SIGMA_M: f64 = 0.3;
 /// A row end is in view for its last 4.5 m, a few updates of the rows: each is weighed as at most
-/// this many (not the correlation length's share, which would leave the end's information unused).
-const ROW_END_WEIGHT_MAX: f64 = 4.0;
+/// this many (not the correlation length's share, which would leave the end's information unused:
+/// harsh seed 1 then held at its first row end with the estimate 1 cm along from the truth and a
+/// σ of 0.21 m along).
+const ROW_END_WEIGHT_MAX: f64 = 1.0;
 /// χ² gate of the rows' measurement: 99.9 % of 2 degrees of freedom.
 const GATE_ROWS: f64 = 13.8;
 /// The rows' measurement is at least this uncertain: across (m) and in heading (rad).
