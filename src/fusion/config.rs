@@ -131,7 +131,8 @@ pub struct LocalizerConfig {
     /// `gnss_ins_akf`: σ of the non-holonomic constraint (no sideways or vertical velocity, m/s).
     pub akf_nhc_sigma_mps: f64,
     /// `fused`: the tree rows either side of a lane of the route, as each scan sees them, are a
-    /// measurement of the vehicle's place across the lane and its heading along it.
+    /// measurement of the vehicle's place across the lane and its heading along it. Off by default
+    /// until it leaves an RTK-covered orchard as it was (README).
     pub rows: bool,
     /// σ of a lane's centre line (midway between its rows) off the route's lane, before RTK has
     /// measured it (m): how straight the rows were planted and how well the route was drawn.
@@ -187,7 +188,7 @@ impl Default for LocalizerConfig {
             akf_accel_vrw_mps_per_sqrt_h: 0.1,
             akf_accel_bias_mps2: 5e-3,
             akf_nhc_sigma_mps: 0.05,
-            rows: true,
+            rows: false,
             row_offset_sigma_m: 0.05,
             row_correlation_m: 8.0,
             row_update_m: 0.5,
