@@ -339,6 +339,15 @@ impl NavPose {
         // 95 % of a 2-D Gaussian lies within √5.991 σ along each principal axis
         (5.991 * (mean + radius).max(0.0)).sqrt()
     }
+
+    /// The 95 % bounds of the position error along the unit direction `(cos, sin)` and across it
+    /// (m; 1.96 σ each).
+    pub fn position_sigma95_along_across_m(&self, (cos, sin): (f64, f64)) -> (f64, f64) {
+        let [[xx, xy, _], [_, yy, _], _] = self.covariance;
+        let along = (cos * cos * xx + 2.0 * sin * cos * xy + sin * sin * yy).max(0.0).sqrt();
+        let across = (sin * sin * xx - 2.0 * sin * cos * xy + cos * cos * yy).max(0.0).sqrt();
+        (1.96 * along, 1.96 * across)
+    }
 }
 
 // ---- tracks and motor driver ----

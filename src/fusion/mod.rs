@@ -449,10 +449,8 @@ impl Localizer {
             .flatten();
         let sigma95 = match lane {
             Some(in_lane) => {
-                let u = in_lane.dir;
-                let [[xx, xy, _], [_, yy, _], _] = pose.covariance;
-                let across = (u.y * u.y * xx - 2.0 * u.x * u.y * xy + u.x * u.x * yy).max(0.0).sqrt();
-                (1.96 * across).max(0.25 * radius)
+                let (_, across) = pose.position_sigma95_along_across_m((in_lane.dir.x, in_lane.dir.y));
+                across.max(0.25 * radius)
             }
             None => radius,
         };

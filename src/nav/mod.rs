@@ -168,12 +168,8 @@ impl PoseGate {
         }
         self.holding_uncertain = match lane_yaw {
             Some(yaw) => {
-                // the position's variance across and along the lane
-                let (s, c) = yaw.sin_cos();
-                let [[xx, xy, _], [_, yy, _], _] = pose.covariance;
-                let across = (s * s * xx - 2.0 * s * c * xy + c * c * yy).max(0.0).sqrt();
-                let along = (c * c * xx + 2.0 * s * c * xy + s * s * yy).max(0.0).sqrt();
-                1.96 * across > share * self.max_sigma95_m || 1.96 * along > share * self.max_along_sigma95_m
+                let (along, across) = pose.position_sigma95_along_across_m((yaw.cos(), yaw.sin()));
+                across > share * self.max_sigma95_m || along > share * self.max_along_sigma95_m
             }
             None => pose.position_sigma95_m() > share * self.max_sigma95_m,
         };
