@@ -1017,15 +1017,35 @@ impl Fused {
 }
 
 impl Fused {
+    /// The LiDAR's place in the navigation frame with the chassis at `pose`: where `[vehicle]`
+    /// puts it and what the filter has learnt of that.
+    fn lidar_at(&self, pose: Pose2) -> Vector2<f64> {
+        let l = self.mounting.lidar_xy() + Vector2::new(self.x[LX], self.x[LL]);
+        let (s, c) = pose.yaw_rad.sin_cos();
+        Vector2::new(pose.x_m + c * l.x - s * l.y, pose.y_m + s * l.x + c * l.y)
+    }
+
+    /// The Jacobian of `dir · lidar_at(pose)` over the state: the position, the yaw
+    /// (∂p_l/∂θ = R'(θ)·l) and the LiDAR's learnt place (∂p_l/∂(lx, ll) = R(θ)).
+    fn lidar_along(&self, pose: Pose2, dir: Vector2<f64>) -> SMatrix<f64, 1, N> {
+        let l = self.mounting.lidar_xy() + Vector2::new(self.x[LX], self.x[LL]);
+        let (s, c) = pose.yaw_rad.sin_cos();
+        let mut h = SMatrix::<f64, 1, N>::zeros();
+        h[(0, PX)] = dir.x;
+        h[(0, PY)] = dir.y;
+        h[(0, TH)] = dir.dot(&Vector2::new(-s * l.x - c * l.y, c * l.x - s * l.y));
+        h[(0, LX)] = dir.dot(&Vector2::new(c, s));
+        h[(0, LL)] = dir.dot(&Vector2::new(-s, c));
+        h
+    }
+
     /// The rows a scan ending at `t` saw: the perpendicular distance from the LiDAR to the lane's
     /// centre line and the rows' direction, both in the LiDAR's frame, against the lane of the
     /// route the LiDAR is in (and the offset of its centre line, [`RO`]). Used every
     /// `row_update_m` driven, each weighed as its share of the correlation length; gated.
     fn rows(&mut self, t: Stamp, rows: &crate::msg::Rows) {
         let Some(pose) = self.pose_for(t) else { return };
-        let l = self.mounting.lidar_xy() + Vector2::new(self.x[LX], self.x[LL]);
-        let (s, c) = pose.yaw_rad.sin_cos();
-        let at = Vector2::new(pose.x_m + c * l.x - s * l.y, pose.y_m + s * l.x + c * l.y);
+        let at = self.lidar_at(pose);
         let lidar_yaw = pose.yaw_rad + super::geometry::yaw_of(&self.mounting.t_base_lidar.rotation) + self.x[LY];
         let Some(in_lane) = super::geometry::lane_at(&self.lanes, at, lidar_yaw) else { return };
         let (lane, a, u) = (in_lane.index, in_lane.from, in_lane.dir);
@@ -1046,14 +1066,8 @@ impl Fused {
         let n = Vector2::new(-u.y, u.x);
         let predicted_centre = n.dot(&(a - at)) + self.x[RO];
         let predicted_heading = wrap_pi(u.y.atan2(u.x) - lidar_yaw);
-        // ∂p_l/∂θ = R'(θ)·l; ∂p_l/∂(lx, ll) = R(θ)
-        let dtheta = Vector2::new(-s * l.x - c * l.y, c * l.x - s * l.y);
         let mut h = SMatrix::<f64, 2, N>::zeros();
-        h[(0, PX)] = -n.x;
-        h[(0, PY)] = -n.y;
-        h[(0, TH)] = -n.dot(&dtheta);
-        h[(0, LX)] = -n.dot(&Vector2::new(c, s));
-        h[(0, LL)] = -n.dot(&Vector2::new(-s, c));
+        h.set_row(0, &(-self.lidar_along(pose, n)));
         h[(0, RO)] = 1.0;
         h[(1, TH)] = -1.0;
         h[(1, LY)] = -1.0;
@@ -1098,18 +1112,11 @@ impl Fused {
             rows.end_behind_m().map(|e| (e, a, -1.0)),
         ];
         for (seen, lane_end, sign) in ends.into_iter().flatten() {
+            // the pose as the updates before this one left it
             let Some(pose) = self.pose_then(t) else { return };
-            let (s, c) = pose.yaw_rad.sin_cos();
-            let at = Vector2::new(pose.x_m + c * l.x - s * l.y, pose.y_m + s * l.x + c * l.y);
             let dir = u * sign;
-            let predicted = dir.dot(&(lane_end - at)) - self.x[RE];
-            let dtheta = Vector2::new(-s * l.x - c * l.y, c * l.x - s * l.y);
-            let mut h = SMatrix::<f64, 1, N>::zeros();
-            h[(0, PX)] = -dir.x;
-            h[(0, PY)] = -dir.y;
-            h[(0, TH)] = -dir.dot(&dtheta);
-            h[(0, LX)] = -dir.dot(&Vector2::new(c, s));
-            h[(0, LL)] = -dir.dot(&Vector2::new(-s, c));
+            let predicted = dir.dot(&(lane_end - self.lidar_at(pose))) - self.x[RE];
+            let mut h = -self.lidar_along(pose, dir);
             h[(0, RE)] = -1.0;
             let y = SVector::<f64, 1>::new(seen - predicted);
             let r = SMatrix::<f64, 1, 1>::new(ROW_END_SIGMA_M.powi(2) * w.min(ROW_END_WEIGHT_MAX));
