@@ -201,17 +201,20 @@ impl Rows {
     /// is not taken for the end.
     pub fn end_ahead_m(&self) -> Option<f64> {
         let (l, r) = (self.left?, self.right?);
-        let last = l.last_m.max(r.last_m);
-        let agree = (l.last_m - r.last_m).abs() <= END_AGREE_M;
-        (agree && last > 0.0 && last < END_WITHIN_M.min(self.reach_m)).then_some(last)
+        self.end_of(l.last_m, r.last_m)
     }
 
-    /// Distance behind the sensor to where the trees start (positive).
+    /// Distance behind the sensor to where the trees start (positive), as [`Rows::end_ahead_m`].
     pub fn end_behind_m(&self) -> Option<f64> {
         let (l, r) = (self.left?, self.right?);
-        let first = l.first_m.min(r.first_m);
-        let agree = (l.first_m - r.first_m).abs() <= END_AGREE_M;
-        (agree && first < 0.0 && -first < END_WITHIN_M.min(self.reach_m)).then_some(-first)
+        self.end_of(-l.first_m, -r.first_m)
+    }
+
+    /// The rows' end from the two rows' outermost trees, each at `a`, `b` (m, positive the way
+    /// looked), if both are in view and agree.
+    fn end_of(&self, a: f64, b: f64) -> Option<f64> {
+        let far = a.max(b);
+        ((a - b).abs() <= END_AGREE_M && far > 0.0 && far < END_WITHIN_M.min(self.reach_m)).then_some(far)
     }
 }
 
