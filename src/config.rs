@@ -21,6 +21,7 @@ pub use crate::gnss::imu::ImuConfig;
 use crate::lidar::LidarConfig;
 use crate::motor::MotorConfig;
 use crate::odometry::OdometryConfig;
+use crate::odometry::odometer::OdometerParams;
 pub use crate::validate::ConfigError;
 use crate::validate::{Invalid, check_with, locate_error, parse_validated, read_text};
 pub use crate::vehicle::VehicleConfig;
@@ -110,6 +111,16 @@ impl Config {
             ),
         );
         e
+    }
+
+    /// The navigator's odometer: `[odometry]`, looking for the tree rows only where the localizer
+    /// measures the vehicle against them (they cost the odometer's step ~5 %).
+    pub fn odometer_params(&self) -> OdometerParams {
+        let mut p = self.odometry.odometer_params();
+        if !self.localizer.uses_rows() {
+            p.rows = None;
+        }
+        p
     }
 
     /// Reads, parses and validates a configuration file, and the files it names.

@@ -379,7 +379,7 @@ async fn run_loop(options: RunOptions) -> Result<RunSummary, RunError> {
     }
 
     // the odometer, on its own thread, and the bridge from its results into this loop
-    let odometer = Odometer::new(config.odometry.odometer_params(), Isometry3::identity());
+    let odometer = Odometer::new(config.odometer_params(), Isometry3::identity());
     let mut worker = OdometerWorker::spawn(odometer, 16)?;
     let (odom_tx, mut odom_rx) = mpsc::channel::<(Stamp, OdometerOutput)>(64);
     {

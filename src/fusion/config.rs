@@ -199,6 +199,11 @@ impl Default for LocalizerConfig {
 }
 
 impl LocalizerConfig {
+    /// Whether the method measures the vehicle against the tree rows.
+    pub fn uses_rows(&self) -> bool {
+        self.rows && self.method == Method::Fused
+    }
+
     pub fn validate(&self, e: &mut Vec<Invalid>) {
         in_range(e, "localizer.max_input_age_s", self.max_input_age_s, 0.05, 10.0);
         in_range(e, "localizer.fix_latency_s", self.fix_latency_s, 0.0, 1.0);

@@ -444,7 +444,9 @@ impl Localizer {
         // (along it, at most four times the limit): the rows hold the vehicle across, and along it
         // an error only shifts where the turn begins
         let radius = pose.position_sigma95_m();
-        let lane = (self.config.rows && self.config.method == Method::Fused)
+        let lane = self
+            .config
+            .uses_rows()
             .then(|| geometry::lane_at(&self.lanes, nalgebra::Vector2::new(pose.x_m, pose.y_m), pose.yaw_rad))
             .flatten();
         let sigma95 = match lane {

@@ -190,7 +190,7 @@ impl NavCore {
         let odometer = match schedule {
             Schedule::Live => None,
             Schedule::Recorded | Schedule::Simulated { .. } => Some(InlineOdometer {
-                odometer: Odometer::new(config.odometry.odometer_params(), Isometry3::identity()),
+                odometer: Odometer::new(config.odometer_params(), Isometry3::identity()),
                 scans: VecDeque::new(),
                 resets: VecDeque::new(),
                 applied: 0,

@@ -176,12 +176,12 @@ impl OdometryConfig {
             local_map_keyframes: self.local_map_keyframes,
             degeneracy_ratio: self.degeneracy_ratio,
             degeneracy_hold: self.degeneracy_hold,
-            rows: RowParams {
+            rows: Some(RowParams {
                 band_m: self.rows_band_m,
                 reach_m: self.rows_reach_m,
                 half_width_m: self.rows_half_width_m,
                 ..RowParams::default()
-            },
+            }),
         }
     }
 
@@ -216,6 +216,6 @@ mod tests {
         assert_eq!(p.preprocess, PreprocessParams::default());
         assert_eq!(p.gicp, GicpParams::default());
         assert_eq!(p.ground_params, GroundParams::default());
-        assert_eq!(p.rows, RowParams::default());
+        assert_eq!(p.rows, Some(RowParams::default()));
     }
 }

@@ -118,8 +118,8 @@ pub struct OdometerParams {
     pub local_map_keyframes: usize,
     pub degeneracy_ratio: f64,
     pub degeneracy_hold: bool,
-    /// The tree rows seen in each scan ([`super::rows`]).
-    pub rows: RowParams,
+    /// The tree rows looked for in each scan ([`super::rows`]); `None`: not looked for.
+    pub rows: Option<RowParams>,
 }
 
 /// The defaults are `[odometry]`'s: one list of default values, in `OdometryConfig`.
@@ -421,7 +421,8 @@ impl Odometer {
         let motion = self.predicted(scan.end);
         let duration_ns = scan.end.as_nanos().saturating_sub(scan.start.as_nanos());
         let (source_points, ground_points) = self.select(scan, duration_ns);
-        self.rows = perceive(&self.xyz, self.ground_plane.as_ref(), &self.params.rows, &mut self.rows_scratch);
+        self.rows =
+            self.params.rows.and_then(|p| perceive(&self.xyz, self.ground_plane.as_ref(), &p, &mut self.rows_scratch));
         let needed = self.params.preprocess.neighbors.max(10);
         if source_points.len() < needed {
             return Err(OdometryError::TooFewPoints { found: source_points.len(), needed });

@@ -241,7 +241,9 @@ pub fn run_closed_loop(
         .map_err(|e| SimError::Navigation(e.to_string()))?;
     let schedule = Schedule::Simulated { odometer_latency: settings.odometer_latency };
     let mut core = NavCore::new(config, geo_route, &s.name, Some(time_base), schedule).map_err(SimError::Config)?;
-    core.keep_rows();
+    if config.localizer.uses_rows() {
+        core.keep_rows();
+    }
     let lanes = LaneTruth::new(&world, s);
     let mut recording = match &settings.record {
         Some(dir) => Some(Recording::start(dir, time_base, config, &route_geojson)?),
