@@ -588,6 +588,18 @@ mod tests {
         ((k * 12.9898).sin() * 43_758.545).fract() * 2.0 - 1.0
     }
 
+    /// A fix of `drive` at `t` with a deterministic noise: RTK fixed (1 cm) while `rtk`, otherwise
+    /// `quality` with `error_m` of noise and `sigma_m` reported.
+    fn noisy_fix(
+        drive: &Drive,
+        t: f64,
+        rtk: bool,
+        (quality, error_m, sigma_m): (FixQuality, f64, f64),
+    ) -> Option<GnssFix> {
+        let (q, e, sigma) = if rtk { (FixQuality::RtkFixed, 0.01, 0.01) } else { (quality, error_m, sigma_m) };
+        Some(drive.fix(t, q, [e * noise(t), e * noise(t + 0.5)], sigma))
+    }
+
     /// The odometer's frame drifts sideways by 3 mm per second and turns by 0.01° per second.
     fn drifting(t: f64) -> Pose2 {
         let d = (t - 20.0).max(0.0);
@@ -619,11 +631,7 @@ mod tests {
     #[test]
     fn the_rows_hold_the_vehicle_across_its_lane_where_rtk_is_out_and_the_odometer_drifts() {
         let drive = Drive::new(0.3, 0.0);
-        let fix = |t: f64| {
-            let rtk = t < 20.0;
-            let (q, e) = if rtk { (FixQuality::RtkFixed, 0.01) } else { (FixQuality::RtkFloat, 1.0) };
-            Some(drive.fix(t, q, [e * noise(t), e * noise(t + 0.5)], if rtk { 0.01 } else { 0.5 }))
-        };
+        let fix = |t: f64| noisy_fix(&drive, t, t < 20.0, (FixQuality::RtkFloat, 1.0, 0.5));
         let odom = |t: f64| {
             // sideways 0.5 mm/s and turning 0.004°/s: within a few times the configured drift
             let d = (t - 20.0).max(0.0);
@@ -658,11 +666,7 @@ mod tests {
     #[test]
     fn rtk_returning_after_the_net_pulls_the_estimate_over_without_a_jump() {
         let drive = Drive::new(0.3, 0.0);
-        let fix = |t: f64| {
-            let rtk = !(20.0..50.0).contains(&t);
-            let (q, e) = if rtk { (FixQuality::RtkFixed, 0.01) } else { (FixQuality::RtkFloat, 0.5) };
-            Some(drive.fix(t, q, [e * noise(t), e * noise(t + 0.5)], if rtk { 0.01 } else { 0.3 }))
-        };
+        let fix = |t: f64| noisy_fix(&drive, t, !(20.0..50.0).contains(&t), (FixQuality::RtkFloat, 0.5, 0.3));
         let odom = |t: f64| Some(drive.odom(t, drifting(t.min(50.0)), 1));
         let mut l = localizer(Method::Fused);
         let out = run(&mut l, &Feed { drive: &drive, fix: &fix, odom: &odom }, 0.0, 80.0);
@@ -691,11 +695,7 @@ mod tests {
     #[test]
     fn the_odometers_scale_is_learnt_under_rtk_and_used_under_the_net() {
         let drive = Drive::new(0.3, 0.0);
-        let fix = |t: f64| {
-            let rtk = t < 200.0;
-            let (q, e) = if rtk { (FixQuality::RtkFixed, 0.01) } else { (FixQuality::Dgps, 0.5) };
-            Some(drive.fix(t, q, [e * noise(t), e * noise(t + 0.5)], if rtk { 0.01 } else { 0.3 }))
-        };
+        let fix = |t: f64| noisy_fix(&drive, t, t < 200.0, (FixQuality::Dgps, 0.5, 0.3));
         // straight along x: the short-measured pose is the true one moved back by 0.5 % of x
         let odom = |t: f64| Some(drive.odom(t, Pose2::new(-0.005 * drive.pose(t).x_m, 0.0, 0.0), 1));
         let mut l = localizer(Method::Fused);
