@@ -41,7 +41,7 @@
 //!
 //! A module may use the modules its row lists, nothing else (`tests/integration/layering.rs` reads this table
 //! and every `crate::` path in `src/`, and fails on any other; the binary — `main.rs`, `cli.rs`,
-//! `cmd/` — may use everything):
+//! `cmd/`, `exit.rs` — may use all of the library, and keeps a table of its own in `main.rs`):
 //!
 //! | module | may use |
 //! |---|---|

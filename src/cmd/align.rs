@@ -4,8 +4,9 @@
 //! (registration alone on the preprocessed clouds) — so that the two print comparable lines.
 //! `--json` prints one JSON line with the script's keys and `"peer": "orchard-nav"`.
 
+use clap::Args;
 use nalgebra::Isometry3;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -15,8 +16,52 @@ use orchard_nav::odometry::gicp::{Registration, align_with};
 use orchard_nav::odometry::{OdometryConfig, Parallel, PreprocessedCloud, RegistrationError, ThreadPool};
 use orchard_nav::validate::Invalid;
 
-use super::{out, outln};
-use crate::cli::{AlignArgs, Exit, Failure, Status};
+use super::common::{Command, Paths, load_config, out, outln};
+use super::parse::{above, count, threads};
+use crate::exit::{Exit, Failure, Status};
+
+/// Register SOURCE onto TARGET with GICP; print T_target_source and median timings.
+#[derive(Debug, Clone, Args)]
+pub struct AlignArgs {
+    /// Target cloud (PLY, PCD or `x y z` text).
+    pub target: PathBuf,
+    /// Source cloud, registered onto the target.
+    pub source: PathBuf,
+    /// Voxel-grid leaf size (m). Default: `odometry.voxel_m` of the configuration.
+    #[arg(long, value_parser = voxel_m)]
+    pub voxel: Option<f64>,
+    /// Neighbours of each covariance (3..=100). Default: `odometry.neighbors` of the configuration.
+    #[arg(long, value_parser = neighbors)]
+    pub neighbors: Option<usize>,
+    /// Maximum correspondence distance (m). Default: `odometry.max_correspondence_m` of the configuration.
+    #[arg(long, value_parser = correspondence_m)]
+    pub max_corr: Option<f64>,
+    /// Threads (1..=16). Default: `odometry.threads` of the configuration.
+    #[arg(long, value_parser = threads)]
+    pub threads: Option<usize>,
+    /// Timed runs of each kind (1..=1000); the medians are printed.
+    #[arg(long, default_value_t = 7, value_parser = runs)]
+    pub runs: usize,
+    /// Print one JSON line instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn voxel_m(s: &str) -> Result<f64, String> {
+    above(s, 0.0, 10.0, "metres")
+}
+
+fn correspondence_m(s: &str) -> Result<f64, String> {
+    above(s, 0.0, 100.0, "metres")
+}
+
+fn neighbors(s: &str) -> Result<usize, String> {
+    count(s, 3, 100).map(|v| v as usize)
+}
+
+fn runs(s: &str) -> Result<usize, String> {
+    count(s, 1, 1000).map(|v| v as usize)
+}
 
 #[derive(Debug, thiserror::Error)]
 enum AlignError {
@@ -44,7 +89,7 @@ struct AlignReport {
 }
 
 fn median_ms(mut v: Vec<f64>) -> f64 {
-    super::median(&mut v) * 1e3
+    super::common::median(&mut v) * 1e3
 }
 
 /// Reads, preprocesses and registers, `runs` times each; `config` after the arguments' overrides.
@@ -93,7 +138,17 @@ fn measure(target: &Path, source: &Path, config: &OdometryConfig, runs: usize) -
     })
 }
 
-pub fn run(args: &AlignArgs, config: &Config) -> Result<(), Failure> {
+impl Command for AlignArgs {
+    fn paths(&self) -> Paths {
+        Paths { files: vec![self.target.clone(), self.source.clone()], ..Paths::default() }
+    }
+
+    fn run(self, config: Option<&Path>) -> Result<(), Failure> {
+        run(&self, &load_config(config)?)
+    }
+}
+
+fn run(args: &AlignArgs, config: &Config) -> Result<(), Failure> {
     let mut c = config.odometry.clone();
     if let Some(v) = args.voxel {
         c.voxel_m = v;

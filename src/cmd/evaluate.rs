@@ -1,12 +1,35 @@
 //! `orchard-nav evaluate TRUTH EST`: an estimated TUM trajectory against the truth.
 
 use anyhow::Context as _;
-use std::path::Path;
+use clap::Args;
+use std::path::{Path, PathBuf};
 
 use orchard_nav::eval::{trajectory, tum};
 
-use super::outln;
-use crate::cli::{EvaluateArgs, Exit, Failure, Status};
+use super::common::{Command, Paths, outln, refuse_config};
+use super::parse::above;
+use crate::exit::{Exit, Failure, Status};
+
+/// Compare an estimated trajectory with the truth (both TUM, e.g. `odometry`'s output and a
+/// recording's truth_lidar.tum): the estimate's first pose is put on the truth's, then position
+/// errors (APE), drift at the end in % of the distance, and relative error over segments.
+#[derive(Debug, Args)]
+pub struct EvaluateArgs {
+    /// The true trajectory (TUM; `-`: standard input).
+    pub truth: PathBuf,
+    /// The estimate (TUM), in its own frame (`-`: standard input).
+    pub estimate: PathBuf,
+    /// Segment length of the relative error (m, above 0).
+    #[arg(long, default_value_t = 10.0, value_parser = segment_m)]
+    pub segment: f64,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn segment_m(s: &str) -> Result<f64, String> {
+    above(s, 0.0, 1e6, "metres")
+}
 
 /// A TUM file, or standard input for `-`, streamed.
 fn read(p: &Path) -> Result<Vec<tum::TumPose>, Failure> {
@@ -21,7 +44,18 @@ fn read(p: &Path) -> Result<Vec<tum::TumPose>, Failure> {
     Ok(poses)
 }
 
-pub fn run(args: &EvaluateArgs) -> Result<(), Failure> {
+impl Command for EvaluateArgs {
+    fn paths(&self) -> Paths {
+        Paths { files: vec![self.truth.clone(), self.estimate.clone()], ..Paths::default() }
+    }
+
+    fn run(self, config: Option<&Path>) -> Result<(), Failure> {
+        refuse_config(config, "evaluate", "it compares two trajectories and has no setting")?;
+        run(&self)
+    }
+}
+
+fn run(args: &EvaluateArgs) -> Result<(), Failure> {
     let EvaluateArgs { truth, estimate, segment, json } = args;
     let segment = *segment;
     if truth == estimate && truth.as_path() == Path::new("-") {

@@ -3,8 +3,9 @@
 //! as a GNSS receiver log (bare bytes or a raw-bytes recording). Every reader streams.
 
 use anyhow::Context as _;
+use clap::Args;
 use std::io::{BufRead, BufReader, Write};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use orchard_nav::config::Config;
 use orchard_nav::gnss::inspect::inspect_gnss;
@@ -16,8 +17,30 @@ use orchard_nav::record::IMU_CSV_HEADER;
 use orchard_nav::record::atomic::AtomicFile;
 use orchard_nav::record::imu_csv::{inspect_imu, looks_like_rows};
 
-use super::{out, outln};
-use crate::cli::{Exit, Failure, InspectArgs, Status};
+use super::common::{Command, Paths, load_config, out, outln, some};
+use crate::exit::{Exit, Failure, Status};
+
+/// Summarise a recording: a packet capture (pcap, pcapng) of LiDAR packets or a GNSS receiver
+/// log (NMEA, NovAtel ASCII, $GPFPD, $GPCHC).
+///
+/// Prints counts per message or packet type as named on the wire, errors by kind with where each
+/// was first seen, and for GNSS a fix-quality timeline. Exit status 3 if the file holds nothing
+/// decodable.
+#[derive(Debug, Args)]
+pub struct InspectArgs {
+    /// The file (`-`: standard input).
+    pub file: PathBuf,
+    /// Print one JSON object (format, counts, errors, …) instead of the text summary.
+    #[arg(long)]
+    pub json: bool,
+    /// GNSS: write every decoded fix as a JSON line on stdout (the summary goes to stderr).
+    /// LiDAR: write every scan as a PLY file into --scans-out.
+    #[arg(long)]
+    pub dump: bool,
+    /// Folder for the PLY scans of --dump.
+    #[arg(long, value_name = "DIR")]
+    pub scans_out: Option<PathBuf>,
+}
 
 /// What kind of file it is, from its first bytes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -43,7 +66,19 @@ fn detect(head: &[u8]) -> FileKind {
     }
 }
 
-pub fn run(args: &InspectArgs, config: &Config) -> Result<(), Failure> {
+impl Command for InspectArgs {
+    fn paths(&self) -> Paths {
+        // a folder is told apart by inspect itself, which names the recording's files
+        let files = if self.file.is_dir() { Vec::new() } else { vec![self.file.clone()] };
+        Paths { files, outputs: some(&[&self.scans_out]), ..Paths::default() }
+    }
+
+    fn run(self, config: Option<&Path>) -> Result<(), Failure> {
+        run(&self, &load_config(config)?)
+    }
+}
+
+fn run(args: &InspectArgs, config: &Config) -> Result<(), Failure> {
     let InspectArgs { file, json, dump, scans_out } = args;
     let (json, dump) = (*json, *dump);
     if file.is_dir() {

@@ -14,6 +14,7 @@
 //! and renamed into it when complete. A capture cut short gives the poses of the scans before the
 //! cut, says where it was cut, and exits 3; so does a run where most scans gave no registered pose.
 
+use clap::Args;
 use nalgebra::Isometry3;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -27,14 +28,59 @@ use orchard_nav::lidar::pipeline::{DatagramSource, PcapSource, ScanPipeline, Sou
 use orchard_nav::lidar::scan::ScanCounts;
 use orchard_nav::msg::{OdomPose, Scan, ScanPoint};
 use orchard_nav::odometry::cloud_io::{CloudReadError, read_cloud};
-use orchard_nav::odometry::odometer::{Odometer, OdometerCounts, OdometerParams, OdometryError};
+use orchard_nav::odometry::odometer::{GroundHandling, Odometer, OdometerCounts, OdometerParams, OdometryError};
 use orchard_nav::odometry::{OdometryConfig, RegistrationError};
 use orchard_nav::record::Recording;
 use orchard_nav::record::atomic::{AtomicFile, OutputError};
 use orchard_nav::time::{Stamp, TimeBase};
 
-use super::{median, outln};
-use crate::cli::{Exit, Failure, OdometryArgs, Status};
+use super::common::{Command, Paths, load_config, median, outln, some};
+use super::parse::{count, threads};
+use crate::exit::{Exit, Failure, Status};
+
+/// Run the LiDAR odometer over a recording (a capture, or a folder of scans) and write the
+/// sensor's poses as TUM (evo reads them); progress on stderr, a summary on stdout.
+#[derive(Debug, Clone, Args)]
+pub struct OdometryArgs {
+    /// LiDAR capture (pcap or pcapng) to run over (`-`: standard input).
+    #[arg(long, conflicts_with = "scans_dir", required_unless_present = "scans_dir")]
+    pub pcap: Option<PathBuf>,
+    /// Folder of scans (PLY, PCD or x y z text), sorted by name.
+    #[arg(long)]
+    pub scans_dir: Option<PathBuf>,
+    /// Where the TUM poses go.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// What to do with the ground: keep, remove, sparse (one point per metre cell), or split (x, y,
+    /// yaw registered without it; then z, roll, pitch from the ground alone). Default: [odometry]
+    /// ground.
+    #[arg(long, value_parser = parse_ground, value_name = "keep|remove|sparse|split")]
+    pub ground: Option<GroundHandling>,
+    /// Threads of covariances and registration (1..=16). Default: [odometry] threads.
+    #[arg(long, value_parser = threads)]
+    pub threads: Option<usize>,
+    /// Stop after this many scans (at least 1).
+    #[arg(long, value_parser = scans)]
+    pub max_scans: Option<u64>,
+    /// Skip this many scans at the start.
+    #[arg(long, default_value_t = 0)]
+    pub skip: u64,
+    /// Also write each scan run over as a PLY file named by its end time in seconds (the input
+    /// `kiss_icp_run.py` reads), into this folder.
+    #[arg(long)]
+    pub scans_out: Option<PathBuf>,
+    /// Also write one JSON line per scan (pose quality, degeneracy, the step's wall-clock and CPU time) to this file.
+    #[arg(long)]
+    pub log: Option<PathBuf>,
+}
+
+fn scans(s: &str) -> Result<u64, String> {
+    count(s, 1, u64::MAX)
+}
+
+fn parse_ground(s: &str) -> Result<GroundHandling, String> {
+    s.parse()
+}
 
 #[derive(Debug, thiserror::Error)]
 enum OdometryCmdError {
@@ -99,7 +145,22 @@ fn params_from(config: &OdometryConfig, args: &OdometryArgs) -> OdometerParams {
     c.odometer_params()
 }
 
-pub fn run(args: &OdometryArgs, config: &Config) -> Result<(), Failure> {
+impl Command for OdometryArgs {
+    fn paths(&self) -> Paths {
+        Paths {
+            files: some(&[&self.pcap]),
+            folders: some(&[&self.scans_dir]),
+            outputs: std::iter::once(self.out.clone()).chain(some(&[&self.log, &self.scans_out])).collect(),
+            ..Paths::default()
+        }
+    }
+
+    fn run(self, config: Option<&Path>) -> Result<(), Failure> {
+        run(&self, &load_config(config)?)
+    }
+}
+
+fn run(args: &OdometryArgs, config: &Config) -> Result<(), Failure> {
     let run =
         odometry(args, &config.odometry, &config.lidar).map_err(|e| Failure { status: e.exit(), error: e.into() })?;
     let skipped = if args.skip > 0 { format!(" after skipping {}", args.skip.min(run.scans)) } else { String::new() };
@@ -156,7 +217,7 @@ fn odometry(
         move |source| OdometryCmdError::Io { path: path.clone(), source }
     };
     // that the scans' folder is one and no output is an input: checked with every command's paths
-    // (`cli::Paths`) before this runs
+    // (`Command::paths`) before this runs
     let input = args.pcap.as_deref().or(args.scans_dir.as_deref()).unwrap_or(Path::new(""));
     let mut out = AtomicFile::create(&args.out)?;
     let mut log = match &args.log {
@@ -385,7 +446,6 @@ fn read_scans_dir(dir: &Path, step: &mut dyn FnMut(&Scan, TimeBase) -> bool) -> 
 mod tests {
     use super::*;
     use clap::Parser;
-    use orchard_nav::odometry::odometer::GroundHandling;
 
     #[test]
     fn the_configured_odometer_keys_reach_the_odometer_and_the_flags_override_them() {
@@ -397,13 +457,15 @@ mod tests {
             threads: 1,
             ..OdometryConfig::default()
         };
+        #[derive(Parser)]
+        struct Line {
+            #[command(flatten)]
+            args: OdometryArgs,
+        }
         let parse = |extra: &[&str]| {
-            let mut argv = vec!["orchard-nav", "odometry", "--pcap", "x.pcap", "--out", "o.tum"];
+            let mut argv = vec!["odometry", "--pcap", "x.pcap", "--out", "o.tum"];
             argv.extend_from_slice(extra);
-            match crate::cli::Cli::parse_from(argv).command {
-                crate::cli::Command::Odometry(a) => a,
-                _ => unreachable!(),
-            }
+            Line::parse_from(argv).args
         };
         let p = params_from(&c, &parse(&[]));
         assert_eq!((p.keyframe_distance_m, p.local_map_keyframes, p.deskew), (0.5, 20, false));

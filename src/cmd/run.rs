@@ -1,31 +1,65 @@
 //! `orchard-nav run`: the daemon.
 
-use std::path::PathBuf;
+use clap::Args;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use orchard_nav::config::Config;
-use orchard_nav::control::waypoints::GeoRoute;
 use orchard_nav::daemon::live::{RunError, RunOptions, run as run_daemon};
 
-use crate::cli::{Exit, Failure, RunArgs};
+use super::common::{Command, Paths, folder, load_config, route_of, some};
+use super::parse::seconds_above_zero;
+use crate::exit::{Exit, Failure};
 
-/// The route of `--route`, or `[path] route_file`.
-pub fn route_of(arg: Option<&std::path::Path>, config: &Config) -> Result<(GeoRoute, String), Failure> {
-    let path: PathBuf = match arg {
-        Some(p) => p.to_owned(),
-        None if !config.path.route_file.is_empty() => PathBuf::from(&config.path.route_file),
-        None => {
-            return Err(Failure {
-                status: Exit::Usage,
-                error: anyhow::anyhow!("no route: give --route FILE or set [path] route_file"),
-            });
-        }
-    };
-    let route = super::load_route(&path, config)?;
-    Ok((route, path.display().to_string()))
+/// The daemon: drive the robot along a route on its own estimate (GNSS receiver on [gnss] port,
+/// LiDAR on [lidar] UDP ports, motor driver on [motor]), until stopped.
+///
+/// One process: a tokio runtime for the LiDAR sockets, the 4 Hz control tick, signals and the
+/// service manager (Type=notify: READY once GNSS, LiDAR and the motor driver answer and the frame
+/// is set; WATCHDOG from the control tick while healthy); the serial reads, the odometer, the
+/// motor driver and the recorder on their own threads. SIGTERM or SIGINT: zero track speed,
+/// disable, the driver's answer, exit 0. The route is latitude/longitude (GeoJSON or CSV), from
+/// --route or [path] route_file. Logs go to stderr (RUST_LOG filters them) or, under systemd, to
+/// the journal.
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// The route (GeoJSON or CSV of latitude/longitude); default: [path] route_file.
+    #[arg(long)]
+    pub route: Option<PathBuf>,
+    /// Record what the daemon received and decided into this folder (created; lidar.pcap,
+    /// gnss.raw, inputs.jsonl, decisions.jsonl, events.jsonl, recording.json).
+    #[arg(long)]
+    pub record: Option<PathBuf>,
+    /// Serve the live view (Foxglove WebSocket) on this address (localhost by default).
+    #[arg(long, num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    pub foxglove: Option<std::net::SocketAddr>,
+    /// Stop after this many seconds (a bounded trial).
+    #[arg(long, value_parser = seconds_above_zero)]
+    pub max_duration: Option<f64>,
+    /// End once the route is done (exit 0 on arrival, 1 off the route) instead of holding still
+    /// until stopped.
+    #[arg(long)]
+    pub exit_at_end: bool,
 }
 
-pub fn run(args: &RunArgs, config: Config) -> Result<(), Failure> {
+impl Command for RunArgs {
+    fn paths(&self) -> Paths {
+        use orchard_nav::daemon::journal::{DECISIONS, EVENTS, GNSS_RAW, INPUTS, LIDAR_PCAP};
+        use orchard_nav::daemon::live::MCAP_FILE;
+        use orchard_nav::record::manifest::MANIFEST;
+        let outputs = match &self.record {
+            Some(dir) => folder(dir, &[GNSS_RAW, LIDAR_PCAP, INPUTS, DECISIONS, EVENTS, MANIFEST, MCAP_FILE]),
+            None => Vec::new(),
+        };
+        Paths { files: some(&[&self.route]), outputs, ..Paths::default() }
+    }
+
+    fn run(self, config: Option<&Path>) -> Result<(), Failure> {
+        run(&self, load_config(config)?)
+    }
+}
+
+fn run(args: &RunArgs, config: Config) -> Result<(), Failure> {
     let (route, route_name) = route_of(args.route.as_deref(), &config)?;
     let options = RunOptions {
         config,

@@ -1,11 +1,52 @@
 //! `orchard-nav simulate`: a scenario driven from start to end, every device recorded.
 
+use clap::Args;
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use super::{load_scenario, outln};
-use crate::cli::{Exit, Failure, SimulateArgs, Status};
+use orchard_nav::record::manifest::MANIFEST;
+use orchard_nav::sim::run::{RECORDING_FILES, SUMMARY_FILE};
 
-pub fn run(args: &SimulateArgs) -> Result<(), Failure> {
+use super::common::{Command, Paths, folder, load_scenario, outln, refuse_config, some};
+use super::parse::simulated_seconds;
+use crate::exit::{Exit, Failure, Status};
+
+/// Simulate an orchard and record what every device sends: lidar.pcap, gnss.raw (the
+/// receiver's bytes with receive times), imu.csv, truth.tum and truth_lidar.tum (evo reads them),
+/// gnss_truth.csv, route.geojson, scenario.toml, map.svg, summary.json, recording.json.
+///
+/// The vehicle follows the scenario's route, steered by the path tracker on its true pose, with
+/// the scenario's slip. Deterministic: the same scenario and seed give the same bytes. Without
+/// --scenario it runs the paper's orchard (fixtures/scenarios/paper.toml, built in).
+#[derive(Debug, Args)]
+pub struct SimulateArgs {
+    /// Scenario file (TOML; fixtures/scenarios/*.toml document every key).
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// Output folder.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Override the scenario's seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Override the scenario's duration (s, [0, 86400]); 0 runs until the route is driven.
+    #[arg(long, value_parser = simulated_seconds)]
+    pub duration: Option<f64>,
+}
+
+impl Command for SimulateArgs {
+    fn paths(&self) -> Paths {
+        let names: Vec<&str> = RECORDING_FILES.iter().copied().chain([SUMMARY_FILE, MANIFEST]).collect();
+        Paths { files: some(&[&self.scenario]), outputs: folder(&self.out, &names), ..Paths::default() }
+    }
+
+    fn run(self, config: Option<&Path>) -> Result<(), Failure> {
+        refuse_config(config, "simulate", "the scenario file describes the vehicle and its devices")?;
+        run(&self)
+    }
+}
+
+fn run(args: &SimulateArgs) -> Result<(), Failure> {
     let mut s = load_scenario(args.scenario.as_deref())?;
     if let Some(seed) = args.seed {
         s.seed = seed;
@@ -13,7 +54,7 @@ pub fn run(args: &SimulateArgs) -> Result<(), Failure> {
     if let Some(d) = args.duration {
         s.duration_s = d;
     }
-    // no file of the recording is the scenario: checked with every command's paths (`cli::Paths`)
+    // no file of the recording is the scenario: checked with every command's paths (`Command::paths`)
     let out = &args.out;
     eprintln!("simulating \"{}\" (seed {}) into {}", s.name, s.seed, out.display());
     let mut last = Instant::now();

@@ -87,6 +87,12 @@ pub fn samples_csv(samples: &[LoopSample]) -> String {
     csv
 }
 
+/// The files [`write_step_response`] writes into its folder: the samples, the figure, the summary.
+pub const STEP_RESPONSE_FILES: [&str; 3] = ["step_response.csv", "step_response.svg", "summary.json"];
+
+/// The files [`write_track`] writes into its folder: the samples, the figure, the summary.
+pub const TRACK_FILES: [&str; 3] = ["track.csv", "track.svg", "summary.json"];
+
 /// Writes `step_response.csv`, `step_response.svg` (lateral and heading deviation over time, as the
 /// paper's Figure 11) and `summary.json`. Returns the paths written.
 pub fn write_step_response<S: Serialize>(
@@ -117,10 +123,11 @@ pub fn write_step_response<S: Serialize>(
         },
     ];
     let summary = serde_json::json!({ "setup": setup, "figures": figures });
+    let [csv, svg, json] = STEP_RESPONSE_FILES;
     Ok(vec![
-        write(dir, "step_response.csv", &samples_csv(samples))?,
-        write(dir, "step_response.svg", &render(&panels, 800.0, 320.0))?,
-        write(dir, "summary.json", &format!("{:#}\n", summary))?,
+        write(dir, csv, &samples_csv(samples))?,
+        write(dir, svg, &render(&panels, 800.0, 320.0))?,
+        write(dir, json, &format!("{:#}\n", summary))?,
     ])
 }
 
@@ -183,9 +190,10 @@ pub fn write_track<S: Serialize>(
         },
     ];
     let json = serde_json::json!({ "setup": setup, "summary": summary });
+    let [csv, svg, summary_json] = TRACK_FILES;
     Ok(vec![
-        write(dir, "track.csv", &samples_csv(samples))?,
-        write(dir, "track.svg", &render(&panels, 900.0, 420.0))?,
-        write(dir, "summary.json", &format!("{:#}\n", json))?,
+        write(dir, csv, &samples_csv(samples))?,
+        write(dir, svg, &render(&panels, 900.0, 420.0))?,
+        write(dir, summary_json, &format!("{:#}\n", json))?,
     ])
 }

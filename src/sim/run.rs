@@ -51,7 +51,10 @@ use crate::sim::imu::{ImuSimError, ImuTwin};
 use crate::time::{Stamp, TimeBase};
 use crate::vehicle::mounting_rotation;
 
-/// The files a recording holds besides `summary.json`.
+/// The recording's summary: counts, sizes, distances and times of the run.
+pub const SUMMARY_FILE: &str = "summary.json";
+
+/// The files a recording holds besides `summary.json` and the manifest.
 pub const RECORDING_FILES: [&str; 9] = [
     "lidar.pcap",
     "gnss.raw",
@@ -370,6 +373,6 @@ pub fn simulate(s: &Scenario, out: &Path, progress: &mut dyn FnMut(&Progress)) -
     );
     write_atomic(&out.join(MANIFEST), manifest.to_json().as_bytes())?;
     let summary = serde_json::to_string_pretty(&counts).unwrap_or_default();
-    write_atomic(&out.join("summary.json"), (summary + "\n").as_bytes())?;
+    write_atomic(&out.join(SUMMARY_FILE), (summary + "\n").as_bytes())?;
     Ok(counts)
 }

@@ -29,7 +29,8 @@ fn table(lib: &str, marker: &str) -> Vec<(String, String)> {
             continue;
         }
         let cells: Vec<&str> = doc.trim_matches('|').split('|').map(str::trim).collect();
-        if cells.len() < 2 || cells[0].starts_with("---") || cells[0] == "module" || cells[0] == "adapter" {
+        if cells.len() < 2 || cells[0].starts_with("---") || ["module", "adapter", "binary module"].contains(&cells[0])
+        {
             continue;
         }
         rows.push((cells[0].trim_matches('`').to_owned(), cells[1].to_owned()));
@@ -38,7 +39,11 @@ fn table(lib: &str, marker: &str) -> Vec<(String, String)> {
 }
 
 fn allowed(lib: &str) -> BTreeMap<String, BTreeSet<String>> {
-    table(lib, "| module | may use |")
+    allowed_by(lib, "| module | may use |")
+}
+
+fn allowed_by(lib: &str, marker: &str) -> BTreeMap<String, BTreeSet<String>> {
+    table(lib, marker)
         .into_iter()
         .map(|(m, uses)| {
             let set =
@@ -221,7 +226,7 @@ fn library_files() -> Vec<(String, String, String)> {
     for p in files {
         let rel = p.strip_prefix(src()).unwrap().to_string_lossy().replace('\\', "/");
         let first = rel.split('/').next().unwrap().trim_end_matches(".rs").to_owned();
-        if ["main", "cli", "cmd", "lib"].contains(&first.as_str()) {
+        if ["main", "cli", "cmd", "exit", "lib"].contains(&first.as_str()) {
             continue;
         }
         out.push((rel, first, std::fs::read_to_string(&p).unwrap()));
@@ -240,6 +245,40 @@ fn every_module_uses_only_what_the_table_allows() {
         bad.extend(bad_imports(&allowed, &module, &rel, &text));
     }
     assert!(bad.is_empty(), "imports the layering does not allow:\n{}", bad.join("\n"));
+}
+
+/// (relative path, top-level module, text) of every file of the binary but `main.rs`.
+fn binary_files() -> Vec<(String, String, String)> {
+    let mut files = Vec::new();
+    rust_files(&src(), &mut files);
+    files.sort();
+    let mut out = Vec::new();
+    for p in files {
+        let rel = p.strip_prefix(src()).unwrap().to_string_lossy().replace('\\', "/");
+        let first = rel.split('/').next().unwrap().trim_end_matches(".rs").to_owned();
+        if ["cli", "cmd", "exit"].contains(&first.as_str()) {
+            out.push((rel, first, std::fs::read_to_string(&p).unwrap()));
+        }
+    }
+    out
+}
+
+#[test]
+fn the_binary_imports_only_downwards() {
+    let main = std::fs::read_to_string(src().join("main.rs")).unwrap();
+    let allowed = allowed_by(&main, "| binary module | may use |");
+    assert_eq!(allowed.len(), 3, "main.rs's table was not found: {allowed:?}");
+    let mut bad = Vec::new();
+    for (rel, module, text) in binary_files() {
+        assert!(allowed.contains_key(&module), "src/{rel}: module `{module}` is not in main.rs's table");
+        bad.extend(bad_imports(&allowed, &module, &rel, &text));
+    }
+    assert!(bad.is_empty(), "imports the binary's layering does not allow:\n{}", bad.join("\n"));
+    // and the table bites: a command that reaches back up for the parser
+    let planted = "use crate::cli::Cli;\nuse crate::exit::Failure;\n";
+    let bad = bad_imports(&allowed, "cmd", "cmd/planted.rs", planted);
+    assert_eq!(bad.len(), 1, "{bad:?}");
+    assert!(bad[0].contains("may not use `cli`"), "{bad:?}");
 }
 
 #[test]
