@@ -1,18 +1,19 @@
 //! `fused`: one extended Kalman filter of everything the vehicle knows about its motion.
 //!
-//! **State** (8): the chassis' planar pose (x, y, yaw), the gyro's bias about the vertical, the
-//! pose of the odometer's frame in the navigation frame (ox, oy, oyaw), and the odometer's scale
-//! error k. The odometer is read as what it is — a pose in a frame of its own that slowly drifts,
-//! with a little white noise on each scan, and distances a few tenths of a percent short or long —
-//! so its frame and its scale are part of the state: RTK pins them down in the open, and under the
-//! net the frame drifts as a random walk per metre travelled and per radian turned, rotating about
-//! the vehicle (where the drift is made), not about the frame's distant origin, while the scale
-//! learnt in the open corrects the distance. In a row (a corridor, where the trees repeat) the
-//! odometer's error is mostly such a scale error: on the simulated orchards it measured distances
-//! 0.23 % short, an error growing with the distance, not with its root (README, the drift table), and
-//! with the scale as a state the error under the paper orchard's net fell from 0.034 / 0.065 m
-//! (mean / max) to 0.015 / 0.037 m (seed 1). The scale is about the frame's first position (the
-//! odometer's reset), where the odometer's distances start.
+//! **State** (18): the chassis' planar pose (x, y, yaw) and the gyro's bias about the vertical; the
+//! pose of the odometer's frame in the navigation frame (ox, oy, oyaw) and the odometer's scale
+//! error k; the calibration the installer measured, as corrections to it — the LiDAR's yaw on the
+//! chassis, the antenna's and the LiDAR's place (x, y each); the tracks' turn and speed scales and the
+//! turn rate the tracks make going straight; and, in a lane, the rows' centre line against the
+//! route's lane and how far the route runs beyond the rows' ends. The odometer is read as what it
+//! is — a pose in a frame of its own that slowly drifts, with a little white noise on each scan, and
+//! distances a little short or long — so its frame and its scale are part of the state: RTK pins
+//! them down in the open, and under the net the frame drifts as a random walk per metre travelled and
+//! per radian turned, rotating about the vehicle (where the drift is made), not about the frame's
+//! distant origin, while the scale learnt in the open corrects the distance (in a row, a corridor
+//! where the trees repeat, the odometer's error is mostly such a scale error, growing with the
+//! distance). The scale is about the frame's first position (the odometer's reset), where the
+//! odometer's distances start.
 //!
 //! **Propagation** between measurements, on every IMU sample: the gyro's yaw rate (turned out of the
 //! tilted body by [`Tilt`]) less the bias, and the measured or commanded track speed (without one,
@@ -24,10 +25,11 @@
 //! formed there and the correction applied to the present (the delay is a few hundred milliseconds;
 //! the covariance barely moves in it).
 //! - *Odometer pose*: `o⁻¹ ⊕ x`, its distance from the frame's first position stretched by `1 + k`,
-//!   with σ along and across the vehicle and in yaw, the along-direction σ widened along a degenerate scan's weak direction (a row is a corridor). Gated (χ², 3 dof); a run
-//!   of rejections means the odometer's frame jumped (a lost track, a rebuilt map), and its frame is
-//!   taken afresh. The first pose after a reset (a new anchor) only sets the frame: the odometer's
-//!   reset tells nothing about where the vehicle is.
+//!   with σ along and across the vehicle and in yaw, the along-direction σ widened along a degenerate
+//!   scan's weak direction (a row is a corridor). Gated (χ², 3 dof); a run of rejections means the
+//!   odometer's frame jumped (a lost track, a rebuilt map), and its frame is taken afresh. The first
+//!   pose after a reset (a new anchor) only sets the frame: the odometer's reset tells nothing about
+//!   where the vehicle is.
 //! - *RTK fixed fix*: the antenna (lever arm turned by the tilt) and, with it, the INS heading. Each
 //!   fix is gated on its innovation against the propagated pose and both covariances (χ², 2 dof),
 //!   so a "fixed" solution a metre off is refused. After an outage the fixes must pass the gate for
@@ -37,6 +39,10 @@
 //!   while agreeing with each other. Float, DGPS and single fixes are not used while the odometer carries
 //!   the pose (their errors are correlated over tens of seconds and larger than the odometer's
 //!   drift), only when nothing else is left (no odometer, the pose lost).
+//! - *The tree rows* (`rows = true`, in a lane of the route): the lane's centre line across the
+//!   vehicle and the rows' heading, every `row_update_m`, weighed by `row_correlation_m` (successive
+//!   scans see the same trees), gated (χ², 2 dof), leaving the calibration alone; the rows' end as a
+//!   fix along the lane.
 //!
 //! **Output**: the filter's pose plus an offset that absorbs every correction the moment it is made
 //! and gives it back at `correction_rate_mps` (and `correction_rate_deg_per_s`) plus a share of itself,
@@ -46,6 +52,8 @@
 //! **Re-anchoring**: at every row end (as soon as RTK is good there) and whenever RTK has been good
 //! for `reanchor_interval_s`, the odometer is reset to the filter's pose (its keyframes cleared), so
 //! that its drift starts from zero at every net.
+//!
+//! Its parameters are the localizer's configuration ([`LocalizerConfig`]), read where they are used.
 
 use nalgebra::{Matrix2, Matrix3, SMatrix, SVector, Vector2, Vector3};
 use std::collections::VecDeque;
@@ -99,9 +107,8 @@ const ROWS_HEADING_TRUSTED_S: f64 = 60.0;
 /// σ of a row end seen (m): the last trees' places along the row, and a missing one.
 const ROW_END_SIGMA_M: f64 = 0.3;
 /// A row end is in view for its last 4.5 m, a few updates of the rows: each is weighed as at most
-/// this many (not the correlation length's share, which would leave the end's information unused:
-/// harsh seed 1 then held at its first row end with the estimate 1 cm along from the truth and a
-/// σ of 0.21 m along).
+/// this many (not the correlation length's share, which would leave the end's information unused
+/// and the vehicle held at the row end, its σ along the lane too wide to drive on).
 const ROW_END_WEIGHT_MAX: f64 = 1.0;
 /// χ² gate of the rows' measurement: 99.9 % of 2 degrees of freedom.
 const GATE_ROWS: f64 = 13.8;
@@ -204,78 +211,6 @@ fn rejected_in_agreement<T: Copy>(
     }
 }
 
-/// The parameters in SI units.
-#[derive(Debug, Clone, Copy)]
-struct Params {
-    max_input_age_s: f64,
-    rtk_sigma_scale: f64,
-    heading_sigma_rad: f64,
-    gate_chi2: f64,
-    rtk_debounce_s: f64,
-    rtk_rejoin_s: f64,
-    odom_along_m: f64,
-    odom_cross_m: f64,
-    odom_yaw_rad: f64,
-    degenerate_factor: f64,
-    drift_m_per_sqrt_m: f64,
-    drift_yaw_per_sqrt_m: f64,
-    drift_yaw_per_sqrt_rad: f64,
-    scale_sigma: f64,
-    scale_drift_per_sqrt_m: f64,
-    speed_fraction: f64,
-    side_slip_mps: f64,
-    gyro_arw_rad_per_sqrt_s: f64,
-    gyro_bias_radps: f64,
-    lidar_yaw_sigma_rad: f64,
-    lever_sigma_m: f64,
-    turn_scale_sigma: f64,
-    correction_mps: f64,
-    correction_radps: f64,
-    reanchor_interval_s: f64,
-    rows: bool,
-    row_offset_sigma_m: f64,
-    /// How many updates of the rows one correlation length holds: the factor their covariance
-    /// is weighed by.
-    row_weight: f64,
-    row_update_m: f64,
-}
-
-impl Params {
-    fn new(c: &LocalizerConfig) -> Params {
-        Params {
-            max_input_age_s: c.max_input_age_s,
-            rtk_sigma_scale: c.rtk_sigma_scale,
-            heading_sigma_rad: c.heading_sigma_deg.to_radians(),
-            gate_chi2: c.gate_chi2,
-            rtk_debounce_s: c.rtk_debounce_s,
-            rtk_rejoin_s: c.rtk_rejoin_s,
-            odom_along_m: c.odom_sigma_along_m,
-            odom_cross_m: c.odom_sigma_cross_m,
-            odom_yaw_rad: c.odom_sigma_yaw_deg.to_radians(),
-            degenerate_factor: c.odom_degenerate_factor,
-            drift_m_per_sqrt_m: c.odom_drift_m_per_sqrt_m,
-            drift_yaw_per_sqrt_m: c.odom_drift_yaw_deg_per_sqrt_m.to_radians(),
-            drift_yaw_per_sqrt_rad: c.odom_drift_yaw_deg_per_sqrt_rad.to_radians(),
-            scale_sigma: c.odom_scale_sigma,
-            scale_drift_per_sqrt_m: c.odom_scale_drift_per_sqrt_m,
-            speed_fraction: c.speed_sigma_fraction,
-            side_slip_mps: c.side_slip_sigma_mps,
-            gyro_arw_rad_per_sqrt_s: c.gyro_arw_deg_per_sqrt_h.to_radians() / 60.0,
-            gyro_bias_radps: c.gyro_bias_deg_per_h.to_radians() / 3600.0,
-            lidar_yaw_sigma_rad: c.lidar_yaw_sigma_deg.to_radians(),
-            lever_sigma_m: c.lever_arm_sigma_m,
-            turn_scale_sigma: c.track_turn_scale_sigma,
-            correction_mps: c.correction_rate_mps,
-            correction_radps: c.correction_rate_deg_per_s.to_radians(),
-            reanchor_interval_s: c.reanchor_interval_s,
-            rows: c.rows,
-            row_offset_sigma_m: c.row_offset_sigma_m,
-            row_weight: (c.row_correlation_m / c.row_update_m).max(1.0),
-            row_update_m: c.row_update_m,
-        }
-    }
-}
-
 /// The odometer's frame as the filter knows it.
 #[derive(Debug, Clone, Copy)]
 struct Chain {
@@ -328,7 +263,8 @@ struct Inputs {
 /// The `fused` method.
 #[derive(Debug, Clone)]
 pub struct Fused {
-    p_: Params,
+    /// The localizer's configuration: the filter's noise, gates and rates, read where they are used.
+    c: LocalizerConfig,
     mounting: Mounting,
     t: Stamp,
     x: Vn,
@@ -397,7 +333,6 @@ pub struct FusedCounters {
 impl Fused {
     /// A filter with the chassis at `pose` (from the first good fix) at `t`.
     pub fn new(config: &LocalizerConfig, mounting: Mounting, t: Stamp, pose: Pose2, sigma_m: f64, z_m: f64) -> Fused {
-        let p_ = Params::new(config);
         let mut x = Vn::zeros();
         x[PX] = pose.x_m;
         x[PY] = pose.y_m;
@@ -405,22 +340,22 @@ impl Fused {
         let mut p = Mn::zeros();
         p[(PX, PX)] = sigma_m * sigma_m;
         p[(PY, PY)] = sigma_m * sigma_m;
-        p[(TH, TH)] = (p_.heading_sigma_rad * 2.0).powi(2);
-        p[(BG, BG)] = p_.gyro_bias_radps.powi(2);
+        p[(TH, TH)] = (config.heading_sigma_deg.to_radians() * 2.0).powi(2);
+        p[(BG, BG)] = (config.gyro_bias_deg_per_h.to_radians() / 3600.0).powi(2);
         for i in [OX, OY] {
             p[(i, i)] = 1.0;
         }
         p[(OT, OT)] = 1.0;
-        p[(KS, KS)] = p_.scale_sigma.powi(2);
-        p[(LY, LY)] = p_.lidar_yaw_sigma_rad.powi(2);
+        p[(KS, KS)] = config.odom_scale_sigma.powi(2);
+        p[(LY, LY)] = config.lidar_yaw_sigma_deg.to_radians().powi(2);
         for i in [AX, AY, LX, LL] {
-            p[(i, i)] = p_.lever_sigma_m.powi(2);
+            p[(i, i)] = config.lever_arm_sigma_m.powi(2);
         }
 
-        p[(KW, KW)] = p_.turn_scale_sigma.powi(2);
-        p[(KV, KV)] = p_.speed_fraction.powi(2);
+        p[(KW, KW)] = config.track_turn_scale_sigma.powi(2);
+        p[(KV, KV)] = config.speed_sigma_fraction.powi(2);
         p[(BW, BW)] = TRACK_TURN_BIAS_SIGMA_RADPS.powi(2);
-        p[(RO, RO)] = p_.row_offset_sigma_m.powi(2);
+        p[(RO, RO)] = config.row_offset_sigma_m.powi(2);
         p[(RE, RE)] = config.lane_overrun_sigma_m.powi(2);
         x[RE] = config.lane_overrun_m;
 
@@ -428,7 +363,7 @@ impl Fused {
         // sits is unknown by the lever arm's σ, and the pose with it (x = antenna − R·(a + δa))
         let (s, c) = pose.yaw_rad.sin_cos();
         let r = Matrix2::new(c, -s, s, c);
-        let paa = Matrix2::identity() * p_.lever_sigma_m.powi(2);
+        let paa = Matrix2::identity() * config.lever_arm_sigma_m.powi(2);
         let pxa = -(r * paa);
         let pxx = p.fixed_view::<2, 2>(PX, PX).into_owned() + r * paa * r.transpose();
         p.fixed_view_mut::<2, 2>(PX, PX).copy_from(&pxx);
@@ -437,7 +372,7 @@ impl Fused {
         let mut history = VecDeque::new();
         history.push_back((t, pose));
         Fused {
-            p_,
+            c: config.clone(),
             mounting,
             t,
             x,
@@ -510,7 +445,7 @@ impl Fused {
         let fresh = |t: Stamp| since(now, t) <= INPUT_FRESH_S;
         match (self.inputs.tracks, self.inputs.odometer_speed) {
             (Some((t, v, _)), _) if fresh(t) => {
-                ((1.0 + self.x[KV]) * v, self.p_.speed_fraction * v.abs() + 0.005, Some(v))
+                ((1.0 + self.x[KV]) * v, self.c.speed_sigma_fraction * v.abs() + 0.005, Some(v))
             }
             (_, Some((t, v))) if fresh(t) => (v, 0.1 * v.abs() + 0.02, None),
             _ => (0.0, 0.15, None),
@@ -521,7 +456,9 @@ impl Fused {
     fn turn_rate(&self, now: Stamp) -> (f64, f64, Turn) {
         let fresh = |t: Stamp| since(now, t) <= INPUT_FRESH_S;
         match (self.inputs.gyro, self.inputs.tracks) {
-            (Some((t, w)), _) if fresh(t) => (w - self.x[BG], self.p_.gyro_arw_rad_per_sqrt_s, Turn::Gyro),
+            (Some((t, w)), _) if fresh(t) => {
+                (w - self.x[BG], (self.c.gyro_arw_deg_per_sqrt_h.to_radians() / 60.0), Turn::Gyro)
+            }
             // the tracks' turn, scaled by what the filter has learnt of the chassis' response to it;
             // its σ: slip beyond that
             (_, Some((t, v, w))) if fresh(t) => {
@@ -561,24 +498,25 @@ impl Fused {
         }
         let mut q = Mn::zeros();
         let along = sv * sv * dt * SPEED_ERROR_CORRELATION_S;
-        let side = (self.p_.side_slip_mps * (v.abs() / 0.3).min(2.0)).powi(2) * dt * SPEED_ERROR_CORRELATION_S;
+        let side = (self.c.side_slip_sigma_mps * (v.abs() / 0.3).min(2.0)).powi(2) * dt * SPEED_ERROR_CORRELATION_S;
         let (sy, cy) = th.sin_cos();
         let r = Matrix2::new(cy, -sy, sy, cy);
         let qp = r * Matrix2::new(along, 0.0, 0.0, side) * r.transpose();
         q.fixed_view_mut::<2, 2>(PX, PX).copy_from(&qp);
         // the gyro's noise is white (angle random walk); a rate from the tracks errs for a while
         q[(TH, TH)] = if gyro { sw * sw * dt } else { sw * sw * dt * SPEED_ERROR_CORRELATION_S };
-        q[(BG, BG)] = (self.p_.gyro_bias_radps * 0.05).powi(2) * dt;
+        q[(BG, BG)] = ((self.c.gyro_bias_deg_per_h.to_radians() / 3600.0) * 0.05).powi(2) * dt;
         if self.chain.is_some() {
             let d = v.abs() * dt;
-            let qt = self.p_.drift_m_per_sqrt_m.powi(2) * d;
-            let qr = self.p_.drift_yaw_per_sqrt_m.powi(2) * d + self.p_.drift_yaw_per_sqrt_rad.powi(2) * turned;
+            let qt = self.c.odom_drift_m_per_sqrt_m.powi(2) * d;
+            let qr = self.c.odom_drift_yaw_deg_per_sqrt_m.to_radians().powi(2) * d
+                + self.c.odom_drift_yaw_deg_per_sqrt_rad.to_radians().powi(2) * turned;
             // the odometer's frame turns about the vehicle, where the drift is made
             let rel = Vector2::new(self.x[OX] - self.x[PX], self.x[OY] - self.x[PY]);
             let g = Matrix3::new(1.0, 0.0, -rel.y, 0.0, 1.0, rel.x, 0.0, 0.0, 1.0);
             let qo = g * Matrix3::from_diagonal(&Vector3::new(qt, qt, qr)) * g.transpose();
             q.fixed_view_mut::<3, 3>(OX, OX).copy_from(&qo);
-            q[(KS, KS)] = self.p_.scale_drift_per_sqrt_m.powi(2) * d;
+            q[(KS, KS)] = self.c.odom_scale_drift_per_sqrt_m.powi(2) * d;
         }
         let d = v.abs() * dt;
         q[(KV, KV)] = SPEED_SCALE_DRIFT_PER_SQRT_M.powi(2) * d;
@@ -712,8 +650,8 @@ impl Fused {
         // install errors, seed 3: σ95 0.30 m after 44 s, the vehicle held with the estimate 2 cm off)
         let gyro = self.turn_rate(now).2 == Turn::Gyro;
         let periodic = gyro
-            && self.p_.reanchor_interval_s > 0.0
-            && self.last_reset.is_none_or(|t| since(now, t) >= self.p_.reanchor_interval_s);
+            && self.c.reanchor_interval_s > 0.0
+            && self.last_reset.is_none_or(|t| since(now, t) >= self.c.reanchor_interval_s);
         let reason = if self.row_end_pending {
             ResetReason::RowEnd
         } else if periodic {
@@ -782,17 +720,17 @@ impl Fused {
         let (tilt, tilt_sigma) = self.fix_tilt(f);
         self.tilt_unknown = tilt_sigma > 0.0;
         let (y, h, _) = self.fix_innovation(f, pose, tilt);
-        let sigma = f.sigma_m * self.p_.rtk_sigma_scale;
+        let sigma = f.sigma_m * self.c.rtk_sigma_scale;
         let r = Matrix2::identity() * (sigma * sigma + tilt_sigma * tilt_sigma);
         let d2 = self.chi2(&y, &h, &r);
         let t = f.time;
         let in_outage = self.rtk.accepted.is_none_or(|a| since(t, a) > RTK_OUTAGE_S);
-        if d2 > self.p_.gate_chi2 {
+        if d2 > self.c.gate_chi2 {
             self.counters.rtk_fixes_rejected += 1;
             self.rtk.passing_since = None;
             out.events.push(LocEvent::FixRejected { t_s: t.as_secs_f64(), innovation_m: y.norm(), chi2: d2 });
             let agree = |a: Vector2<f64>, b: Vector2<f64>| (a - b).norm() < REJOIN_AGREEMENT_M;
-            if rejected_in_agreement(&mut self.rtk.failing, t, y, agree, self.p_.rtk_rejoin_s) {
+            if rejected_in_agreement(&mut self.rtk.failing, t, y, agree, self.c.rtk_rejoin_s) {
                 // the fixes agree with each other and not with the estimate, for long: the
                 // estimate has drifted — re-anchor it on them
                 self.counters.rejoins += 1;
@@ -808,7 +746,7 @@ impl Fused {
         self.rtk.failing = None;
         if in_outage {
             let start = *self.rtk.passing_since.get_or_insert(t);
-            if since(t, start) < self.p_.rtk_debounce_s {
+            if since(t, start) < self.c.rtk_debounce_s {
                 self.counters.rtk_fixes_held += 1;
                 return;
             }
@@ -827,7 +765,7 @@ impl Fused {
             let y = SVector::<f64, 1>::new(wrap_pi(yaw - pose.yaw_rad));
             let mut h = SMatrix::<f64, 1, N>::zeros();
             h[(0, TH)] = 1.0;
-            let r = SMatrix::<f64, 1, 1>::new(self.p_.heading_sigma_rad.powi(2));
+            let r = SMatrix::<f64, 1, 1>::new(self.c.heading_sigma_deg.to_radians().powi(2));
             if self.chi2(&y, &h, &r) <= GATE_HEADING {
                 self.rtk.heading_failing = None;
                 self.correct(&y, &h, &r);
@@ -853,7 +791,7 @@ impl Fused {
 
     fn other_fix(&mut self, f: &FixObs) {
         // only when nothing better is left: no scan used lately and the pose uncertain beyond the fix
-        let odometer_alive = self.last_scan_used.is_some_and(|t| since(f.time, t) <= 2.0 * self.p_.max_input_age_s);
+        let odometer_alive = self.last_scan_used.is_some_and(|t| since(f.time, t) <= 2.0 * self.c.max_input_age_s);
         if odometer_alive || self.position_sigma_m() < 2.0 * f.sigma_m {
             return;
         }
@@ -905,7 +843,8 @@ impl Fused {
         let j: SMatrix<f64, 3, N> = a * b;
         let cross = j * self.p;
         let mut oo = j * self.p * j.transpose();
-        let white = Vector3::new(self.p_.odom_along_m, self.p_.odom_along_m, self.p_.odom_yaw_rad);
+        let white =
+            Vector3::new(self.c.odom_sigma_along_m, self.c.odom_sigma_along_m, self.c.odom_sigma_yaw_deg.to_radians());
         oo += Matrix3::from_diagonal(&white.component_mul(&white));
         for r in 0..3 {
             for c in 0..N {
@@ -960,14 +899,14 @@ impl Fused {
         h[(2, OT)] = -1.0;
         let (sq, cq) = o.pose.yaw_rad.sin_cos();
         let rq = Matrix2::new(cq, -sq, sq, cq);
-        let (a, cr) = (self.p_.odom_along_m, self.p_.odom_cross_m);
+        let (a, cr) = (self.c.odom_sigma_along_m, self.c.odom_sigma_cross_m);
         let mut rp = rq * Matrix2::new(a * a, 0.0, 0.0, cr * cr) * rq.transpose();
         if let Some(w) = o.weak {
-            rp += (self.p_.degenerate_factor.powi(2) - 1.0) * a * a * (w * w.transpose());
+            rp += (self.c.odom_degenerate_factor.powi(2) - 1.0) * a * a * (w * w.transpose());
         }
         let mut r = Matrix3::zeros();
         r.fixed_view_mut::<2, 2>(0, 0).copy_from(&rp);
-        r[(2, 2)] = self.p_.odom_yaw_rad.powi(2);
+        r[(2, 2)] = self.c.odom_sigma_yaw_deg.to_radians().powi(2);
         // covariance matching: the configured σ is the odometer's on a good scene; where its
         // innovations say it is noisier (rough ground shakes the sensor, a sparse row), its σ²
         // follows them, so that a noisy odometer is used with its noise rather than refused. The
@@ -1049,7 +988,7 @@ impl Fused {
         let lidar_yaw = pose.yaw_rad + super::geometry::yaw_of(&self.mounting.t_base_lidar.rotation) + self.x[LY];
         let Some(in_lane) = super::geometry::lane_at(&self.lanes, at, lidar_yaw) else { return };
         let (lane, a, u) = (in_lane.index, in_lane.from, in_lane.dir);
-        if self.last_rows_at.is_some_and(|p| (at - p).norm() < self.p_.row_update_m) && self.row_lane == Some(lane) {
+        if self.last_rows_at.is_some_and(|p| (at - p).norm() < self.c.row_update_m) && self.row_lane == Some(lane) {
             return;
         }
         if self.row_lane != Some(lane) {
@@ -1060,7 +999,7 @@ impl Fused {
                 self.p[(RO, i)] = 0.0;
                 self.p[(i, RO)] = 0.0;
             }
-            self.p[(RO, RO)] = self.p_.row_offset_sigma_m.powi(2);
+            self.p[(RO, RO)] = self.c.row_offset_sigma_m.powi(2);
         }
         // the centre line to the LiDAR's left: n·(a − p_l) + offset, n = u turned left
         let n = Vector2::new(-u.y, u.x);
@@ -1071,7 +1010,7 @@ impl Fused {
         h[(0, RO)] = 1.0;
         h[(1, TH)] = -1.0;
         h[(1, LY)] = -1.0;
-        let w = self.p_.row_weight;
+        let w = (self.c.row_correlation_m / self.c.row_update_m).max(1.0);
         let cv = rows.covariance;
         let var_heading = (cv[1][1] * w).max(ROWS_MIN_SIGMA_RAD.powi(2));
         let used = match rows.centre_m {
@@ -1165,7 +1104,7 @@ impl Estimator for Fused {
     fn odom(&mut self, o: &OdomObs, out: &mut Outbox) {
         self.odometer(o, out);
         if let Some(rows) = &o.rows
-            && self.p_.rows
+            && self.c.rows
         {
             self.rows(o.time, rows);
         }
@@ -1203,8 +1142,8 @@ impl Estimator for Fused {
         if let Some((t0, _)) = self.last_output {
             let dt = since(now, t0);
             let n = self.offset.xy().norm();
-            let rate = (self.p_.correction_mps + n / OFFSET_GIVE_BACK_S).min(2.0 * self.p_.correction_mps);
-            let dth_rate = self.p_.correction_radps + self.offset.z.abs() / OFFSET_GIVE_BACK_S;
+            let rate = (self.c.correction_rate_mps + n / OFFSET_GIVE_BACK_S).min(2.0 * self.c.correction_rate_mps);
+            let dth_rate = self.c.correction_rate_deg_per_s.to_radians() + self.offset.z.abs() / OFFSET_GIVE_BACK_S;
             let (dp, dth) = (rate * dt, dth_rate * dt);
             if n > dp {
                 let k = (n - dp) / n;
@@ -1235,7 +1174,7 @@ impl Estimator for Fused {
         if self.failed_scans >= 5 {
             reasons.push(HealthReason::OdometerFailing);
         }
-        let scan_fresh = self.last_scan_used.is_some_and(|t| since(now, t) <= self.p_.max_input_age_s);
+        let scan_fresh = self.last_scan_used.is_some_and(|t| since(now, t) <= self.c.max_input_age_s);
         let source = if rtk {
             PoseSource::Fused
         } else if scan_fresh {

@@ -2,22 +2,18 @@
 //!
 //! Per scan:
 //! 1. **Prediction** from a constant-velocity model: the mean motion over the last
-//!    [`MOTION_WINDOW`] scan intervals, scaled to this one's length. Over one interval alone the
-//!    registration's scan-to-scan noise (±1–2 cm, ±0.2° among an orchard's leaves, of a 3 cm step at
-//!    0.3 m/s) went into the prediction and into the next scan's deskew whole.
+//!    [`MOTION_WINDOW`] scan intervals, scaled to this one's length — over one interval alone the
+//!    registration's scan-to-scan noise (centimetres and tenths of a degree among an orchard's
+//!    leaves, against a step of a few centimetres) would go into the prediction and into the next
+//!    scan's deskew whole.
 //! 2. **Deskew** ([`super::deskew`]): each point moved into the sensor frame at the scan's end with
 //!    the predicted motion over the scan.
 //! 3. **Selection**: points within `[min_range_m, max_range_m]`; the ground found by
 //!    [`super::ground`] is handled as [`GroundHandling`] says — on flat lanes the ground rings move
 //!    with the sensor and pull toward "no motion". By default ([`GroundHandling::Split`]) the scan
-//!    is registered twice: without the ground for x, y and yaw (on the simulated paper orchard,
-//!    under the net, 100 s: drift 0.32 % against 0.82 % with every point kept in one
-//!    registration), then its ground alone against the map's ground, from the first answer, moving
-//!    z, roll and pitch only — the two-step split of LeGO-LOAM (Shan & Englot, 2018). Before, the
-//!    second registration took every point from the prediction in all six degrees of freedom: it
-//!    cost more than the first, for the three it was used for (40 s of the paper orchard, one
-//!    thread, the two builds alternately: a step's median 26–30 → 15–16 ms, a keyframe's 59–60 →
-//!    28–34 ms; the horizontal error no larger on five of six recordings, see the README).
+//!    is registered twice: without the ground for x, y and yaw, then its ground alone against the
+//!    map's ground, from the first answer, moving z, roll and pitch only — the two-step split of
+//!    LeGO-LOAM (Shan & Englot, 2018), at the cost of one registration of three degrees of freedom.
 //! 4. **Registration** ([`super::gicp::align`]) of the scan against a local map: the points of the
 //!    last `local_map_keyframes` keyframes in the odometer frame, voxel-downsampled together, from
 //!    the predicted pose.
@@ -30,8 +26,9 @@
 //!    of either (standing still, the map stays: the pose does not drift); the local map is rebuilt
 //!    then. Only the new keyframe's covariances are estimated (from their neighbours in the new
 //!    map); each map voxel gets the mean of its points' covariances, regularised again, so a
-//!    keyframe costs one voxel merge and one tree more than a scan, not the whole map's
-//!    covariances (paper orchard, 60 s, one thread, CPU time: keyframe scans 54 → 36 ms median).
+//!    keyframe costs one voxel merge and one tree more than a scan, not the whole map's covariances.
+//! 7. **Rows** (when [`OdometerParams::rows`] is set): the tree rows either side, from the deskewed
+//!    scan and its ground ([`super::rows`]), into [`OdomPose::rows`].
 //!
 //! [`Odometer::reset`] clears the keyframes and restarts from a given pose: the paper's re-anchoring
 //! to GNSS at every row end. The pose's covariance is the inverse Hessian scaled by the fitness (the
