@@ -11,7 +11,8 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use orchard_nav::config::Config;
-use orchard_nav::odometry::cloud_io::{CloudReadError, read_cloud};
+use orchard_nav::odometry::cloud_io::CloudReadError;
+use orchard_nav::odometry::files::read_cloud;
 use orchard_nav::odometry::gicp::{Registration, align_with};
 use orchard_nav::odometry::{OdometryConfig, Parallel, PreprocessedCloud, RegistrationError, ThreadPool};
 use orchard_nav::validate::Invalid;

@@ -73,9 +73,7 @@ impl Ctx<'_> {
     }
 }
 
-pub use super::files::read_cloud;
-
-/// [`read_cloud`] on bytes; `name` names them in errors.
+/// [`read_cloud`](super::files::read_cloud) on bytes; `name` names them in errors.
 pub fn parse_cloud(bytes: &[u8], name: &str) -> Result<Vec<[f64; 3]>, CloudReadError> {
     if bytes.starts_with(b"ply") {
         parse_ply(bytes, name)

@@ -449,7 +449,7 @@ mod tests {
 
     #[test]
     fn the_hdl32_pair_gives_the_same_bits_on_a_pool_and_serially() {
-        use crate::odometry::cloud_io::read_cloud;
+        use crate::odometry::files::read_cloud;
         use crate::odometry::{PreprocessParams, ThreadPool};
         let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/hdl32-small-gicp");
         let target = Arc::new(read_cloud(&dir.join("target.ply")).unwrap());

@@ -10,10 +10,7 @@
 
 use std::ops::Range;
 
-pub use super::pool::ThreadPool;
-
-/// Most threads a pool has.
-pub const MAX_THREADS: usize = 16;
+use super::pool::ThreadPool;
 
 /// Where the work of a call runs.
 #[derive(Debug, Clone, Copy, Default)]

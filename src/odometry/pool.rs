@@ -22,7 +22,8 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use super::parallel::MAX_THREADS;
+/// Most threads a pool has.
+pub const MAX_THREADS: usize = 16;
 
 /// How long a thread without work spins (checking for it) before it sleeps.
 pub const SPIN: Duration = Duration::from_micros(200);

@@ -2,7 +2,8 @@
 //! PCD (ascii, binary) and `x y z` text, and the errors they give, each naming file, line and field.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
-use orchard_nav::odometry::cloud_io::{CloudReadErrorKind, parse_cloud, parse_pcd, parse_ply, parse_xyz, read_cloud};
+use orchard_nav::odometry::cloud_io::{CloudReadErrorKind, parse_cloud, parse_pcd, parse_ply, parse_xyz};
+use orchard_nav::odometry::files::read_cloud;
 use std::path::Path;
 
 const PTS: [[f64; 3]; 3] = [[1.5, -2.25, 0.125], [0.0, 3.0, -1.0], [100.25, 7.5, 2.0]];

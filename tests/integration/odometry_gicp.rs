@@ -3,7 +3,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
 use nalgebra::{Isometry3, Matrix4, Translation3, UnitQuaternion, Vector3};
-use orchard_nav::odometry::cloud_io::read_cloud;
+use orchard_nav::odometry::files::read_cloud;
 use orchard_nav::odometry::{GicpParams, PreprocessParams, PreprocessedCloud, RegistrationError, RobustKernel, align};
 use rand::{RngExt, SeedableRng};
 use std::path::{Path, PathBuf};
