@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The runs behind the README's "Measured results" for the calibrated navigator: every scenario and
+# The runs behind docs/results.md's figures for the calibrated navigator: every scenario and
 # seed, with the install errors on and with perfect knowledge beside them, each run reported on its
 # own. About four hours on two cores (a set at a time, its runs on JOBS threads).
 #
