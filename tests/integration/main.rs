@@ -30,6 +30,7 @@ mod motor_pty;
 mod odometer;
 mod odometry_cloud_io;
 mod odometry_gicp;
+mod readme;
 mod record_gnss_recording;
 mod record_time_base;
 mod sim_lidar;
