@@ -35,7 +35,7 @@ pub enum PidPreset {
     /// gains (smallest Kp1) that meet the paper's step-response spec on both the ideal model and
     /// the model with the configured motor lag, with the integral removing the offset that track
     /// slip leaves (the grid search is `examples/tune_pid.rs`; figures in `tests/integration/control_loop.rs` and
-    /// the README). KD = 0: the heading term already damps the loop (θ ≈ ḋ/V, from the INS heading,
+    /// `docs/results.md`). KD = 0: the heading term already damps the loop (θ ≈ ḋ/V, from the INS heading,
     /// which is smooth), while differencing d at 4 Hz would turn 1.5 cm of RTK noise into 8 cm/s of
     /// ḋ noise.
     Tuned,

@@ -88,7 +88,7 @@ pub struct LocalizerConfig {
     /// The odometer's frame drifts as a random walk: σ after 1 m of travel (m, and ° of yaw), and
     /// per radian turned (°). The position's: the odometer's error across the row, and along it
     /// once its scale is taken out, does not grow from 5 to 30 m of travel (0.011–0.012 m RMS, the
-    /// README's drift table); a walk of 0.0025 m/√m reaches that level in 20 m, a net's length.
+    /// drift table of `docs/results.md`); a walk of 0.0025 m/√m reaches that level in 20 m, a net's length.
     pub odom_drift_m_per_sqrt_m: f64,
     pub odom_drift_yaw_deg_per_sqrt_m: f64,
     pub odom_drift_yaw_deg_per_sqrt_rad: f64,
@@ -132,7 +132,7 @@ pub struct LocalizerConfig {
     pub akf_nhc_sigma_mps: f64,
     /// `fused`: the tree rows either side of a lane of the route, as each scan sees them, are a
     /// measurement of the vehicle's place across the lane and its heading along it. Off by default
-    /// until it leaves an RTK-covered orchard as it was (README).
+    /// until it leaves an RTK-covered orchard as it was (`docs/results.md`).
     pub rows: bool,
     /// σ of a lane's centre line (midway between its rows) off the route's lane, before RTK has
     /// measured it (m): how straight the rows were planted and how well the route was drawn.

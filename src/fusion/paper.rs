@@ -27,7 +27,7 @@ use crate::msg::{HealthReason, ImuSample, PoseSource, STATUS_GBAS_FIX};
 use crate::time::Stamp;
 
 /// The odometer's drift without its scale estimated, as one random walk (m/√m): the drift table of
-/// the README, along the row at 20–30 m. (`fused` estimates the scale and uses
+/// `docs/results.md`, along the row at 20–30 m. (`fused` estimates the scale and uses
 /// `odom_drift_m_per_sqrt_m` for what is left.)
 const DRIFT_M_PER_SQRT_M: f64 = 0.012;
 
