@@ -15,14 +15,16 @@
 //!                 sim::KeyaTwin / sim::ZlacTwin: the same codecs, answering like the driver
 //! ```
 //!
-//! The codecs ([`can`], [`slcan`], [`keya`], [`zlac8015d`]) are pure and bounded: `&[u8]` or a frame
-//! in, a typed value or a typed error out, for both directions, so the driver and its twin share them.
+//! The codecs ([`can`], [`slcan`], [`can_log`], [`keya`], [`zlac8015d`]) are pure and bounded:
+//! `&[u8]` or a frame in, a typed value or a typed error out, for both directions, so the driver and
+//! its twin share them.
 //! Every decision — when to send, what to send, when a command is stale, a channel faulted, the link
 //! lost — lives in [`machine::DriveMachine`], which takes time as an input and is tested on a manual
 //! clock; [`driver`] only moves bytes. Motor speeds cross the codecs as motor rpm; [`SpeedScale`] is
 //! the one place where track m/s become motor rpm and back (sprocket radius, gear ratio, mirrored side).
 
 pub mod can;
+pub mod can_log;
 mod config;
 pub mod driver;
 pub mod keya;
@@ -44,8 +46,8 @@ use serde::Serialize;
 /// One CAN log line (candump, cansend or SLCAN notation) as text: the frame and what it means in the
 /// KEYA protocol of `config` (node, speed encoding, heartbeat layout), for `orchard-nav inspect`.
 /// `Ok(None)` for blank and comment lines; a frame that is not KEYA is shown with the reason.
-pub fn describe_log_line(line: &str, config: &MotorConfig) -> Result<Option<String>, can::LogLineError> {
-    let Some(record) = can::parse_log_line(line)? else { return Ok(None) };
+pub fn describe_log_line(line: &str, config: &MotorConfig) -> Result<Option<String>, can_log::LogLineError> {
+    let Some(record) = can_log::parse_log_line(line)? else { return Ok(None) };
     let meaning = match keya::Message::from_frame(
         &record.frame,
         config.node_id,

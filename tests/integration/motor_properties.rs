@@ -4,7 +4,8 @@
 //! puts a non-zero speed on the wire unless it runs on a fresh command.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use orchard_nav::motor::can::{CanFrame, CanId, parse_log_line};
+use orchard_nav::motor::can::{CanFrame, CanId};
+use orchard_nav::motor::can_log::parse_log_line;
 use orchard_nav::motor::keya::{
     Channel, Command, DualFaults, FromDriver, Heartbeat, HeartbeatLayout, Message as KeyaMessage, Query, Reply,
     SingleFaults, SpeedEncoding, Telemetry,
