@@ -79,7 +79,7 @@
 //! | `motor/link.rs` | request/answer over a transport, with its read deadline |
 //! | `motor/port.rs` | serial ports, SLCAN, the dry-run logger |
 //! | `motor/socketcan.rs` | SocketCAN |
-//! | `motor/sim.rs` | the driver twin's pseudo-terminal server |
+//! | `motor/sim.rs` | the driver twin's serving loops and pseudo-terminal thread (the twins themselves, `motor/twin/`, are pure) |
 //! | `odometry/worker.rs` | the odometer's thread |
 //! | `odometry/pool.rs` | the odometer's and `align`'s persistent thread pool |
 //! | `odometry/files.rs` | cloud files by path |

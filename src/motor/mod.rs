@@ -12,16 +12,17 @@
 //!     SlcanPort (serial, default) · SocketCanPort (can0) · dry-run logger · RS-485 serial
 //!                      │
 //!                      ▼   (a pseudo-terminal in tests and `sim-vehicle`)
-//!                 sim::KeyaTwin / sim::ZlacTwin: the same codecs, answering like the driver
+//!                 twin::KeyaTwin / twin::ZlacTwin: the same codecs, answering like the driver
 //! ```
 //!
 //! The codecs ([`can`], [`slcan`], [`can_log`], [`keya`], [`zlac8015d`]) are pure and bounded:
 //! `&[u8]` or a frame in, a typed value or a typed error out, for both directions, so the driver and
-//! its twin share them.
-//! Every decision — when to send, what to send, when a command is stale, a channel faulted, the link
-//! lost — lives in [`machine::DriveMachine`], which takes time as an input and is tested on a manual
-//! clock; [`driver`] only moves bytes. Motor speeds cross the codecs as motor rpm; [`SpeedScale`] is
-//! the one place where track m/s become motor rpm and back (sprocket radius, gear ratio, mirrored side).
+//! its twin share them. Every decision — when to send, what to send, when a command is stale, a
+//! channel faulted, the link lost — lives in [`machine::DriveMachine`], which takes time as an input
+//! and is tested on a manual clock; [`driver`] only moves bytes. The twins ([`twin`]) are pure as
+//! well; [`sim`] only serves them on a pseudo-terminal. Motor speeds cross the codecs as motor rpm;
+//! [`SpeedScale`] is the one place where track m/s become motor rpm and back (sprocket radius, gear
+//! ratio, mirrored side).
 
 pub mod can;
 pub mod can_log;
@@ -35,6 +36,7 @@ pub mod protocol;
 pub mod sim;
 pub mod slcan;
 pub mod socketcan;
+pub mod twin;
 pub mod zlac8015d;
 
 pub use config::{

@@ -49,7 +49,7 @@ use crate::lidar::sim::LidarPacket;
 use crate::motor::SpeedScale;
 use crate::motor::machine::{DriveMachine, Timing};
 use crate::motor::protocol::KeyaProtocol;
-use crate::motor::sim::KeyaTwin;
+use crate::motor::twin::KeyaTwin;
 use crate::msg::{NavPose, TrackSpeeds};
 use crate::nav::core::{NavCore, Schedule};
 use crate::nav::journal::{DECISIONS, EVENTS, GNSS_RAW, INPUTS, Input, Item, Journal, LIDAR_PCAP, Writers};

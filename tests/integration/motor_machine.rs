@@ -7,7 +7,7 @@ use orchard_nav::motor::can::CanFrame;
 use orchard_nav::motor::keya::{Channel, Command, DualFaults, HeartbeatLayout, SingleFaults};
 use orchard_nav::motor::machine::{DriveMachine, Protocol, Timing};
 use orchard_nav::motor::protocol::{Exchange, KeyaProtocol, ZlacProtocol};
-use orchard_nav::motor::sim::{KeyaTwin, ZlacTwin};
+use orchard_nav::motor::twin::{KeyaTwin, ZlacTwin};
 use orchard_nav::motor::zlac8015d::{Direction, Request, Response, RtuFramer, ZlacFaults, control, reg};
 use orchard_nav::motor::{DriverKind, MotorConfig, Side, SpeedScale};
 use orchard_nav::msg::DrivePhase;

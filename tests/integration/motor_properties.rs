@@ -12,8 +12,8 @@ use orchard_nav::motor::keya::{
 };
 use orchard_nav::motor::machine::{COMMAND_FUTURE_TOLERANCE, DriveMachine, Timing};
 use orchard_nav::motor::protocol::{CommandScale, KeyaProtocol};
-use orchard_nav::motor::sim::KeyaTwin;
 use orchard_nav::motor::slcan::{self, Bitrate, Framer, Message};
+use orchard_nav::motor::twin::KeyaTwin;
 use orchard_nav::motor::zlac8015d::{self as zlac, Direction, Registers, Request, Response, RtuFramer};
 use orchard_nav::motor::{KeyaConfig, MirroredSide, MotorConfig, Side, SpeedScale};
 use orchard_nav::msg::DrivePhase;

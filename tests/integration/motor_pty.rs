@@ -11,7 +11,8 @@ use orchard_nav::motor::link::KeyaLink;
 use orchard_nav::motor::machine::{DriveMachine, Timing};
 use orchard_nav::motor::port::{DryRunPort, SlcanPort};
 use orchard_nav::motor::protocol::KeyaProtocol;
-use orchard_nav::motor::sim::{self, TwinReport};
+use orchard_nav::motor::sim;
+use orchard_nav::motor::twin::{KeyaTwin, TwinReport};
 use orchard_nav::motor::zlac8015d::ZlacFaults;
 use orchard_nav::motor::{DriverKind, MotorConfig, Side, SpeedScale};
 use orchard_nav::msg::DrivePhase;
@@ -291,7 +292,7 @@ fn the_twin_also_serves_a_can_port_as_it_would_on_socketcan() {
     let clock = clock();
     let config = MotorConfig::default();
     let (master, slave) = serialport::TTYPort::pair().unwrap();
-    let twin = Arc::new(Mutex::new(sim::KeyaTwin::new(&config)));
+    let twin = Arc::new(Mutex::new(KeyaTwin::new(&config)));
     let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
     let server = {
         let (twin, stop, clock) = (twin.clone(), stop.clone(), clock.clone());
