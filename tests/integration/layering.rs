@@ -322,3 +322,153 @@ fn the_checks_fail_on_a_planted_upward_import_and_a_planted_clock() {
     let bad = impure("odometry/planted.rs", planted);
     assert_eq!(bad.len(), 4, "{bad:?}");
 }
+
+/// The module path of a file under `src/` (`motor/can.rs` → motor, can; `motor/mod.rs` → motor;
+/// `lib.rs`, `main.rs` → the crate's root).
+fn module_of(rel: &str) -> Vec<String> {
+    let mut parts: Vec<String> = rel.trim_end_matches(".rs").split('/').map(str::to_owned).collect();
+    if parts.last().is_some_and(|p| p == "mod") || parts == ["lib"] || parts == ["main"] {
+        parts.pop();
+    }
+    parts
+}
+
+/// The `crate::` and `super::` paths of a line, as module paths from the crate's root: the first
+/// segment of each item of a brace list appended (`crate::a::{b, c::d}` → a::b, a::c).
+fn paths_in(me: &[String], line: &str) -> Vec<Vec<String>> {
+    let mut out = Vec::new();
+    let ident = |s: &str| -> String { s.chars().take_while(|c| c.is_ascii_alphanumeric() || *c == '_').collect() };
+    let mut rest = line;
+    while let Some(at) = rest.find(['c', 's']) {
+        let (here, next) = rest.split_at(at);
+        let boundary = here.chars().last().is_none_or(|c| !(c.is_ascii_alphanumeric() || c == '_' || c == '$'));
+        let (mut base, mut after) = if boundary && next.starts_with("crate::") {
+            (Vec::new(), &next["crate::".len()..])
+        } else if boundary && next.starts_with("super::") {
+            let mut base: Vec<String> = me.to_vec();
+            base.pop();
+            let mut after = &next["super::".len()..];
+            while let Some(more) = after.strip_prefix("super::") {
+                base.pop();
+                after = more;
+            }
+            (base, after)
+        } else {
+            rest = &next[1..];
+            continue;
+        };
+        loop {
+            let name = ident(after);
+            if name.is_empty() {
+                break;
+            }
+            base.push(name.clone());
+            after = &after[name.len()..];
+            match after.strip_prefix("::") {
+                Some(more) => after = more,
+                None => break,
+            }
+        }
+        if let Some(list) = after.strip_prefix('{') {
+            let end = closing_at(list);
+            for name in top_level_names(&list[..end]) {
+                let mut p = base.clone();
+                p.push(name);
+                out.push(p);
+            }
+        } else {
+            out.push(base);
+        }
+        rest = after;
+    }
+    out
+}
+
+/// File-to-file imports of one crate's files: a path goes to the file of its longest prefix that is
+/// one. A file's use of a module it is inside (its parent's items) is no edge: the parent declares
+/// it. Brace lists over several lines are joined first.
+fn file_edges(files: &[(String, String)]) -> BTreeMap<String, BTreeSet<String>> {
+    let names: BTreeSet<&str> = files.iter().map(|(rel, _)| rel.as_str()).collect();
+    let file_of = |parts: &[String]| -> Option<String> {
+        (1..=parts.len()).rev().find_map(|k| {
+            let stem = parts[..k].join("/");
+            [format!("{stem}.rs"), format!("{stem}/mod.rs")].into_iter().find(|c| names.contains(c.as_str()))
+        })
+    };
+    let mut edges = BTreeMap::new();
+    for (rel, text) in files {
+        let me = module_of(rel);
+        let joined: String = code_lines(text).iter().map(|(_, l)| *l).collect::<Vec<_>>().join(" ");
+        let mut to = BTreeSet::new();
+        for p in paths_in(&me, &joined) {
+            let Some(target) = file_of(&p) else { continue };
+            let tm = module_of(&target);
+            if target != *rel && !me.starts_with(&tm) {
+                to.insert(target);
+            }
+        }
+        edges.insert(rel.clone(), to);
+    }
+    edges
+}
+
+/// The groups of files that import each other, round a circle (strongly connected, more than one).
+fn circles(edges: &BTreeMap<String, BTreeSet<String>>) -> Vec<Vec<String>> {
+    // a file is in a circle with every file it reaches that reaches it back
+    let reach = |from: &str| -> BTreeSet<String> {
+        let mut seen = BTreeSet::new();
+        let mut todo = vec![from.to_owned()];
+        while let Some(f) = todo.pop() {
+            for t in edges.get(&f).into_iter().flatten() {
+                if seen.insert(t.clone()) {
+                    todo.push(t.clone());
+                }
+            }
+        }
+        seen
+    };
+    let reached: BTreeMap<&String, BTreeSet<String>> = edges.keys().map(|f| (f, reach(f))).collect();
+    let mut groups: Vec<Vec<String>> = Vec::new();
+    for (f, r) in &reached {
+        if !r.contains(*f) || groups.iter().any(|g| g.contains(f)) {
+            continue;
+        }
+        let group: Vec<String> =
+            r.iter().filter(|g| reached.get(g).is_some_and(|back| back.contains(*f))).cloned().collect();
+        groups.push(group);
+    }
+    groups
+}
+
+#[test]
+fn no_two_files_import_each_other() {
+    let mut all = Vec::new();
+    rust_files(&src(), &mut all);
+    let (mut lib, mut bin) = (Vec::new(), Vec::new());
+    for p in all {
+        let rel = p.strip_prefix(src()).unwrap().to_string_lossy().replace('\\', "/");
+        let first = rel.split('/').next().unwrap().trim_end_matches(".rs").to_owned();
+        let text = std::fs::read_to_string(&p).unwrap();
+        if ["main", "cli", "cmd", "exit"].contains(&first.as_str()) {
+            bin.push((rel, text))
+        } else {
+            lib.push((rel, text))
+        }
+    }
+    for (crate_name, files) in [("the library", &lib), ("the binary", &bin)] {
+        let found = circles(&file_edges(files));
+        assert!(found.is_empty(), "files of {crate_name} that import each other: {found:?}");
+    }
+    // planted: a circle between two siblings, a parent's items used by its child (no circle), a
+    // `super::super` path and a brace list
+    let planted = [
+        ("a/mod.rs".to_owned(), "pub mod b; pub mod c; use self::b::X;".to_owned()),
+        ("a/b.rs".to_owned(), "use super::{c::Y, Z};".to_owned()),
+        ("a/c.rs".to_owned(), "fn f() { crate::a::b::X::new(); }".to_owned()),
+        ("a/d/e.rs".to_owned(), "use super::super::b::X;".to_owned()),
+        ("lib.rs".to_owned(), "pub mod a;".to_owned()),
+    ];
+    let edges = file_edges(&planted);
+    assert_eq!(edges["a/d/e.rs"], BTreeSet::from(["a/b.rs".to_owned()]), "{edges:?}");
+    assert_eq!(circles(&edges), vec![vec!["a/b.rs".to_owned(), "a/c.rs".to_owned()]], "{edges:?}");
+}
