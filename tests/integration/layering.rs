@@ -217,8 +217,12 @@ fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
     }
 }
 
-/// (relative path, top-level module) of every library file.
-fn library_files() -> Vec<(String, String, String)> {
+/// The binary's top-level modules; every other file of `src/` but `lib.rs` is the library's.
+const BINARY: [&str; 4] = ["main", "cli", "cmd", "exit"];
+
+/// (relative path, top-level module, text) of every file of the library (`binary` false) or of the
+/// binary, `lib.rs` and `main.rs` left out.
+fn files_of(binary: bool) -> Vec<(String, String, String)> {
     let mut files = Vec::new();
     rust_files(&src(), &mut files);
     files.sort();
@@ -226,12 +230,15 @@ fn library_files() -> Vec<(String, String, String)> {
     for p in files {
         let rel = p.strip_prefix(src()).unwrap().to_string_lossy().replace('\\', "/");
         let first = rel.split('/').next().unwrap().trim_end_matches(".rs").to_owned();
-        if ["main", "cli", "cmd", "exit", "lib"].contains(&first.as_str()) {
-            continue;
+        if BINARY.contains(&first.as_str()) == binary && rel != "lib.rs" && rel != "main.rs" {
+            out.push((rel, first, std::fs::read_to_string(&p).unwrap()));
         }
-        out.push((rel, first, std::fs::read_to_string(&p).unwrap()));
     }
     out
+}
+
+fn library_files() -> Vec<(String, String, String)> {
+    files_of(false)
 }
 
 #[test]
@@ -247,29 +254,13 @@ fn every_module_uses_only_what_the_table_allows() {
     assert!(bad.is_empty(), "imports the layering does not allow:\n{}", bad.join("\n"));
 }
 
-/// (relative path, top-level module, text) of every file of the binary but `main.rs`.
-fn binary_files() -> Vec<(String, String, String)> {
-    let mut files = Vec::new();
-    rust_files(&src(), &mut files);
-    files.sort();
-    let mut out = Vec::new();
-    for p in files {
-        let rel = p.strip_prefix(src()).unwrap().to_string_lossy().replace('\\', "/");
-        let first = rel.split('/').next().unwrap().trim_end_matches(".rs").to_owned();
-        if ["cli", "cmd", "exit"].contains(&first.as_str()) {
-            out.push((rel, first, std::fs::read_to_string(&p).unwrap()));
-        }
-    }
-    out
-}
-
 #[test]
 fn the_binary_imports_only_downwards() {
     let main = std::fs::read_to_string(src().join("main.rs")).unwrap();
     let allowed = allowed_by(&main, "| binary module | may use |");
     assert_eq!(allowed.len(), 3, "main.rs's table was not found: {allowed:?}");
     let mut bad = Vec::new();
-    for (rel, module, text) in binary_files() {
+    for (rel, module, text) in files_of(true) {
         assert!(allowed.contains_key(&module), "src/{rel}: module `{module}` is not in main.rs's table");
         bad.extend(bad_imports(&allowed, &module, &rel, &text));
     }
@@ -442,19 +433,13 @@ fn circles(edges: &BTreeMap<String, BTreeSet<String>>) -> Vec<Vec<String>> {
 
 #[test]
 fn no_two_files_import_each_other() {
-    let mut all = Vec::new();
-    rust_files(&src(), &mut all);
-    let (mut lib, mut bin) = (Vec::new(), Vec::new());
-    for p in all {
-        let rel = p.strip_prefix(src()).unwrap().to_string_lossy().replace('\\', "/");
-        let first = rel.split('/').next().unwrap().trim_end_matches(".rs").to_owned();
-        let text = std::fs::read_to_string(&p).unwrap();
-        if ["main", "cli", "cmd", "exit"].contains(&first.as_str()) {
-            bin.push((rel, text))
-        } else {
-            lib.push((rel, text))
-        }
-    }
+    let texts = |binary: bool| -> Vec<(String, String)> {
+        let mut files: Vec<(String, String)> = files_of(binary).into_iter().map(|(rel, _, text)| (rel, text)).collect();
+        let root = if binary { "main.rs" } else { "lib.rs" };
+        files.push((root.to_owned(), std::fs::read_to_string(src().join(root)).unwrap()));
+        files
+    };
+    let (lib, bin) = (texts(false), texts(true));
     for (crate_name, files) in [("the library", &lib), ("the binary", &bin)] {
         let found = circles(&file_edges(files));
         assert!(found.is_empty(), "files of {crate_name} that import each other: {found:?}");
