@@ -174,6 +174,10 @@ pub struct Row {
     /// The first and last tree along the row, from the sensor (m; negative behind).
     pub first_m: f64,
     pub last_m: f64,
+    /// Whether something stands in the row's line beyond its last (first) tree, farther than the
+    /// trunks are found: the row goes on past a gap, it does not end there.
+    pub more_ahead: bool,
+    pub more_behind: bool,
 }
 
 /// What one scan says of the rows, in the sensor frame.
@@ -201,12 +205,18 @@ impl Rows {
     /// is not taken for the end.
     pub fn end_ahead_m(&self) -> Option<f64> {
         let (l, r) = (self.left?, self.right?);
+        if l.more_ahead || r.more_ahead {
+            return None;
+        }
         self.end_of(l.last_m, r.last_m)
     }
 
     /// Distance behind the sensor to where the trees start (positive), as [`Rows::end_ahead_m`].
     pub fn end_behind_m(&self) -> Option<f64> {
         let (l, r) = (self.left?, self.right?);
+        if l.more_behind || r.more_behind {
+            return None;
+        }
         self.end_of(-l.first_m, -r.first_m)
     }
 

@@ -612,7 +612,14 @@ mod tests {
         let l = drive.mounting.lidar_xy();
         let (s, c) = pose.yaw_rad.sin_cos();
         let y = pose.y_m + s * l.x + c * l.y;
-        let row = |offset_m: f64| crate::msg::Row { offset_m, trees: 10, first_m: -8.0, last_m: 8.0 };
+        let row = |offset_m: f64| crate::msg::Row {
+            offset_m,
+            trees: 10,
+            first_m: -8.0,
+            last_m: 8.0,
+            more_ahead: false,
+            more_behind: false,
+        };
         crate::msg::Rows {
             heading_rad: -pose.yaw_rad,
             left: Some(row(1.75 - y)),

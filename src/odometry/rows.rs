@@ -18,7 +18,10 @@
 //!    again without the trees more than 3 median deviations off (a leaning trunk, a weed clump),
 //!    with the covariance of the fit from its own residuals.
 //! 4. **Ends.** The first and last tree of each row along it: the rows' end is in view when the
-//!    last trees of both are nearer than [`END_WITHIN_M`] (the LiDAR would have seen trees beyond).
+//!    last trees of both are nearer than [`END_WITHIN_M`] (the LiDAR would have seen trees beyond)
+//!    and nothing stands in either row's line beyond them, up to [`BEYOND_M`] — canopy and upper
+//!    trunks, which the LiDAR sees much farther than the trunks' band: where trees are missing in
+//!    both rows at once, the rows go on past the gap.
 //!
 //! What it does not see, it says: no row either side (a headland), one row only (the lane's
 //! centre then is not measured, only its direction), too few trees to fit.
@@ -61,6 +64,19 @@ const MIN_TREE_POINTS: usize = 3;
 const MIN_TREES: usize = 3;
 /// The residual σ is at least this (m): trunks are not points.
 const MIN_RESIDUAL_M: f64 = 0.02;
+/// How far ahead and behind a row is looked along for anything beyond its last tree (m).
+pub const BEYOND_M: f64 = 20.0;
+/// Heights above the ground of what is looked for beyond a row's last tree (m): above the weeds,
+/// through the canopy.
+const BEYOND_BAND_M: [f64; 2] = [0.8, 2.5];
+/// What is beyond a row is looked for from this far outside its line to this far inside it, toward
+/// the lane (m): the trunks and the canopy's face seen from the lane.
+const BEYOND_OUTSIDE_M: f64 = 0.5;
+const BEYOND_INSIDE_M: f64 = 1.5;
+/// ... from this far past the last tree (m): its own canopy reaches a little beyond its trunk.
+const BEYOND_CLEAR_M: f64 = 2.0;
+/// Returns beyond a row that make it go on.
+const BEYOND_POINTS: usize = 5;
 
 /// Reusable buffers of [`perceive`].
 #[derive(Debug, Clone, Default)]
@@ -68,6 +84,8 @@ pub struct RowScratch {
     xy: Vec<[f64; 2]>,
     bins: Vec<u32>,
     uv: Vec<[f64; 2]>,
+    /// Returns high in the band beyond the trunks' reach: what shows a row going on.
+    beyond: Vec<[f64; 2]>,
 }
 
 /// The rows in one scan (see the module docs), or `None` where no row is seen.
@@ -77,19 +95,23 @@ pub fn perceive(
     params: &RowParams,
     scratch: &mut RowScratch,
 ) -> Option<Rows> {
-    let RowScratch { xy, bins, uv } = scratch;
+    let RowScratch { xy, bins, uv, beyond } = scratch;
     xy.clear();
+    beyond.clear();
     let ground_at = |x: f64, y: f64| ground.map_or(-params.sensor_height_m, |g| g.height_at(x, y));
     let reach = params.reach_m;
     let half = params.half_width_m;
     for p in points {
         let (x, y, z) = (f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
-        if !(x.abs() <= reach && y.abs() <= half) {
+        if !(x.abs() <= BEYOND_M && y.abs() <= half) {
             continue;
         }
         let h = z - ground_at(x, y);
-        if h >= params.band_m[0] && h <= params.band_m[1] {
+        if x.abs() <= reach && h >= params.band_m[0] && h <= params.band_m[1] {
             xy.push([x, y]);
+        }
+        if (BEYOND_BAND_M[0]..=BEYOND_BAND_M[1]).contains(&h) {
+            beyond.push([x, y]);
         }
     }
     if xy.len() < 2 * MIN_TREES * MIN_TREE_POINTS {
@@ -196,11 +218,29 @@ pub fn perceive(
         (!trees.is_empty()).then(|| {
             // the trees' along positions on the line's own axis
             let along = |t: &[f64; 2]| (t[0] + fit.b * (t[1] - a)) * cos;
+            let first_m = trees.iter().map(along).fold(f64::INFINITY, f64::min);
+            let last_m = trees.iter().map(along).fold(f64::NEG_INFINITY, f64::max);
+            // what stands in the row's line (between just outside it and the canopy's face toward
+            // the lane) past its first and last tree
+            let toward_lane = -a.signum();
+            let (mut ahead, mut behind) = (0_usize, 0_usize);
+            for &[x, y] in beyond.iter() {
+                let (u, v) = (c * x + s * y, -s * x + c * y);
+                let inward = (v - a - fit.b * u) * cos * toward_lane;
+                if !(-BEYOND_OUTSIDE_M..=BEYOND_INSIDE_M).contains(&inward) {
+                    continue;
+                }
+                let t = along(&[u, v]);
+                ahead += usize::from(t > last_m + BEYOND_CLEAR_M);
+                behind += usize::from(t < first_m - BEYOND_CLEAR_M);
+            }
             Row {
                 offset_m: a * cos,
                 trees: trees.len() as u32,
-                first_m: trees.iter().map(along).fold(f64::INFINITY, f64::min),
-                last_m: trees.iter().map(along).fold(f64::NEG_INFINITY, f64::max),
+                first_m,
+                last_m,
+                more_ahead: ahead >= BEYOND_POINTS,
+                more_behind: behind >= BEYOND_POINTS,
             }
         })
     };
@@ -294,32 +334,55 @@ mod tests {
     use rand_chacha::ChaCha8Rng;
 
     /// Trunks of two rows `spacing` apart, the sensor `offset` left of the lane's centre and turned
-    /// `yaw` from the rows, returns on each trunk's near face at heights through the band.
+    /// `yaw` from the rows, returns on each trunk's near face at heights through the band, and the
+    /// canopy's face toward the lane above them.
     fn orchard(offset: f64, yaw: f64, spacing: f64, rows_to: f64, seed: u64) -> Vec<[f32; 3]> {
+        orchard_with_gap(offset, yaw, spacing, rows_to, None, seed)
+    }
+
+    /// [`orchard`] with no trees in both rows over `gap` (along the lane, m).
+    fn orchard_with_gap(
+        offset: f64,
+        yaw: f64,
+        spacing: f64,
+        rows_to: f64,
+        gap: Option<(f64, f64)>,
+        seed: u64,
+    ) -> Vec<[f32; 3]> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut pts = Vec::new();
+        let (s, c) = (-yaw).sin_cos();
+        let to_sensor = |tx: f64, ty: f64| (c * tx - s * ty, s * tx + c * ty);
+        let in_gap = |x: f64| gap.is_some_and(|(a, b)| x >= a && x <= b);
         for side in [1.0, -1.0] {
             let mut x = -12.0;
             while x <= rows_to {
+                if in_gap(x) {
+                    x += 1.5;
+                    continue;
+                }
                 let jx = rng.random_range(-0.05..0.05);
                 let jy = rng.random_range(-0.05..0.05);
                 // the tree in the lane frame, then into the sensor's
                 let (tx, ty) = (x + jx, side * spacing / 2.0 - offset + jy);
-                let (s, c) = (-yaw).sin_cos();
-                let (sx, sy) = (c * tx - s * ty, s * tx + c * ty);
+                let (sx, sy) = to_sensor(tx, ty);
                 for k in 0..12 {
                     let z = -0.95 + 0.3 + 0.04 * f64::from(k);
                     let face = -side * 0.07;
                     pts.push([sx as f32, (sy + face) as f32, z as f32]);
                 }
+                // the canopy's face toward the lane, 1 m in from the row, 1–2.5 m up, around the tree
+                for _ in 0..20 {
+                    let (cx, cy) = to_sensor(tx + rng.random_range(-1.0..1.0), ty - side * 1.0);
+                    pts.push([cx as f32, cy as f32, rng.random_range(0.05..1.55)]);
+                }
                 x += 1.5;
             }
         }
-        // weeds in the lane (below the band) and a canopy above it
+        // weeds in the lane, below the band
         for _ in 0..400 {
             let (x, y) = (rng.random_range(-10.0..10.0), rng.random_range(-1.5..1.5));
             pts.push([x, y, rng.random_range(-0.95..-0.7)]);
-            pts.push([x, y, rng.random_range(0.5..2.0)]);
         }
         pts
     }
@@ -348,6 +411,23 @@ mod tests {
         // trees every 1.5 m from 12 m behind: the last at 3 m
         let end = rows.end_ahead_m().expect("the trees stop 3 m ahead");
         assert!((end - 3.0).abs() < 0.1, "{end}");
+    }
+
+    /// Trees missing in both rows from 2 m to 14 m ahead: the trunks stop within the reach, but the
+    /// canopy beyond the gap shows the rows going on.
+    #[test]
+    fn a_gap_in_both_rows_is_not_the_end_of_the_rows() {
+        let pts = orchard_with_gap(0.0, 0.0, 3.5, 30.0, Some((2.0, 14.0)), 6);
+        let rows = perceive_default(&pts).unwrap();
+        let (l, r) = (rows.left.unwrap(), rows.right.unwrap());
+        assert!(l.last_m < END_WITHIN_M && r.last_m < END_WITHIN_M, "the trunks stop before the gap: {rows:?}");
+        assert!(l.more_ahead && r.more_ahead && rows.end_ahead_m().is_none(), "{rows:?}");
+        // and the same rows ending there are an end
+        let end = perceive_default(&orchard(0.0, 0.0, 3.5, 1.6, 6)).unwrap();
+        assert!(end.end_ahead_m().is_some_and(|e| (e - 1.5).abs() < 0.1), "{end:?}");
+        // behind the sensor likewise: trees again 10.5 m behind, past the trunks' reach
+        let behind = perceive_default(&orchard_with_gap(0.0, 0.0, 3.5, 30.0, Some((-9.5, -2.0)), 7)).unwrap();
+        assert!(behind.end_behind_m().is_none(), "{behind:?}");
     }
 
     /// A gap in one row (its trees stop 1 m ahead) while the other goes on: not the rows' end.
