@@ -2,9 +2,14 @@
 //! renamed into place once complete ([`AtomicFile`]), so a run that fails or is killed leaves the
 //! old file (or none), never half of one; and no output is opened before it is checked not to be
 //! one of the inputs ([`check_outputs`]), through another path or a link included.
+//!
+//! The one writer serves whole outputs written at the end ([`write_atomic`]) and outputs streamed
+//! over a whole run (the daemon's MCAP file): it seeks, syncs to the disk before the rename when
+//! asked, and can be told to leave its temporary file behind when it cannot be completed, for a
+//! reader to recover what was written ([`AtomicFile::keep_if_dropped`]).
 
 use std::fs::File;
-use std::io::{self, BufWriter, Write};
+use std::io::{self, BufWriter, Seek, SeekFrom, Write};
 use std::os::unix::fs::MetadataExt;
 use std::path::{Path, PathBuf};
 
@@ -60,6 +65,8 @@ pub struct AtomicFile {
     /// The temporary file, for a regular file's place.
     tmp: Option<PathBuf>,
     out: Option<BufWriter<File>>,
+    /// Whether a drop without a commit leaves the temporary file.
+    keep: bool,
 }
 
 impl AtomicFile {
@@ -72,11 +79,32 @@ impl AtomicFile {
         } else {
             (File::create(&tmp).map_err(io)?, Some(tmp))
         };
-        Ok(AtomicFile { path: path.to_owned(), tmp, out: Some(BufWriter::with_capacity(1 << 20, file)) })
+        Ok(AtomicFile { path: path.to_owned(), tmp, out: Some(BufWriter::with_capacity(1 << 20, file)), keep: false })
     }
 
     pub fn path(&self) -> &Path {
         &self.path
+    }
+
+    /// The temporary file the output is written to until the commit; `None` for a place written in
+    /// place (not a regular file).
+    pub fn temporary_path(&self) -> Option<&Path> {
+        self.tmp.as_deref()
+    }
+
+    /// From now on, dropped without a commit, the file leaves its temporary file (flushed as far as
+    /// it goes) instead of removing it: for an output streamed over a run, whose part written before
+    /// a failure is worth recovering. The place stays untouched either way.
+    pub fn keep_if_dropped(&mut self) {
+        self.keep = true;
+    }
+
+    /// Flushes and syncs what was written so far to the disk, for an output that must survive a
+    /// power loss once committed.
+    pub fn sync(&mut self) -> io::Result<()> {
+        let out = self.out.as_mut().ok_or_else(|| io::Error::other("already committed"))?;
+        out.flush()?;
+        out.get_ref().sync_all()
     }
 
     /// Flushes, and renames the file into place (atomic for any process that looks at the folder,
@@ -103,9 +131,16 @@ impl Write for AtomicFile {
     }
 }
 
+impl Seek for AtomicFile {
+    fn seek(&mut self, pos: SeekFrom) -> io::Result<u64> {
+        self.out.as_mut().map_or(Err(io::Error::other("already committed")), |o| o.seek(pos))
+    }
+}
+
 impl Drop for AtomicFile {
     fn drop(&mut self) {
         if self.out.take().is_some()
+            && !self.keep
             && let Some(tmp) = &self.tmp
         {
             let _ = std::fs::remove_file(tmp);
@@ -138,6 +173,47 @@ mod tests {
         assert_eq!(std::fs::read_to_string(&p).unwrap(), "old");
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1, "no temporary file left");
         write_atomic(&p, b"new").unwrap();
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "new");
+    }
+
+    #[test]
+    fn a_streamed_file_seeks_back_syncs_and_is_renamed_into_place() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("run.mcap");
+        let mut f = AtomicFile::create(&p).unwrap();
+        let tmp = f.temporary_path().unwrap().to_owned();
+        assert_eq!(tmp.parent(), Some(dir.path()), "beside its place");
+        f.write_all(b"length ????, then the data").unwrap();
+        assert_eq!(f.stream_position().unwrap(), 26);
+        f.seek(SeekFrom::Start(7)).unwrap();
+        f.write_all(b"0026").unwrap();
+        f.seek(SeekFrom::End(0)).unwrap();
+        f.write_all(b".").unwrap();
+        f.sync().unwrap();
+        assert_eq!(std::fs::read(&tmp).unwrap(), b"length 0026, then the data.", "synced: all on the file");
+        assert!(!p.exists());
+        f.commit().unwrap();
+        assert_eq!(std::fs::read(&p).unwrap(), b"length 0026, then the data.");
+        assert!(!tmp.exists());
+    }
+
+    #[test]
+    fn a_file_told_to_keep_its_temporary_file_leaves_it_when_dropped_and_the_place_untouched() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("run.mcap");
+        std::fs::write(&p, "old").unwrap();
+        let mut f = AtomicFile::create(&p).unwrap();
+        f.write_all(b"what came before the failure").unwrap();
+        f.keep_if_dropped();
+        let tmp = f.temporary_path().unwrap().to_owned();
+        drop(f);
+        assert_eq!(std::fs::read(&tmp).unwrap(), b"what came before the failure", "flushed and left");
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "old");
+        // committed, it is renamed into place as any other
+        let mut f = AtomicFile::create(&p).unwrap();
+        f.keep_if_dropped();
+        f.write_all(b"new").unwrap();
+        f.commit().unwrap();
         assert_eq!(std::fs::read_to_string(&p).unwrap(), "new");
     }
 
