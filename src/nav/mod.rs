@@ -1,8 +1,8 @@
 //! The navigation core that every way of running the vehicle shares (the daemon, a replay, the
 //! experiment): [`core::NavCore`] takes the devices' stamped inputs, [`journal`] is what a run
-//! records of them, [`supervisor`] is what the daemon decides about itself; and, in this file, the
-//! navigator — the localizer's pose into the path tracker, once per control period, and the row
-//! ends back into the localizer.
+//! records of them, [`view`] what it shows of itself to Foxglove, [`supervisor`] is what the daemon
+//! decides about itself; and, in this file, the navigator — the localizer's pose into the path
+//! tracker, once per control period, and the row ends back into the localizer.
 //!
 //! Pure: messages in with their stamps, [`Navigator::tick`] at the control period with the time,
 //! track speeds and a report out. Nothing reads a clock.
@@ -22,6 +22,7 @@
 pub mod core;
 pub mod journal;
 pub mod supervisor;
+pub mod view;
 
 use serde::Serialize;
 

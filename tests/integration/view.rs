@@ -1,7 +1,8 @@
-//! The Foxglove view (`daemon::view`): an MCAP file read back by an independent reader (the `mcap`
-//! crate), a file cut short by a crash still readable up to its last chunk, and the live WebSocket
-//! view through a minimal client (the route latched for a late subscriber, a client that stops
-//! reading costs the publisher nothing, the server gone after `finish`).
+//! The Foxglove view (`daemon::view`, publishing `nav::view`'s messages): an MCAP file read back by
+//! an independent reader (the `mcap` crate), a file cut short by a crash still readable up to its
+//! last chunk, and the live WebSocket view through a minimal client (the route latched for a late
+//! subscriber, a client that stops reading costs the publisher nothing, the server gone after
+//! `finish`).
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::indexing_slicing)]
 
 use std::collections::BTreeMap;
@@ -370,7 +371,7 @@ fn a_client_that_stops_reading_costs_the_publisher_nothing() {
 #[test]
 fn the_driven_path_stays_bounded_and_covers_the_whole_run() {
     use foxglove::schemas::PosesInFrame;
-    use orchard_nav::daemon::view::{PATH_MAX_POSES, PATH_SPACING_M};
+    use orchard_nav::nav::view::{PATH_MAX_POSES, PATH_SPACING_M};
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("long.mcap");
     let mut view = View::new(Some(&path), None, BASE).unwrap();
