@@ -7,6 +7,7 @@
 pub mod doctor;
 pub mod heap;
 pub mod journal;
+mod latency;
 pub mod live;
 pub mod notify;
 pub mod replay;
