@@ -29,7 +29,8 @@
 //!   comparison; NavPose out.
 //! - [`nav`]: the navigation core every way of running the vehicle drives (`run`, `replay`,
 //!   `experiment`): the decoders, the odometer's schedule, the navigator (the localizer's pose into the
-//!   tracker at 4 Hz, row ends back), what a run records, and the daemon's supervisor.
+//!   tracker at 4 Hz, row ends back), what a run records, what it shows of itself (the Foxglove
+//!   messages), and the daemon's supervisor.
 //! - [`control`]: kinematics (eq. 20–24), routes with their lanes and turns, the PID tracker (eq. 25–28).
 //! - [`eval`]: the paper's metrics, report files and plots.
 //! - [`config`]: the vehicle's configuration, assembled from each module's section.
