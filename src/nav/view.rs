@@ -428,24 +428,23 @@ impl Encoder {
             }
             let section = sections.get(i).copied().unwrap_or_default();
             let p = Point3 { x, y, z: 0.0 };
-            match (current, lines.last_mut()) {
-                (Some(c), Some(line)) if c == section => line.points.push(p),
-                (joined, last) => {
-                    // a new stretch starts where the last one ended (unless a bad point broke it)
-                    let end = joined.and(last.and_then(|l| l.points.last().copied()));
-                    let start: Vec<Point3> = end.into_iter().chain([p]).collect();
-                    lines.push(LinePrimitive {
-                        r#type: line_primitive::Type::LineStrip as i32,
-                        pose: None,
-                        thickness: 0.15,
-                        scale_invariant: false,
-                        points: start,
-                        color: Some(section_color(section)),
-                        colors: Vec::new(),
-                        indices: Vec::new(),
-                    });
-                    current = Some(section);
-                }
+            // the segment that ends here is the current stretch's (unless a bad point broke it)
+            if let (Some(_), Some(line)) = (current, lines.last_mut()) {
+                line.points.push(p);
+            }
+            if current != Some(section) {
+                // the stretch that starts here
+                lines.push(LinePrimitive {
+                    r#type: line_primitive::Type::LineStrip as i32,
+                    pose: None,
+                    thickness: 0.15,
+                    scale_invariant: false,
+                    points: vec![p],
+                    color: Some(section_color(section)),
+                    colors: Vec::new(),
+                    indices: Vec::new(),
+                });
+                current = Some(section);
             }
         }
         let msg = SceneUpdate {
@@ -767,17 +766,15 @@ mod tests {
         let lines: Vec<(Vec<(f64, f64)>, Color)> =
             entity.lines.iter().map(|l| (l.points.iter().map(|p| (p.x, p.y)).collect(), l.color.unwrap())).collect();
         let (green, orange, grey) = (rgb(0.2, 0.8, 0.3), rgb(1.0, 0.6, 0.1), rgb(0.7, 0.7, 0.7));
-        // A line per change of section, in the section's colour, each starting where the last ended.
-        // As the encoder stands, a vertex's section colours the segment that ends at the vertex, one
-        // segment later than `route`'s docs say (the lane 0 → 20 m is drawn in the turn's line); this
-        // pins what it does, so that a change to it is deliberate.
+        // A line per stretch, in its section's colour, each starting where the last ended: a vertex's
+        // section is that of the segment it starts.
         assert_eq!(
             lines,
             [
-                (vec![(0.0, 0.0)], green),
-                (vec![(0.0, 0.0), (20.0, 0.0), (21.75, 1.75)], orange),
-                (vec![(21.75, 1.75), (20.0, 3.5)], green),
-                (vec![(20.0, 3.5), (0.0, 3.5), (-2.0, 5.0)], grey),
+                (vec![(0.0, 0.0), (20.0, 0.0)], green),
+                (vec![(20.0, 0.0), (21.75, 1.75), (20.0, 3.5)], orange),
+                (vec![(20.0, 3.5), (0.0, 3.5)], green),
+                (vec![(0.0, 3.5), (-2.0, 5.0)], grey),
             ]
         );
         assert!(entity.lines.iter().all(|l| l.r#type == line_primitive::Type::LineStrip as i32));
