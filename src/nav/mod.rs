@@ -15,7 +15,12 @@
 //!   `[control] max_pose_age_s` (stale). Once stopped for an uncertain pose it drives on only when
 //!   the radius is back below [`RESUME_SIGMA_FRACTION`] of the limit: an uncertainty that grows with
 //!   the distance driven would otherwise let the vehicle creep on a tick at a time whenever a scan
-//!   brings it just under the limit.
+//!   brings it just under the limit. In a lane of the route the radius is replaced by the 95 % bounds
+//!   across the lane (against `max_pose_sigma95_m`: the rows hold the vehicle there) and along it
+//!   (against `max_along_sigma95_m`: how far the row's end may be from where it is thought); in a
+//!   headland turn that follows a lane, by the bounds across and along that lane, each against
+//!   `max_pose_sigma95_m` (a turn joins two parallel lanes: the error across them is the next lane's
+//!   offset, the error along them how far into the headland the turn reaches).
 //! - Row ends are the two ends of every lane section of the route; when the tracker's progress
 //!   passes one, the localizer hears of it (the paper re-anchors the odometer there).
 
@@ -102,6 +107,8 @@ pub struct Navigator {
     gate: PoseGate,
     tracker: Option<PathTracker>,
     row_ends_m: Vec<f64>,
+    /// The route's sections in the frame of a lane, as the gate sees them; see [`gate_frames`].
+    gate_frames: Vec<GateFrame>,
     next_row_end: usize,
     counts: NavCounts,
     mode: NavMode,
@@ -120,6 +127,40 @@ fn row_ends(route: &Route) -> Vec<f64> {
     }
     ends.retain(|&s| s > 0.0);
     ends
+}
+
+/// A stretch of the route where the gate bounds the uncertainty along and across a lane's direction.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct GateFrame {
+    from_m: f64,
+    to_m: f64,
+    /// The lane's direction (rad): for a turn, at the lane's end; in a lane the route's own
+    /// direction where the vehicle is is used.
+    yaw: f64,
+    /// A headland turn, in the frame of the lane before it (not a lane itself).
+    turn: bool,
+}
+
+/// Every lane section, and every turn that follows one in the frame of that lane.
+fn gate_frames(route: &Route) -> Vec<GateFrame> {
+    let mut frames: Vec<GateFrame> = Vec::new();
+    for (section, s0, s1) in route.sections() {
+        if s1 <= s0 {
+            continue;
+        }
+        match section {
+            Section::Lane(_) => {
+                frames.push(GateFrame { from_m: s0, to_m: s1, yaw: route.yaw_at(s1 - 1e-6), turn: false })
+            }
+            Section::Turn(_) => {
+                if let Some(lane) = frames.last().filter(|f| !f.turn && (f.to_m - s0).abs() < 1e-6).copied() {
+                    frames.push(GateFrame { from_m: s0, to_m: s1, yaw: lane.yaw, turn: true });
+                }
+            }
+            Section::Path => {}
+        }
+    }
+    frames
 }
 
 /// Every lane section of the route, as a line from its start to its end.
@@ -159,18 +200,19 @@ impl PoseGate {
         }
     }
 
-    /// Why the tracker must not drive on `pose`, if it must not; `lane_yaw`: the direction of the
-    /// lane of the route the vehicle is in, if it is in one.
-    fn refusal(&mut self, pose: &NavPose, lane_yaw: Option<f64>) -> Option<Refusal> {
+    /// Why the tracker must not drive on `pose`, if it must not; `frame`: the lane of the route the
+    /// vehicle is in, or the turn after it, if it is in one.
+    fn refusal(&mut self, pose: &NavPose, frame: Option<&GateFrame>) -> Option<Refusal> {
         let stale = |age: Option<f64>| age.is_none_or(|a| a > self.max_age_s);
         let share = if self.holding_uncertain { RESUME_SIGMA_FRACTION } else { 1.0 };
         if pose.health == Health::Lost {
             return Some(Refusal::Lost);
         }
-        self.holding_uncertain = match lane_yaw {
-            Some(yaw) => {
-                let (along, across) = pose.position_sigma95_along_across_m((yaw.cos(), yaw.sin()));
-                across > share * self.max_sigma95_m || along > share * self.max_along_sigma95_m
+        self.holding_uncertain = match frame {
+            Some(f) => {
+                let (along, across) = pose.position_sigma95_along_across_m((f.yaw.cos(), f.yaw.sin()));
+                let along_limit = if f.turn { self.max_sigma95_m } else { self.max_along_sigma95_m };
+                across > share * self.max_sigma95_m || along > share * along_limit
             }
             None => pose.position_sigma95_m() > share * self.max_sigma95_m,
         };
@@ -202,6 +244,7 @@ impl Navigator {
             gate: PoseGate::new(control),
             tracker: None,
             row_ends_m: Vec::new(),
+            gate_frames: Vec::new(),
             next_row_end: 0,
             counts: NavCounts::default(),
             mode: NavMode::WaitingForFrame,
@@ -234,6 +277,7 @@ impl Navigator {
             let route = self.geo_route.to_route(&frame.frame, &self.route_name, self.path.max_gap_m)?;
             let tracker = PathTracker::new(route, self.settings);
             self.row_ends_m = row_ends(tracker.route());
+            self.gate_frames = gate_frames(tracker.route());
             self.localizer.set_lanes(lanes(tracker.route()));
             self.tracker = Some(tracker);
             self.mode = NavMode::Tracking;
@@ -277,11 +321,11 @@ impl Navigator {
         if self.mode.is_final() {
             return Tick { pose, command: TrackSpeeds::ZERO, mode: self.mode, refused: None, tracker: None };
         }
-        let lane_yaw = self.last_progress_m.and_then(|s| {
-            let route = tracker.route();
-            matches!(route.section_at(s), Section::Lane(_)).then(|| route.yaw_at(s))
+        let frame = self.last_progress_m.and_then(|s| {
+            let f = self.gate_frames.iter().find(|f| f.from_m <= s && s < f.to_m)?;
+            Some(GateFrame { yaw: if f.turn { f.yaw } else { tracker.route().yaw_at(s) }, ..*f })
         });
-        let refused = self.gate.refusal(&pose, lane_yaw);
+        let refused = self.gate.refusal(&pose, frame.as_ref());
         match refused {
             Some(Refusal::Lost) => self.counts.refused_lost += 1,
             Some(Refusal::Uncertain) => self.counts.refused_uncertain += 1,
@@ -357,14 +401,68 @@ mod tests {
             ..pose(0.0)
         };
         assert!(p.position_sigma95_m() > n.max_sigma95_m);
-        assert_eq!(n.refusal(&p, Some(0.0)), None, "along the x axis: 2 cm across");
-        assert_eq!(n.refusal(&p, Some(std::f64::consts::PI)), None, "driven the other way: the same");
+        assert_eq!(n.refusal(&p, Some(&lane(0.0))), None, "along the x axis: 2 cm across");
+        assert_eq!(n.refusal(&p, Some(&lane(std::f64::consts::PI))), None, "driven the other way: the same");
         let mut m = PoseGate::new(&ControlConfig::default());
         assert_eq!(m.refusal(&p, None), Some(Refusal::Uncertain), "off the lanes: the radius");
         let mut m = PoseGate::new(&ControlConfig::default());
-        assert_eq!(m.refusal(&p, Some(std::f64::consts::FRAC_PI_2)), Some(Refusal::Uncertain), "30 cm across");
+        assert_eq!(m.refusal(&p, Some(&lane(std::f64::consts::FRAC_PI_2))), Some(Refusal::Uncertain), "30 cm across");
         let lost_along =
             NavPose { covariance: [[0.6 * 0.6, 0.0, 0.0], [0.0, 1e-4, 0.0], [0.0, 0.0, 1e-4]], ..pose(0.0) };
-        assert_eq!(n.refusal(&lost_along, Some(0.0)), Some(Refusal::Uncertain), "1.2 m along: beyond the limit");
+        assert_eq!(n.refusal(&lost_along, Some(&lane(0.0))), Some(Refusal::Uncertain), "1.2 m along: beyond the limit");
+    }
+
+    fn lane(yaw: f64) -> GateFrame {
+        GateFrame { from_m: 0.0, to_m: 1.0, yaw, turn: false }
+    }
+
+    /// In a headland turn the lane before it is the frame: the 95 % bound along it is held to the
+    /// same limit as across (how far into the headland the turn reaches), not the lane's
+    /// `max_along_sigma95_m`; the radius, which adds the two, is not what limits it.
+    #[test]
+    fn in_a_turn_the_gate_bounds_the_uncertainty_along_and_across_the_lane_before_it() {
+        let turn = GateFrame { turn: true, ..lane(0.0) };
+        let at = |along: f64| NavPose {
+            covariance: [[along * along, 0.0, 0.0], [0.0, 0.04 * 0.04, 0.0], [0.0, 0.0, 1e-4]],
+            ..pose(0.0)
+        };
+        let mut n = PoseGate::new(&ControlConfig::default());
+        let limit = n.max_sigma95_m;
+        let known = at(0.14);
+        assert!(known.position_sigma95_m() > limit, "the radius is over the limit");
+        assert_eq!(n.refusal(&known, Some(&turn)), None, "0.27 m along (95 %): into the turn");
+        let mut n = PoseGate::new(&ControlConfig::default());
+        assert_eq!(n.refusal(&known, None), Some(Refusal::Uncertain), "off the lanes and their turns: the radius");
+        let mut n = PoseGate::new(&ControlConfig::default());
+        let far = at(0.2);
+        assert_eq!(n.refusal(&far, Some(&turn)), Some(Refusal::Uncertain), "0.39 m along: not into the turn");
+        let mut n = PoseGate::new(&ControlConfig::default());
+        assert_eq!(n.refusal(&far, Some(&lane(0.0))), None, "but on along the lane towards its end");
+    }
+
+    /// A turn takes the frame of the lane it follows; a turn after no lane, and the plain path, none.
+    #[test]
+    fn the_gates_frames_are_the_lanes_and_the_turns_that_follow_them() {
+        use crate::control::route::RoutePoint;
+        use nalgebra::Point2;
+        let pt = |x: f64, y: f64, section| RoutePoint { p: Point2::new(x, y), speed_mps: None, section };
+        let route = Route::from_points(&[
+            pt(0.0, -2.0, Section::Turn(9)),
+            pt(0.0, 0.0, Section::Lane(0)),
+            pt(10.0, 0.0, Section::Lane(0)),
+            pt(10.0, 0.0, Section::Turn(0)),
+            pt(12.0, 2.0, Section::Turn(0)),
+            pt(10.0, 3.5, Section::Lane(1)),
+            pt(0.0, 3.5, Section::Path),
+            pt(-5.0, 3.5, Section::Path),
+        ])
+        .expect("a route");
+        let frames = gate_frames(&route);
+        let kinds: Vec<_> = frames.iter().map(|f| (f.turn, (f.yaw * 1e6).round() / 1e6)).collect();
+        let pi = (std::f64::consts::PI * 1e6).round() / 1e6;
+        assert_eq!(kinds, [(false, 0.0), (true, 0.0), (false, pi)], "{frames:?}");
+        assert_eq!((frames[0].from_m, frames[0].to_m), (2.0, 12.0));
+        assert_eq!(frames[1].from_m, 12.0);
+        assert_eq!(frames[2].to_m, frames[1].to_m + 10.0, "the last lane, not the path after it");
     }
 }
