@@ -42,7 +42,9 @@
 //! - *The tree rows* (`rows = true`, in a lane of the route): the lane's centre line across the
 //!   vehicle and the rows' heading, every `row_update_m`, weighed by `row_correlation_m` (successive
 //!   scans see the same trees), gated (χ², 2 dof), leaving the calibration alone; the rows' end as a
-//!   fix along the lane.
+//!   fix along the lane, gated (χ², 1 dof); ends that fail it but ask for the same shift along the
+//!   lane for 2.5 s (the end stays in view for its last metres) re-anchor the estimate along the
+//!   lane, as RTK fixes that agree do: the drift they show is taken as the uncertainty it was.
 //!
 //! **Output**: the filter's pose plus an offset that absorbs every correction the moment it is made
 //! and gives it back at `correction_rate_mps` (and `correction_rate_deg_per_s`) plus a share of itself,
@@ -110,6 +112,12 @@ const ROW_END_SIGMA_M: f64 = 0.3;
 /// this many (not the correlation length's share, which would leave the end's information unused
 /// and the vehicle held at the row end, its σ along the lane too wide to drive on).
 const ROW_END_WEIGHT_MAX: f64 = 1.0;
+/// Rows' ends that fail their gate but ask for the same shift of the estimate along the lane within
+/// this (m) ...
+const ROW_END_REJOIN_AGREEMENT_M: f64 = 0.5;
+/// ... for this long (s: the end stays in view for its last few metres) mean the estimate has
+/// drifted along the lane, not that the ends are wrong: the estimate is re-anchored on them.
+const ROW_END_REJOIN_S: f64 = 2.5;
 /// χ² gate of the rows' measurement: 99.9 % of 2 degrees of freedom.
 const GATE_ROWS: f64 = 13.8;
 /// The rows' measurement is at least this uncertain: across (m) and in heading (rad).
@@ -300,6 +308,9 @@ pub struct Fused {
     last_rows_at: Option<Vector2<f64>>,
     /// When the rows last measured the heading.
     rows_heading_at: Option<Stamp>,
+    /// Since when the rows' ends have failed their gate in agreement, and the shift along the lane
+    /// the first of them asked for.
+    row_end_failing: Option<(Stamp, f64)>,
     counters: FusedCounters,
 }
 
@@ -328,6 +339,8 @@ pub struct FusedCounters {
     /// Row ends seen (ahead or behind) and used, and refused by their gate.
     pub row_ends_used: u64,
     pub row_ends_rejected: u64,
+    /// Re-anchorings along the lane on rows' ends that agreed with each other, not with the estimate.
+    pub row_end_rejoins: u64,
 }
 
 impl Fused {
@@ -398,6 +411,7 @@ impl Fused {
             row_lane: None,
             last_rows_at: None,
             rows_heading_at: None,
+            row_end_failing: None,
             counters: FusedCounters::default(),
         }
     }
@@ -1061,7 +1075,21 @@ impl Fused {
             let r = SMatrix::<f64, 1, 1>::new(ROW_END_SIGMA_M.powi(2) * w.min(ROW_END_WEIGHT_MAX));
             if self.chi2(&y, &h, &r) > GATE_HEADING {
                 self.counters.row_ends_rejected += 1;
+                // ends that agree with each other and not with the estimate, scan after scan: the
+                // estimate has drifted along the lane; the ends are believed, the drift taken as the
+                // uncertainty it was (the shift compared as the estimate's, the same for an end
+                // ahead and one behind)
+                let agree = |a: f64, b: f64| (a - b).abs() < ROW_END_REJOIN_AGREEMENT_M;
+                if rejected_in_agreement(&mut self.row_end_failing, t, y[0] * sign, agree, ROW_END_REJOIN_S) {
+                    let along = dir * dir.transpose() * y[0].powi(2);
+                    for (i, j) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
+                        self.p[(PX + i, PX + j)] += along[(i, j)];
+                    }
+                    self.correct_but(&y, &h, &r, CALIBRATION);
+                    self.counters.row_end_rejoins += 1;
+                }
             } else {
+                self.row_end_failing = None;
                 self.correct_but(&y, &h, &r, CALIBRATION);
                 self.counters.row_ends_used += 1;
             }

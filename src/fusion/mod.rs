@@ -670,6 +670,56 @@ mod tests {
         assert!(worst[1] < 0.07 && worst[1] < 0.25 * worst[0], "with the rows: {} m across", worst[1]);
     }
 
+    /// RTK for 20 s, then none (float fixes a metre off, ignored) while the odometer measures every
+    /// distance in the lane 5 % short, beyond its configured scale σ: the estimate falls behind along it,
+    /// more certain of itself than it should be, so the rows' end — seen from 4.5 m before the lane's
+    /// end at x = 40 m — fails its gate; ends that agree with each other for a few seconds re-anchor
+    /// it there, and the estimate is then within 0.2 m along, its covariance holding the error.
+    #[test]
+    fn row_ends_that_agree_with_each_other_pull_over_an_estimate_that_drifted_along_the_lane() {
+        let drive = Drive::new(0.3, 0.0);
+        let lane_end = 40.0;
+        let fix = |t: f64| noisy_fix(&drive, t, t < 20.0, (FixQuality::RtkFloat, 1.0, 0.5));
+        let odom = |t: f64| {
+            // short in the lane, beside the trees (a corridor); exact on the headland beyond
+            let short = 0.05 * drive.speed_mps * (t.min(lane_end / drive.speed_mps) - 20.0).max(0.0);
+            let mut o = drive.odom(t, Pose2::new(-short, 0.0, 0.0), 1);
+            let truth = drive.pose(t);
+            let mut rows = rows_of_lane_along_x(&drive, truth, 0.0);
+            let lidar_x = truth.x_m + drive.mounting.lidar_xy().x;
+            for row in [&mut rows.left, &mut rows.right].into_iter().flatten() {
+                row.last_m = row.last_m.min(lane_end - lidar_x);
+            }
+            o.rows = Some(rows);
+            Some(o)
+        };
+        // the lanes' ends known to 0.15 m (surveyed), so that the ends' gate is what refuses them
+        let c = LocalizerConfig {
+            method: Method::Fused,
+            rows: true,
+            lane_overrun_sigma_m: 0.15,
+            ..LocalizerConfig::default()
+        };
+        let mut l = Localizer::new(&c, &VehicleConfig::default(), ZoneChoice::Auto, None);
+        l.set_lanes(vec![geometry::Lane {
+            start: nalgebra::Vector2::new(-5.0, 0.0),
+            end: nalgebra::Vector2::new(lane_end, 0.0),
+        }]);
+        let out = run(&mut l, &Feed { drive: &drive, fix: &fix, odom: &odom }, 0.0, 150.0);
+        let along =
+            |t0: f64| out.iter().find(|(t, ..)| *t >= t0).map(|(_, p, tr)| (p.x_m - tr.x_m, p.covariance[0][0].sqrt()));
+        let (before, sd_before) = along(115.0).expect("a pose at 115 s");
+        assert!(before < -1.0 && before.abs() > 10.0 * sd_before, "before the end: {before} m along, σ {sd_before}");
+        // the correction is given back to the output at the configured rate, its remainder part of
+        // the covariance: honest from the moment it is made, and done 25 s later
+        for (t, p, tr) in out.iter().filter(|(t, ..)| *t >= 123.0) {
+            let (e, sd) = (p.x_m - tr.x_m, p.covariance[0][0].sqrt());
+            assert!(e.abs() <= 2.5 * sd + 0.02, "t {t}: {e} m along, σ {sd}");
+        }
+        let (after, _) = along(149.0).expect("a pose at 149 s");
+        assert!(after.abs() < 0.2, "after the end: {after} m along");
+    }
+
     #[test]
     fn rtk_returning_after_the_net_pulls_the_estimate_over_without_a_jump() {
         let drive = Drive::new(0.3, 0.0);
