@@ -1081,10 +1081,8 @@ impl Fused {
                 // ahead and one behind)
                 let agree = |a: f64, b: f64| (a - b).abs() < ROW_END_REJOIN_AGREEMENT_M;
                 if rejected_in_agreement(&mut self.row_end_failing, t, y[0] * sign, agree, ROW_END_REJOIN_S) {
-                    let along = dir * dir.transpose() * y[0].powi(2);
-                    for (i, j) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
-                        self.p[(PX + i, PX + j)] += along[(i, j)];
-                    }
+                    let mut position = self.p.fixed_view_mut::<2, 2>(PX, PX);
+                    position += dir * dir.transpose() * y[0].powi(2);
                     self.correct_but(&y, &h, &r, CALIBRATION);
                     self.counters.row_end_rejoins += 1;
                 }
