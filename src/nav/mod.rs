@@ -107,8 +107,8 @@ pub struct Navigator {
     gate: PoseGate,
     tracker: Option<PathTracker>,
     row_ends_m: Vec<f64>,
-    /// The route's sections in the frame of a lane, as the gate sees them; see [`gate_frames`].
-    gate_frames: Vec<GateFrame>,
+    /// The headland turns that follow a lane; see [`turns_after_lanes`].
+    turns: Vec<TurnAfterLane>,
     next_row_end: usize,
     counts: NavCounts,
     mode: NavMode,
@@ -129,38 +129,47 @@ fn row_ends(route: &Route) -> Vec<f64> {
     ends
 }
 
-/// A stretch of the route where the gate bounds the uncertainty along and across a lane's direction.
+/// Where the gate bounds the uncertainty along and across a lane rather than by the radius.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct GateFrame {
-    from_m: f64,
-    to_m: f64,
-    /// The lane's direction (rad): for a turn, at the lane's end; in a lane the route's own
-    /// direction where the vehicle is is used.
+    /// The lane's direction (rad).
     yaw: f64,
-    /// A headland turn, in the frame of the lane before it (not a lane itself).
+    /// In the headland turn after the lane, not in the lane.
     turn: bool,
 }
 
-/// Every lane section, and every turn that follows one in the frame of that lane.
-fn gate_frames(route: &Route) -> Vec<GateFrame> {
-    let mut frames: Vec<GateFrame> = Vec::new();
-    for (section, s0, s1) in route.sections() {
-        if s1 <= s0 {
-            continue;
-        }
-        match section {
-            Section::Lane(_) => {
-                frames.push(GateFrame { from_m: s0, to_m: s1, yaw: route.yaw_at(s1 - 1e-6), turn: false })
+/// A headland turn that follows a lane: where it runs along the route (m), and the lane's direction
+/// at its end (rad).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct TurnAfterLane {
+    from_m: f64,
+    to_m: f64,
+    yaw: f64,
+}
+
+/// Every turn section of the route that follows a lane section.
+fn turns_after_lanes(route: &Route) -> Vec<TurnAfterLane> {
+    let sections: Vec<_> = route.sections().into_iter().filter(|(_, s0, s1)| s1 > s0).collect();
+    sections
+        .windows(2)
+        .filter_map(|w| match (w[0], w[1]) {
+            ((Section::Lane(_), _, lane_end), (Section::Turn(_), from_m, to_m)) => {
+                Some(TurnAfterLane { from_m, to_m, yaw: route.yaw_at(lane_end - 1e-6) })
             }
-            Section::Turn(_) => {
-                if let Some(lane) = frames.last().filter(|f| !f.turn && (f.to_m - s0).abs() < 1e-6).copied() {
-                    frames.push(GateFrame { from_m: s0, to_m: s1, yaw: lane.yaw, turn: true });
-                }
-            }
-            Section::Path => {}
+            _ => None,
+        })
+        .collect()
+}
+
+/// The gate's frame at `s_m` along `route`: its lane's, or the lane's before a turn; none elsewhere.
+fn gate_frame(route: &Route, turns: &[TurnAfterLane], s_m: f64) -> Option<GateFrame> {
+    match route.section_at(s_m) {
+        Section::Lane(_) => Some(GateFrame { yaw: route.yaw_at(s_m), turn: false }),
+        Section::Turn(_) => {
+            turns.iter().find(|t| t.from_m <= s_m && s_m < t.to_m).map(|t| GateFrame { yaw: t.yaw, turn: true })
         }
+        Section::Path => None,
     }
-    frames
 }
 
 /// Every lane section of the route, as a line from its start to its end.
@@ -244,7 +253,7 @@ impl Navigator {
             gate: PoseGate::new(control),
             tracker: None,
             row_ends_m: Vec::new(),
-            gate_frames: Vec::new(),
+            turns: Vec::new(),
             next_row_end: 0,
             counts: NavCounts::default(),
             mode: NavMode::WaitingForFrame,
@@ -277,7 +286,7 @@ impl Navigator {
             let route = self.geo_route.to_route(&frame.frame, &self.route_name, self.path.max_gap_m)?;
             let tracker = PathTracker::new(route, self.settings);
             self.row_ends_m = row_ends(tracker.route());
-            self.gate_frames = gate_frames(tracker.route());
+            self.turns = turns_after_lanes(tracker.route());
             self.localizer.set_lanes(lanes(tracker.route()));
             self.tracker = Some(tracker);
             self.mode = NavMode::Tracking;
@@ -321,10 +330,7 @@ impl Navigator {
         if self.mode.is_final() {
             return Tick { pose, command: TrackSpeeds::ZERO, mode: self.mode, refused: None, tracker: None };
         }
-        let frame = self.last_progress_m.and_then(|s| {
-            let f = self.gate_frames.iter().find(|f| f.from_m <= s && s < f.to_m)?;
-            Some(GateFrame { yaw: if f.turn { f.yaw } else { tracker.route().yaw_at(s) }, ..*f })
-        });
+        let frame = self.last_progress_m.and_then(|s| gate_frame(tracker.route(), &self.turns, s));
         let refused = self.gate.refusal(&pose, frame.as_ref());
         match refused {
             Some(Refusal::Lost) => self.counts.refused_lost += 1,
@@ -413,7 +419,7 @@ mod tests {
     }
 
     fn lane(yaw: f64) -> GateFrame {
-        GateFrame { from_m: 0.0, to_m: 1.0, yaw, turn: false }
+        GateFrame { yaw, turn: false }
     }
 
     /// In a headland turn the lane before it is the frame: the 95 % bound along it is held to the
@@ -457,12 +463,19 @@ mod tests {
             pt(-5.0, 3.5, Section::Path),
         ])
         .expect("a route");
-        let frames = gate_frames(&route);
-        let kinds: Vec<_> = frames.iter().map(|f| (f.turn, (f.yaw * 1e6).round() / 1e6)).collect();
+        let turns = turns_after_lanes(&route);
+        let frame = |s_m: f64| gate_frame(&route, &turns, s_m).map(|f| (f.turn, (f.yaw * 1e6).round() / 1e6));
         let pi = (std::f64::consts::PI * 1e6).round() / 1e6;
-        assert_eq!(kinds, [(false, 0.0), (true, 0.0), (false, pi)], "{frames:?}");
-        assert_eq!((frames[0].from_m, frames[0].to_m), (2.0, 12.0));
-        assert_eq!(frames[1].from_m, 12.0);
-        assert_eq!(frames[2].to_m, frames[1].to_m + 10.0, "the last lane, not the path after it");
+        assert_eq!(frame(1.0), None, "a turn after no lane");
+        assert_eq!(
+            (frame(2.01), frame(5.0), frame(11.99)),
+            (Some((false, 0.0)), Some((false, 0.0)), Some((false, 0.0)))
+        );
+        assert_eq!(frame(12.01), Some((true, 0.0)), "the turn, in its lane's frame");
+        let lane_1 = turns[0].to_m;
+        assert_eq!(turns.len(), 1, "{turns:?}");
+        assert_eq!(turns[0].from_m, 12.0);
+        assert_eq!((frame(lane_1 + 0.01), frame(lane_1 + 9.99)), (Some((false, pi)), Some((false, pi))));
+        assert_eq!(frame(lane_1 + 10.01), None, "the last lane, not the path after it");
     }
 }
