@@ -72,6 +72,10 @@ pub struct LocalizerConfig {
     pub rtk_sigma_scale: f64,
     /// σ of the INS heading while RTK is fixed (degrees); without RTK the heading is not used.
     pub heading_sigma_deg: f64,
+    /// After an RTK outage the receiver's INS heading carries the outage's drift until its own
+    /// filter has converged again: its headings are set aside for as long as the outage lasted, up
+    /// to this (s; 0: used at once).
+    pub ins_heading_settle_s: f64,
     /// Innovation gate of a fix (χ², 2 degrees of freedom: 13.8 rejects 0.1 % of good fixes).
     pub gate_chi2: f64,
     /// After an RTK outage, fixes must pass the gate for this long before they are used (s).
@@ -160,6 +164,7 @@ impl Default for LocalizerConfig {
             rtk_sigma_m: 0.015,
             rtk_sigma_scale: 2.5,
             heading_sigma_deg: 0.3,
+            ins_heading_settle_s: 15.0,
             gate_chi2: 13.8,
             rtk_debounce_s: 1.0,
             rtk_rejoin_s: 10.0,
@@ -211,6 +216,7 @@ impl LocalizerConfig {
         in_range(e, "localizer.rtk_sigma_m", self.rtk_sigma_m, 1e-3, 1.0);
         in_range(e, "localizer.rtk_sigma_scale", self.rtk_sigma_scale, 0.5, 20.0);
         in_range(e, "localizer.heading_sigma_deg", self.heading_sigma_deg, 0.01, 10.0);
+        in_range(e, "localizer.ins_heading_settle_s", self.ins_heading_settle_s, 0.0, 600.0);
         in_range(e, "localizer.gate_chi2", self.gate_chi2, 1.0, 1e3);
         in_range(e, "localizer.rtk_debounce_s", self.rtk_debounce_s, 0.0, 30.0);
         in_range(e, "localizer.rtk_rejoin_s", self.rtk_rejoin_s, 1.0, 600.0);

@@ -33,7 +33,9 @@
 //! - *RTK fixed fix*: the antenna (lever arm turned by the tilt) and, with it, the INS heading. Each
 //!   fix is gated on its innovation against the propagated pose and both covariances (χ², 2 dof),
 //!   so a "fixed" solution a metre off is refused. After an outage the fixes must pass the gate for
-//!   `rtk_debounce_s` before they count. Fixes that fail the gate but agree with each other for
+//!   `rtk_debounce_s` before they count, and their INS headings are set aside for as long as the
+//!   outage lasted, up to `ins_heading_settle_s`: the receiver's heading carries the outage's drift
+//!   until its own filter has taken it out. Fixes that fail the gate but agree with each other for
 //!   `rtk_rejoin_s` mean the estimate, not the receiver, is wrong: the estimate is re-anchored on
 //!   them (counted, an event); so, after 2 s, do INS headings that fail their own gate (χ², 1 dof)
 //!   while agreeing with each other. Float, DGPS and single fixes are not used while the odometer carries
@@ -247,6 +249,9 @@ struct RtkGate {
     /// Since when the INS headings have failed the heading gate while agreeing, and the first
     /// innovation (rad).
     heading_failing: Option<(Stamp, f64)>,
+    /// INS headings are set aside until then: after an outage the receiver's heading carries the
+    /// outage's drift until its own filter has converged again (`ins_heading_settle_s`).
+    heading_settles_at: Option<Stamp>,
 }
 
 /// Where the propagation's turn rate comes from.
@@ -323,6 +328,8 @@ pub struct FusedCounters {
     pub rtk_fixes_held: u64,
     pub rejoins: u64,
     pub headings_rejected: u64,
+    /// INS headings set aside while the receiver's heading settled after an outage.
+    pub headings_settling: u64,
     pub heading_rejoins: u64,
     pub other_fixes_used: u64,
     pub scans_used: u64,
@@ -765,6 +772,11 @@ impl Fused {
                 return;
             }
         }
+        if in_outage && let Some(last) = self.rtk.accepted {
+            let settle = since(t, last).min(self.c.ins_heading_settle_s);
+            let settle = std::time::Duration::try_from_secs_f64(settle).unwrap_or_default();
+            self.rtk.heading_settles_at = Some(t.saturating_add(settle));
+        }
         if self.rtk.passing_since.take().is_some() || self.rtk.out_reported {
             self.rtk.out_reported = false;
             out.events.push(LocEvent::RtkReturned { t_s: t.as_secs_f64(), innovation_m: y.norm() });
@@ -773,7 +785,11 @@ impl Fused {
         self.use_fix(f, pose, sigma);
         self.rtk.accepted = Some(t);
         self.rtk.newest_used = true;
-        if let Some(yaw) = f.yaw_rad
+        let settling = self.rtk.heading_settles_at.is_some_and(|s| t < s);
+        if settling && f.yaw_rad.is_some() {
+            self.counters.headings_settling += 1;
+        }
+        if let Some(yaw) = f.yaw_rad.filter(|_| !settling)
             && let Some(pose) = self.pose_then(t)
         {
             let y = SVector::<f64, 1>::new(wrap_pi(yaw - pose.yaw_rad));
@@ -996,7 +1012,7 @@ impl Fused {
     /// centre line and the rows' direction, both in the LiDAR's frame, against the lane of the
     /// route the LiDAR is in (and the offset of its centre line, [`RO`]). Used every
     /// `row_update_m` driven, each weighed as its share of the correlation length; gated.
-    fn rows(&mut self, t: Stamp, rows: &crate::msg::Rows) {
+    fn rows(&mut self, t: Stamp, rows: &crate::msg::Rows, out: &mut Outbox) {
         let Some(pose) = self.pose_for(t) else { return };
         let at = self.lidar_at(pose);
         let lidar_yaw = pose.yaw_rad + super::geometry::yaw_of(&self.mounting.t_base_lidar.rotation) + self.x[LY];
@@ -1085,6 +1101,7 @@ impl Fused {
                     position += dir * dir.transpose() * y[0].powi(2);
                     self.correct_but(&y, &h, &r, CALIBRATION);
                     self.counters.row_end_rejoins += 1;
+                    out.events.push(LocEvent::RowEndRejoined { t_s: t.as_secs_f64(), innovation_m: y[0] * sign });
                 }
             } else {
                 self.row_end_failing = None;
@@ -1132,7 +1149,7 @@ impl Estimator for Fused {
         if let Some(rows) = &o.rows
             && self.c.rows
         {
-            self.rows(o.time, rows);
+            self.rows(o.time, rows, out);
         }
     }
 
@@ -1260,6 +1277,53 @@ mod tests {
         assert!(late.abs() < 0.01, "{late}");
         assert_eq!(f.counters.heading_rejoins, 1);
         assert!(out.events.iter().any(|e| matches!(e, LocEvent::HeadingRejoined { .. })), "{:?}", out.events);
+    }
+
+    /// RTK returns after an outage with the receiver's INS heading still carrying the outage's
+    /// drift (3° here): its headings are set aside for as long as the outage lasted, up to
+    /// `ins_heading_settle_s`, and used after.
+    #[test]
+    fn after_an_outage_the_ins_heading_is_set_aside_while_it_settles() {
+        // the outage counts from the last fix used to the first used again, 1 s of debounce later
+        for (outage_s, settle_s) in [(40u64, 15u64), (4, 5)] {
+            let m = Mounting::new(&crate::vehicle::VehicleConfig::default());
+            let lever = m.antenna_level_m(0.0, 0.0);
+            let mut f = Fused::new(&LocalizerConfig::default(), m, Stamp::ZERO, Pose2::new(0.0, 0.0, 0.0), 0.01, 0.0);
+            let mut out = Outbox::default();
+            let fix = |t: Stamp, yaw: f64| FixObs {
+                time: t,
+                quality: crate::msg::FixQuality::RtkFixed,
+                status: 2,
+                antenna: Vector2::new(lever.x, lever.y),
+                antenna_z_m: None,
+                sigma_m: 0.01,
+                yaw_rad: Some(yaw),
+                tilt: None,
+                velocity: None,
+            };
+            let drift = 3f64.to_radians();
+            let mut yaw_at = |f: &mut Fused, from_s: u64, until_s: u64, yaw: Option<f64>| {
+                for ms in (from_s * 1000..until_s * 1000).step_by(100) {
+                    f.tracks(Stamp::from_millis(ms), 0.0, 0.0);
+                    if let Some(yaw) = yaw {
+                        Estimator::fix(f, &fix(Stamp::from_millis(ms), yaw), &mut out);
+                    }
+                }
+                f.estimate(Stamp::from_millis(until_s * 1000), &mut out).pose.yaw_rad
+            };
+            yaw_at(&mut f, 0, 2, Some(0.0));
+            yaw_at(&mut f, 2, 2 + outage_s, None);
+            let back = 2 + outage_s;
+            // the debounce (1 s), then the settling: the yaw is where it was
+            let settled = yaw_at(&mut f, back, back + 1 + settle_s, Some(drift));
+            assert!(settled.abs() < 0.05 * drift, "outage {outage_s} s: {settled}");
+            let set_aside = f.counters.headings_settling;
+            assert!((10 * settle_s - 1..=10 * settle_s).contains(&set_aside), "{set_aside}");
+            // then the receiver's heading is used again
+            let used = yaw_at(&mut f, back + 1 + settle_s, back + 6 + settle_s, Some(drift));
+            assert!(used > 0.5 * drift, "outage {outage_s} s: {used}");
+            assert!(f.counters.headings_settling <= set_aside + 1, "{}", f.counters.headings_settling);
+        }
     }
 
     #[test]

@@ -102,6 +102,12 @@ pub enum LocEvent {
         t_s: f64,
         innovation_deg: f64,
     },
+    /// The estimate was re-anchored along its lane on rows' ends that agreed with each other and
+    /// not with it (the shift along the lane, m).
+    RowEndRejoined {
+        t_s: f64,
+        innovation_m: f64,
+    },
     SourceChanged {
         t_s: f64,
         from: PoseSource,
