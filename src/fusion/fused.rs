@@ -1245,6 +1245,21 @@ mod tests {
         Fused::new(&LocalizerConfig::default(), m, Stamp::ZERO, Pose2::new(0.0, 0.0, 0.0), 0.01, 0.0)
     }
 
+    /// An RTK fixed fix at `t` of an antenna standing at `antenna` (level), with the INS heading `yaw_rad`.
+    fn rtk_fixed(t: Stamp, antenna: Vector3<f64>, yaw_rad: f64) -> FixObs {
+        FixObs {
+            time: t,
+            quality: crate::msg::FixQuality::RtkFixed,
+            status: 2,
+            antenna: Vector2::new(antenna.x, antenna.y),
+            antenna_z_m: None,
+            sigma_m: 0.01,
+            yaw_rad: Some(yaw_rad),
+            tilt: None,
+            velocity: None,
+        }
+    }
+
     /// A vehicle standing still, the filter sure of a yaw 0.2 rad off: the position tells nothing
     /// of the yaw, the INS heading is refused by its gate — until it has said the same for long.
     #[test]
@@ -1253,17 +1268,7 @@ mod tests {
         let lever = m.antenna_level_m(0.0, 0.0);
         let mut f = Fused::new(&LocalizerConfig::default(), m, Stamp::ZERO, Pose2::new(0.0, 0.0, 0.2), 0.01, 0.0);
         let mut out = Outbox::default();
-        let fix = |t: Stamp| FixObs {
-            time: t,
-            quality: crate::msg::FixQuality::RtkFixed,
-            status: 2,
-            antenna: Vector2::new(lever.x, lever.y),
-            antenna_z_m: None,
-            sigma_m: 0.01,
-            yaw_rad: Some(0.0),
-            tilt: None,
-            velocity: None,
-        };
+        let fix = |t: Stamp| rtk_fixed(t, lever, 0.0);
         let yaw_at = |f: &mut Fused, out: &mut Outbox, until_ms: u64, from_ms: u64| {
             for ms in (from_ms..until_ms).step_by(100) {
                 f.tracks(Stamp::from_millis(ms), 0.0, 0.0);
@@ -1290,23 +1295,12 @@ mod tests {
             let lever = m.antenna_level_m(0.0, 0.0);
             let mut f = Fused::new(&LocalizerConfig::default(), m, Stamp::ZERO, Pose2::new(0.0, 0.0, 0.0), 0.01, 0.0);
             let mut out = Outbox::default();
-            let fix = |t: Stamp, yaw: f64| FixObs {
-                time: t,
-                quality: crate::msg::FixQuality::RtkFixed,
-                status: 2,
-                antenna: Vector2::new(lever.x, lever.y),
-                antenna_z_m: None,
-                sigma_m: 0.01,
-                yaw_rad: Some(yaw),
-                tilt: None,
-                velocity: None,
-            };
             let drift = 3f64.to_radians();
             let mut yaw_at = |f: &mut Fused, from_s: u64, until_s: u64, yaw: Option<f64>| {
                 for ms in (from_s * 1000..until_s * 1000).step_by(100) {
                     f.tracks(Stamp::from_millis(ms), 0.0, 0.0);
                     if let Some(yaw) = yaw {
-                        Estimator::fix(f, &fix(Stamp::from_millis(ms), yaw), &mut out);
+                        Estimator::fix(f, &rtk_fixed(Stamp::from_millis(ms), lever, yaw), &mut out);
                     }
                 }
                 f.estimate(Stamp::from_millis(until_s * 1000), &mut out).pose.yaw_rad
